@@ -1,0 +1,213 @@
+//! Every key the store writes, and the names of the trees they go to.
+//!
+//! All integers are big-endian and fixed-width, so that sled's byte order is numeric order and
+//! a prefix scan selects exactly one group: the children of one scope, the edges of one
+//! relation in one scope, the incidences of one node.
+//!
+//! | tree         | key                                   | value                      |
+//! |--------------|---------------------------------------|----------------------------|
+//! | `meta`       | a name from [`meta`]                  | per name                   |
+//! | `nodes`      | node id                               | rkyv `Node`                |
+//! | `edges`      | edge id                               | rkyv `Edge`                |
+//! | `children`   | scope, child id                       | empty                      |
+//! | `names`      | scope, name bytes                     | node id                    |
+//! | `classes`    | class length (u32), class, node id    | empty                      |
+//! | `incidence`  | node id, edge id                      | empty                      |
+//! | `projection` | scope, relation code, edge id         | rkyv `Edge` (covering)     |
+//! | `scope_rev`  | scope                                 | last revision that touched its edges |
+//! | `snapshots`  | scope, task-mode code                 | rkyv `CsrGraph`            |
+//! | `changes`    | revision                              | rkyv `ChangeRecord`        |
+//!
+//! A scope is a one-byte tag and its ids: `0` for the global graph, `1, node` for the graph
+//! within a node, `2, a, b` for the crossings between two siblings.
+
+use spade_model::{EdgeId, NodeId, RelationKind, Scope, TaskMode};
+
+/// Tree names.
+pub mod tree {
+    /// Schema version, revision, format and counters.
+    pub const META: &str = "meta";
+    /// Nodes by id.
+    pub const NODES: &str = "nodes";
+    /// Edges by id.
+    pub const EDGES: &str = "edges";
+    /// Children by parent scope.
+    pub const CHILDREN: &str = "children";
+    /// Node by (parent scope, name).
+    pub const NAMES: &str = "names";
+    /// Nodes by semantic class.
+    pub const CLASSES: &str = "classes";
+    /// Edges by end node.
+    pub const INCIDENCE: &str = "incidence";
+    /// Edges by (scope, relation): the projection index.
+    pub const PROJECTION: &str = "projection";
+    /// Last revision that touched a scope's edges.
+    pub const SCOPE_REV: &str = "scope_rev";
+    /// rkyv CSR snapshots by (scope, mode).
+    pub const SNAPSHOTS: &str = "snapshots";
+    /// Change records by revision.
+    pub const CHANGES: &str = "changes";
+}
+
+/// Names of the `meta` tree's entries.
+pub mod meta {
+    /// The schema version, u32.
+    pub const SCHEMA_VERSION: &[u8] = b"schema_version";
+    /// The rkyv format the values are written in, UTF-8.
+    pub const FORMAT: &[u8] = b"format";
+    /// The last committed revision, u64.
+    pub const REVISION: &[u8] = b"revision";
+    /// Node counts per layer and edge counts per relation, 7 x u64.
+    pub const COUNTS: &[u8] = b"counts";
+    /// Present while an index rebuild runs; a store opened with it set rebuilds again.
+    pub const REBUILDING: &[u8] = b"rebuilding";
+}
+
+const SCOPE_GLOBAL: u8 = 0;
+const SCOPE_WITHIN: u8 = 1;
+const SCOPE_BETWEEN: u8 = 2;
+
+/// A u64 id as a key.
+pub fn id(raw: u64) -> [u8; 8] {
+    raw.to_be_bytes()
+}
+
+/// Reads a big-endian u64 from the first 8 bytes of `bytes`.
+pub fn read_u64(bytes: &[u8]) -> Option<u64> {
+    let head: [u8; 8] = bytes.get(..8)?.try_into().ok()?;
+    Some(u64::from_be_bytes(head))
+}
+
+/// Reads a big-endian u64 from the last 8 bytes of `bytes`.
+pub fn read_tail_u64(bytes: &[u8]) -> Option<u64> {
+    let start = bytes.len().checked_sub(8)?;
+    read_u64(&bytes[start..])
+}
+
+/// The key bytes of a scope, a prefix of every key grouped by scope.
+pub fn scope(scope: Scope) -> Vec<u8> {
+    let mut key = Vec::with_capacity(17);
+    match scope {
+        Scope::Global => key.push(SCOPE_GLOBAL),
+        Scope::Within(node) => {
+            key.push(SCOPE_WITHIN);
+            key.extend_from_slice(&id(node.0));
+        }
+        Scope::Between(a, b) => {
+            key.push(SCOPE_BETWEEN);
+            key.extend_from_slice(&id(a.0));
+            key.extend_from_slice(&id(b.0));
+        }
+    }
+    key
+}
+
+/// Decodes the scope at the start of `bytes`, and the rest.
+pub fn split_scope(bytes: &[u8]) -> Option<(Scope, &[u8])> {
+    match *bytes.first()? {
+        SCOPE_GLOBAL => Some((Scope::Global, &bytes[1..])),
+        SCOPE_WITHIN => Some((Scope::Within(NodeId(read_u64(&bytes[1..])?)), &bytes[9..])),
+        SCOPE_BETWEEN => {
+            let a = NodeId(read_u64(&bytes[1..])?);
+            let b = NodeId(read_u64(bytes.get(9..)?)?);
+            Some((Scope::Between(a, b), &bytes[17..]))
+        }
+        _ => None,
+    }
+}
+
+/// `children`: a child under its parent scope.
+pub fn child(parent: Scope, child: NodeId) -> Vec<u8> {
+    let mut key = scope(parent);
+    key.extend_from_slice(&id(child.0));
+    key
+}
+
+/// `names`: a name under its parent scope.
+pub fn name(parent: Scope, name: &str) -> Vec<u8> {
+    let mut key = scope(parent);
+    key.extend_from_slice(name.as_bytes());
+    key
+}
+
+/// The prefix of every `classes` key of one class.
+pub fn class_prefix(class: &str) -> Vec<u8> {
+    let mut key = Vec::with_capacity(4 + class.len() + 8);
+    // Classes are at most u32::MAX bytes long: a longer one cannot reach the store, since
+    // validation refuses it first.
+    let len = u32::try_from(class.len()).unwrap_or(u32::MAX);
+    key.extend_from_slice(&len.to_be_bytes());
+    key.extend_from_slice(class.as_bytes());
+    key
+}
+
+/// `classes`: a node under its class.
+pub fn class(class: &str, node: NodeId) -> Vec<u8> {
+    let mut key = class_prefix(class);
+    key.extend_from_slice(&id(node.0));
+    key
+}
+
+/// `incidence`: an edge under one of its ends.
+pub fn incidence(node: NodeId, edge: EdgeId) -> [u8; 16] {
+    let mut key = [0u8; 16];
+    key[..8].copy_from_slice(&id(node.0));
+    key[8..].copy_from_slice(&id(edge.0));
+    key
+}
+
+/// The prefix of the projection entries of one relation in one scope.
+pub fn projection_prefix(scope_of: Scope, relation: RelationKind) -> Vec<u8> {
+    let mut key = scope(scope_of);
+    key.push(relation.code());
+    key
+}
+
+/// `projection`: an edge under its scope and relation.
+pub fn projection(scope_of: Scope, relation: RelationKind, edge: EdgeId) -> Vec<u8> {
+    let mut key = projection_prefix(scope_of, relation);
+    key.extend_from_slice(&id(edge.0));
+    key
+}
+
+/// `snapshots`: the snapshot of one scope in one mode.
+pub fn snapshot(scope_of: Scope, mode: TaskMode) -> Vec<u8> {
+    let mut key = scope(scope_of);
+    key.push(mode.code());
+    key
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scopes_round_trip_and_leave_the_rest() {
+        for s in [
+            Scope::Global,
+            Scope::Within(NodeId(7)),
+            Scope::between(NodeId(3), NodeId(9)),
+        ] {
+            let key = child(s, NodeId(42));
+            let (back, rest) = split_scope(&key).expect("decodes");
+            assert_eq!(back, s);
+            assert_eq!(read_u64(rest), Some(42));
+        }
+    }
+
+    #[test]
+    fn big_endian_keys_sort_numerically() {
+        assert!(id(255) < id(256));
+        assert!(child(Scope::Within(NodeId(1)), NodeId(2)) < child(Scope::Within(NodeId(1)), NodeId(300)));
+    }
+
+    #[test]
+    fn a_relation_prefix_selects_only_its_relation() {
+        let traversable = projection_prefix(Scope::Global, RelationKind::Traversable);
+        let symbolic = projection(Scope::Global, RelationKind::Symbolic, EdgeId(1));
+        let observational = projection(Scope::Global, RelationKind::Observational, EdgeId(1));
+        assert!(!symbolic.starts_with(&traversable));
+        assert!(!observational.starts_with(&traversable));
+        assert!(projection(Scope::Global, RelationKind::Traversable, EdgeId(1)).starts_with(&traversable));
+    }
+}

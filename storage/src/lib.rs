@@ -1,0 +1,628 @@
+//! The durable SPADE store: one embedded sled database per map.
+//!
+//! * **Write batches** ([`WriteBatch`]) are validated whole, then committed in one multi-tree
+//!   transaction that writes the primary data, every index, the counters and a
+//!   [`ChangeRecord`] (with the previous values) under the next revision; then the store is
+//!   flushed before [`Store::apply`] returns. Nothing of a refused batch is written.
+//! * **Indexes**, written in the same transaction: children by parent, node by (parent,
+//!   name), nodes by class, edges by end node, and the **projection index** keyed by
+//!   (scope, relation), which makes [`Store::project`] a prefix scan that never reads an edge of
+//!   another relation.
+//! * **Layer snapshots** ([`Store::snapshot`]): a projected local graph as an rkyv-archived CSR,
+//!   stamped with the revision it reflects and rebuilt when a later write touched its scope.
+//!
+//! Stores are opened through `spade_migrations::open`, which brings an older schema up to
+//! date first; [`Store::open`] refuses any store whose schema is not [`SCHEMA_VERSION`].
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use spade_model::{Edge, EdgeId, Node, NodeId, Relation, Scope, TaskMode};
+//! use spade_storage::WriteBatch;
+//!
+//! # let dir = tempfile::tempdir()?;
+//! let store = spade_migrations::open(dir.path())?;
+//! let mut batch = WriteBatch::new("session-1");
+//! batch
+//!     .upsert_node(Node::target(NodeId(1), "building-1", "building", [0.0, 0.0, 0.0]))
+//!     .upsert_node(Node::target(NodeId(2), "car-1", "car", [30.0, 0.0, 0.0]))
+//!     .upsert_edge(Edge::new(EdgeId(1), NodeId(1), NodeId(2), Relation::traversable(30.0)));
+//! let commit = store.apply(&batch)?;
+//! assert_eq!(commit.revision, 1);
+//! let global = store.project(Scope::Global, TaskMode::PathFinding)?;
+//! assert_eq!(global.edges.len(), 1);
+//! # Ok(()) }
+//! ```
+//!
+//! # Durability and grouping writes
+//!
+//! Every acknowledged batch has been flushed (sled's `flush`, which uses `sync_file_range`; see
+//! sled issue 1452 for what that means on power loss). A flush costs the same whether the batch
+//! holds one record or ten thousand, so a mapping session that groups its updates into batches of
+//! a few thousand records pays for one flush per batch instead of one per record: ingest rates
+//! are in BENCHMARKS.md.
+
+use std::path::Path;
+use std::sync::Mutex;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use sled::Transactional;
+use spade_model::{Edge, EdgeId, Layer, Node, NodeId, RelationKind, Scope, TaskMode};
+
+mod batch;
+mod check;
+pub mod codec;
+mod error;
+pub mod keys;
+pub mod raw;
+mod snapshot;
+
+pub use batch::{ChangeRecord, EdgeChange, MAX_TEXT_BYTES, NodeChange, Op, WriteBatch};
+pub use check::{ConsistencyReport, IndexMismatch};
+pub use error::{Entity, Error, Result};
+pub use raw::{RawStore, RawTree};
+pub use snapshot::{ArchivedCsrGraph, CsrGraph, LayerSnapshot};
+
+use crate::codec::decode;
+use crate::keys::{meta, tree};
+
+/// The schema version this build reads and writes.
+pub const SCHEMA_VERSION: u32 = 2;
+
+/// Node counts per layer and edge counts per relation, kept in `meta` by every batch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counts {
+    /// Nodes, indexed as [`Layer::ALL`].
+    pub nodes: [u64; 4],
+    /// Edges, indexed as [`RelationKind::ALL`].
+    pub edges: [u64; 3],
+}
+
+impl Counts {
+    fn layer_slot(layer: Layer) -> usize {
+        match layer {
+            Layer::Target => 0,
+            Layer::Level => 1,
+            Layer::Pose => 2,
+            Layer::Feature => 3,
+        }
+    }
+
+    fn relation_slot(relation: RelationKind) -> usize {
+        match relation {
+            RelationKind::Symbolic => 0,
+            RelationKind::Traversable => 1,
+            RelationKind::Observational => 2,
+        }
+    }
+
+    /// Nodes in `layer`.
+    pub fn nodes_in(&self, layer: Layer) -> u64 {
+        self.nodes[Counts::layer_slot(layer)]
+    }
+
+    /// Edges of `relation`.
+    pub fn edges_of(&self, relation: RelationKind) -> u64 {
+        self.edges[Counts::relation_slot(relation)]
+    }
+
+    pub(crate) fn add_node(&mut self, layer: Layer) {
+        self.nodes[Counts::layer_slot(layer)] += 1;
+    }
+
+    pub(crate) fn remove_node(&mut self, layer: Layer) {
+        let slot = &mut self.nodes[Counts::layer_slot(layer)];
+        *slot = slot.saturating_sub(1);
+    }
+
+    pub(crate) fn add_edge(&mut self, relation: RelationKind) {
+        self.edges[Counts::relation_slot(relation)] += 1;
+    }
+
+    pub(crate) fn remove_edge(&mut self, relation: RelationKind) {
+        let slot = &mut self.edges[Counts::relation_slot(relation)];
+        *slot = slot.saturating_sub(1);
+    }
+
+    pub(crate) fn to_bytes(self) -> Vec<u8> {
+        self.nodes
+            .iter()
+            .chain(&self.edges)
+            .flat_map(|count| count.to_be_bytes())
+            .collect()
+    }
+
+    pub(crate) fn from_bytes(bytes: &[u8]) -> Option<Counts> {
+        if bytes.len() != 56 {
+            return None;
+        }
+        let mut values = bytes.chunks_exact(8).filter_map(keys::read_u64);
+        let mut counts = Counts::default();
+        for slot in counts.nodes.iter_mut().chain(counts.edges.iter_mut()) {
+            *slot = values.next()?;
+        }
+        Some(counts)
+    }
+}
+
+/// What [`Store::apply`] committed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Commit {
+    /// The revision the batch created; the current revision if the batch changed nothing.
+    pub revision: u64,
+    /// Nodes inserted, updated or deleted.
+    pub nodes_changed: usize,
+    /// Edges inserted, updated or deleted.
+    pub edges_changed: usize,
+}
+
+/// The edges of one scope for one task mode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Projection {
+    /// The scope.
+    pub scope: Scope,
+    /// The mode.
+    pub mode: TaskMode,
+    /// The edges, by relation code, then id.
+    pub edges: Vec<Edge>,
+    /// Index entries read to produce them.
+    pub entries_read: u64,
+}
+
+/// What `spade stats` prints.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Stats {
+    /// The store's schema version.
+    pub schema_version: u32,
+    /// The last committed revision (0 for an empty store).
+    pub revision: u64,
+    /// Node and edge counts.
+    pub counts: Counts,
+    /// Edge count of the global graph per task mode, in [`TaskMode::ALL`] order.
+    pub projected_global: Vec<(TaskMode, u64)>,
+}
+
+/// The trees of a store, opened once.
+#[derive(Clone)]
+pub(crate) struct Trees {
+    pub meta: sled::Tree,
+    pub nodes: sled::Tree,
+    pub edges: sled::Tree,
+    pub children: sled::Tree,
+    pub names: sled::Tree,
+    pub classes: sled::Tree,
+    pub incidence: sled::Tree,
+    pub projection: sled::Tree,
+    pub scope_rev: sled::Tree,
+    pub snapshots: sled::Tree,
+    pub changes: sled::Tree,
+}
+
+impl Trees {
+    fn open(db: &sled::Db) -> Result<Trees> {
+        Ok(Trees {
+            meta: db.open_tree(tree::META)?,
+            nodes: db.open_tree(tree::NODES)?,
+            edges: db.open_tree(tree::EDGES)?,
+            children: db.open_tree(tree::CHILDREN)?,
+            names: db.open_tree(tree::NAMES)?,
+            classes: db.open_tree(tree::CLASSES)?,
+            incidence: db.open_tree(tree::INCIDENCE)?,
+            projection: db.open_tree(tree::PROJECTION)?,
+            scope_rev: db.open_tree(tree::SCOPE_REV)?,
+            snapshots: db.open_tree(tree::SNAPSHOTS)?,
+            changes: db.open_tree(tree::CHANGES)?,
+        })
+    }
+
+    /// The tree of a name in [`keys::tree`] that batches write to.
+    fn by_name(&self, name: &str) -> Option<&sled::Tree> {
+        Some(match name {
+            tree::META => &self.meta,
+            tree::NODES => &self.nodes,
+            tree::EDGES => &self.edges,
+            tree::CHILDREN => &self.children,
+            tree::NAMES => &self.names,
+            tree::CLASSES => &self.classes,
+            tree::INCIDENCE => &self.incidence,
+            tree::PROJECTION => &self.projection,
+            tree::SCOPE_REV => &self.scope_rev,
+            tree::SNAPSHOTS => &self.snapshots,
+            tree::CHANGES => &self.changes,
+            _ => return None,
+        })
+    }
+}
+
+/// An open store. Cheap to share behind an `Arc`: reads never wait for writes; writes are
+/// serialised by an internal lock.
+pub struct Store {
+    raw: RawStore,
+    trees: Trees,
+    writer: Mutex<()>,
+}
+
+impl Store {
+    /// Opens a store whose schema is already [`SCHEMA_VERSION`]. Use `spade_migrations::open`
+    /// to open any store, migrating it first.
+    ///
+    /// # Errors
+    /// [`Error::SchemaOutdated`] / [`Error::SchemaTooNew`] for another schema version,
+    /// [`Error::FormatMismatch`] for another value format, [`Error::Engine`] if sled fails.
+    pub fn open(path: &Path) -> Result<Store> {
+        Store::from_raw(RawStore::open(path)?)
+    }
+
+    /// Wraps a store opened at the byte level, once its schema is current.
+    ///
+    /// # Errors
+    /// As [`Store::open`].
+    pub fn from_raw(raw: RawStore) -> Result<Store> {
+        raw.check_format()?;
+        match raw.schema_version()?.unwrap_or(0) {
+            SCHEMA_VERSION => {}
+            found if found > SCHEMA_VERSION => {
+                return Err(Error::SchemaTooNew {
+                    found,
+                    supported: SCHEMA_VERSION,
+                });
+            }
+            found => {
+                return Err(Error::SchemaOutdated {
+                    found,
+                    current: SCHEMA_VERSION,
+                });
+            }
+        }
+        let trees = Trees::open(raw.db())?;
+        let store = Store {
+            raw,
+            trees,
+            writer: Mutex::new(()),
+        };
+        if store.trees.meta.get(meta::REBUILDING)?.is_some() {
+            tracing::warn!("a previous index rebuild did not finish; rebuilding again");
+            store.rebuild_indexes()?;
+        }
+        Ok(store)
+    }
+
+    /// The folder the store lives in.
+    pub fn path(&self) -> &Path {
+        self.raw.path()
+    }
+
+    /// Validates and commits a batch; see the crate docs. A batch that changes nothing (every
+    /// upsert equal to the stored value) commits nothing and returns the current revision.
+    ///
+    /// # Errors
+    /// The first validation error, naming the offending id and field; then nothing has been
+    /// written. [`Error::Engine`] / [`Error::Transaction`] if the commit or the flush fails.
+    pub fn apply(&self, batch: &WriteBatch) -> Result<Commit> {
+        let _writer = self
+            .writer
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let current = self.revision()?;
+        let wall_time_ms = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|elapsed| u64::try_from(elapsed.as_millis()).unwrap_or(u64::MAX))
+            .unwrap_or(0);
+        let Some(prepared) = batch::prepare(self, batch, current + 1, wall_time_ms)? else {
+            return Ok(Commit {
+                revision: current,
+                nodes_changed: 0,
+                edges_changed: 0,
+            });
+        };
+        self.commit(&prepared.writes)?;
+        self.raw.flush()?;
+        tracing::debug!(
+            revision = prepared.record.revision,
+            nodes = prepared.record.nodes.len(),
+            edges = prepared.record.edges.len(),
+            "committed batch"
+        );
+        debug_assert_eq!(self.counts().ok(), Some(prepared.counts));
+        Ok(Commit {
+            revision: prepared.record.revision,
+            nodes_changed: prepared.record.nodes.len(),
+            edges_changed: prepared.record.edges.len(),
+        })
+    }
+
+    /// Writes every tree's prepared writes in one transaction. The closure only replays the
+    /// prepared batches, so sled may rerun it safely.
+    fn commit(&self, writes: &batch::TreeWrites) -> Result<()> {
+        let mut batches: Vec<sled::Batch> = Vec::new();
+        let mut trees: Vec<sled::Tree> = Vec::new();
+        for (name, entries) in writes {
+            let Some(tree) = self.trees.by_name(name) else {
+                return Err(Error::Transaction {
+                    reason: format!("unknown tree {name}"),
+                });
+            };
+            let mut batch = sled::Batch::default();
+            for (key, value) in entries {
+                match value {
+                    Some(value) => batch.insert(key.as_slice(), value.as_slice()),
+                    None => batch.remove(key.as_slice()),
+                }
+            }
+            trees.push(tree.clone());
+            batches.push(batch);
+        }
+        trees
+            .as_slice()
+            .transaction(|transactional| {
+                for (tree, batch) in transactional.iter().zip(&batches) {
+                    tree.apply_batch(batch)?;
+                }
+                Ok::<(), sled::transaction::ConflictableTransactionError<()>>(())
+            })
+            .map_err(|error| Error::Transaction {
+                reason: format!("{error:?}"),
+            })
+    }
+
+    /// The last committed revision; 0 for an empty store.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure, [`Error::Corrupt`] for a damaged counter.
+    pub fn revision(&self) -> Result<u64> {
+        match self.trees.meta.get(meta::REVISION)? {
+            None => Ok(0),
+            Some(bytes) => keys::read_u64(&bytes)
+                .filter(|_| bytes.len() == 8)
+                .ok_or_else(|| corrupt("meta.revision", "not 8 bytes")),
+        }
+    }
+
+    /// Node and edge counts, as kept by the batches.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure, [`Error::Corrupt`] for damaged counters.
+    pub fn counts(&self) -> Result<Counts> {
+        match self.trees.meta.get(meta::COUNTS)? {
+            None => Ok(Counts::default()),
+            Some(bytes) => {
+                Counts::from_bytes(&bytes).ok_or_else(|| corrupt("meta.counts", "not 7 x u64"))
+            }
+        }
+    }
+
+    /// A node by id.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure, [`Error::Corrupt`] if the value does not decode.
+    pub fn node(&self, node_id: NodeId) -> Result<Option<Node>> {
+        self.trees
+            .nodes
+            .get(keys::id(node_id.0))?
+            .map(|bytes| decode(&bytes, &|| format!("node {node_id}")))
+            .transpose()
+    }
+
+    /// An edge by id.
+    ///
+    /// # Errors
+    /// As [`Store::node`].
+    pub fn edge(&self, edge_id: EdgeId) -> Result<Option<Edge>> {
+        self.trees
+            .edges
+            .get(keys::id(edge_id.0))?
+            .map(|bytes| decode(&bytes, &|| format!("edge {edge_id}")))
+            .transpose()
+    }
+
+    /// Every node, by id.
+    pub fn nodes(&self) -> impl Iterator<Item = Result<Node>> + use<> {
+        self.trees.nodes.iter().map(|entry| {
+            let (key, value) = entry?;
+            decode(&value, &|| format!("node key {key:?}"))
+        })
+    }
+
+    /// Every edge, by id.
+    pub fn edges(&self) -> impl Iterator<Item = Result<Edge>> + use<> {
+        self.trees.edges.iter().map(|entry| {
+            let (key, value) = entry?;
+            decode(&value, &|| format!("edge key {key:?}"))
+        })
+    }
+
+    /// The members of a local graph (the Targets for [`Scope::Global`]), by id. A
+    /// [`Scope::Between`] has no members of its own.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure, [`Error::Corrupt`] for a damaged index key.
+    pub fn children(&self, scope: Scope) -> Result<Vec<NodeId>> {
+        self.trees
+            .children
+            .scan_prefix(keys::scope(scope))
+            .keys()
+            .map(|key| {
+                let key = key?;
+                keys::read_tail_u64(&key)
+                    .map(NodeId)
+                    .ok_or_else(|| corrupt("children index", "short key"))
+            })
+            .collect()
+    }
+
+    /// The member of `scope` named `name`.
+    ///
+    /// # Errors
+    /// As [`Store::children`].
+    pub fn child_by_name(&self, scope: Scope, name: &str) -> Result<Option<NodeId>> {
+        match self.trees.names.get(keys::name(scope, name))? {
+            None => Ok(None),
+            Some(value) => keys::read_u64(&value)
+                .map(|id| Some(NodeId(id)))
+                .ok_or_else(|| corrupt("names index", "short value")),
+        }
+    }
+
+    /// The nodes of a semantic class, by id.
+    ///
+    /// # Errors
+    /// As [`Store::children`].
+    pub fn nodes_by_class(&self, class: &str) -> Result<Vec<NodeId>> {
+        let prefix = keys::class_prefix(class);
+        self.trees
+            .classes
+            .scan_prefix(&prefix)
+            .keys()
+            .map(|key| {
+                let key = key?;
+                keys::read_tail_u64(&key)
+                    .filter(|_| key.len() == prefix.len() + 8)
+                    .map(NodeId)
+                    .ok_or_else(|| corrupt("classes index", "bad key"))
+            })
+            .collect()
+    }
+
+    /// The edges touching a node, by id.
+    ///
+    /// # Errors
+    /// As [`Store::children`].
+    pub fn edges_of(&self, node_id: NodeId) -> Result<Vec<EdgeId>> {
+        self.trees
+            .incidence
+            .scan_prefix(keys::id(node_id.0))
+            .keys()
+            .map(|key| {
+                let key = key?;
+                keys::read_tail_u64(&key)
+                    .map(EdgeId)
+                    .ok_or_else(|| corrupt("incidence index", "short key"))
+            })
+            .collect()
+    }
+
+    /// The edges of `scope` that `mode` needs: one prefix scan of the projection index per
+    /// relation of the mode. Edges of other relations are never read.
+    ///
+    /// # Errors
+    /// As [`Store::node`].
+    pub fn project(&self, scope: Scope, mode: TaskMode) -> Result<Projection> {
+        let mut edges = Vec::new();
+        let mut entries_read = 0;
+        for &relation in mode.relations() {
+            for entry in self
+                .trees
+                .projection
+                .scan_prefix(keys::projection_prefix(scope, relation))
+            {
+                let (_, value) = entry?;
+                entries_read += 1;
+                edges.push(decode(&value, &|| format!("projection entry in {scope}"))?);
+            }
+        }
+        Ok(Projection {
+            scope,
+            mode,
+            edges,
+            entries_read,
+        })
+    }
+
+    /// The same edges as [`Store::project`], found the way a store without a projection index
+    /// must: by reading every edge of the scope and filtering by relation. This is the
+    /// baseline the projection index is measured against.
+    ///
+    /// # Errors
+    /// As [`Store::node`].
+    pub fn project_by_filter(&self, scope: Scope, mode: TaskMode) -> Result<Projection> {
+        let relations = mode.relations();
+        let mut edges = Vec::new();
+        let mut entries_read = 0;
+        for entry in self.trees.projection.scan_prefix(keys::scope(scope)) {
+            let (_, value) = entry?;
+            entries_read += 1;
+            let edge: Edge = decode(&value, &|| format!("projection entry in {scope}"))?;
+            if relations.contains(&edge.relation.kind()) {
+                edges.push(edge);
+            }
+        }
+        edges.sort_by_key(|edge| (edge.relation.kind().code(), edge.id));
+        Ok(Projection {
+            scope,
+            mode,
+            edges,
+            entries_read,
+        })
+    }
+
+    /// Number of edges `mode` projects in `scope`, counting index keys only.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn projected_count(&self, scope: Scope, mode: TaskMode) -> Result<u64> {
+        let mut count = 0;
+        for &relation in mode.relations() {
+            for key in self
+                .trees
+                .projection
+                .scan_prefix(keys::projection_prefix(scope, relation))
+                .keys()
+            {
+                key?;
+                count += 1;
+            }
+        }
+        Ok(count)
+    }
+
+    /// The change record of one revision.
+    ///
+    /// # Errors
+    /// As [`Store::node`].
+    pub fn change(&self, revision: u64) -> Result<Option<ChangeRecord>> {
+        self.trees
+            .changes
+            .get(keys::id(revision))?
+            .map(|bytes| decode(&bytes, &|| format!("change record {revision}")))
+            .transpose()
+    }
+
+    /// Schema version, revision, counts and the global graph's size per mode.
+    ///
+    /// # Errors
+    /// As [`Store::node`].
+    pub fn stats(&self) -> Result<Stats> {
+        let projected_global = TaskMode::ALL
+            .into_iter()
+            .map(|mode| Ok((mode, self.projected_count(Scope::Global, mode)?)))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Stats {
+            schema_version: SCHEMA_VERSION,
+            revision: self.revision()?,
+            counts: self.counts()?,
+            projected_global,
+        })
+    }
+
+    /// Makes everything written so far durable (batches already do this themselves).
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn flush(&self) -> Result<()> {
+        self.raw.flush()
+    }
+
+    pub(crate) fn trees(&self) -> &Trees {
+        &self.trees
+    }
+
+    pub(crate) fn raw(&self) -> &RawStore {
+        &self.raw
+    }
+}
+
+pub(crate) fn corrupt(what: &str, reason: &str) -> Error {
+    Error::Corrupt {
+        what: what.to_owned(),
+        reason: reason.to_owned(),
+    }
+}

@@ -1,0 +1,215 @@
+//! Byte-level access to a store's trees, for schema migrations and the store itself.
+//!
+//! Migrations work on keys and values as they are on disk, before the typed [`crate::Store`]
+//! may open the store; this module is how they do that without naming sled.
+
+use std::path::{Path, PathBuf};
+
+use crate::codec::FORMAT;
+use crate::keys::{meta, tree};
+use crate::{Error, Result};
+
+/// An open store at the byte level.
+#[derive(Clone)]
+pub struct RawStore {
+    db: sled::Db,
+    path: PathBuf,
+}
+
+/// One tree of a [`RawStore`].
+#[derive(Clone)]
+pub struct RawTree {
+    pub(crate) tree: sled::Tree,
+}
+
+/// A key and its value.
+pub type Entry = (Vec<u8>, Vec<u8>);
+
+impl RawStore {
+    /// Opens the store at `path`, creating an empty one if there is none.
+    ///
+    /// The background flusher is off: every acknowledged write batch flushes itself.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] if sled cannot open it (another process holds it, the files are
+    /// damaged, the path is not a directory).
+    pub fn open(path: &Path) -> Result<RawStore> {
+        let db = sled::Config::new()
+            .path(path)
+            .flush_every_ms(None)
+            .open()?;
+        Ok(RawStore {
+            db,
+            path: path.to_owned(),
+        })
+    }
+
+    /// The folder the store lives in.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// One tree, by name (see [`crate::keys::tree`]); created if missing.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn tree(&self, name: &str) -> Result<RawTree> {
+        Ok(RawTree {
+            tree: self.db.open_tree(name)?,
+        })
+    }
+
+    /// Removes a whole tree, if it exists.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn drop_tree(&self, name: &str) -> Result<()> {
+        self.db.drop_tree(name)?;
+        Ok(())
+    }
+
+    /// Names of the trees that exist, sorted.
+    pub fn tree_names(&self) -> Vec<String> {
+        let mut names: Vec<String> = self
+            .db
+            .tree_names()
+            .iter()
+            .map(|name| String::from_utf8_lossy(name).into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    /// The schema version recorded in the store; `None` for a store never initialised.
+    ///
+    /// # Errors
+    /// [`Error::Corrupt`] if the recorded version is not 4 bytes.
+    pub fn schema_version(&self) -> Result<Option<u32>> {
+        let meta_tree = self.tree(tree::META)?;
+        let Some(bytes) = meta_tree.get(meta::SCHEMA_VERSION)? else {
+            return Ok(None);
+        };
+        let raw: [u8; 4] = bytes.as_slice().try_into().map_err(|_| Error::Corrupt {
+            what: "meta.schema_version".to_owned(),
+            reason: format!("{} bytes, expected 4", bytes.len()),
+        })?;
+        Ok(Some(u32::from_be_bytes(raw)))
+    }
+
+    /// Records the schema version and flushes.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn set_schema_version(&self, version: u32) -> Result<()> {
+        self.tree(tree::META)?
+            .insert(meta::SCHEMA_VERSION, &version.to_be_bytes())?;
+        self.flush()
+    }
+
+    /// Checks that the store's values are in this build's rkyv format, recording it in a store
+    /// that has none yet.
+    ///
+    /// # Errors
+    /// [`Error::FormatMismatch`] for a store of another format.
+    pub fn check_format(&self) -> Result<()> {
+        let meta_tree = self.tree(tree::META)?;
+        match meta_tree.get(meta::FORMAT)? {
+            None => meta_tree.insert(meta::FORMAT, FORMAT.as_bytes()),
+            Some(found) if found == FORMAT.as_bytes() => Ok(()),
+            Some(found) => Err(Error::FormatMismatch {
+                found: String::from_utf8_lossy(&found).into_owned(),
+                expected: FORMAT.to_owned(),
+            }),
+        }
+    }
+
+    /// Makes everything written so far durable.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn flush(&self) -> Result<()> {
+        self.db.flush()?;
+        Ok(())
+    }
+
+    pub(crate) fn db(&self) -> &sled::Db {
+        &self.db
+    }
+}
+
+impl RawTree {
+    /// The value of `key`.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn get(&self, key: &[u8]) -> Result<Option<Vec<u8>>> {
+        Ok(self.tree.get(key)?.map(|value| value.to_vec()))
+    }
+
+    /// Sets `key` to `value`.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn insert(&self, key: &[u8], value: &[u8]) -> Result<()> {
+        self.tree.insert(key, value)?;
+        Ok(())
+    }
+
+    /// Removes `key`.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn remove(&self, key: &[u8]) -> Result<()> {
+        self.tree.remove(key)?;
+        Ok(())
+    }
+
+    /// Applies many inserts (`Some`) and removals (`None`) atomically within this tree.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn apply(&self, writes: impl IntoIterator<Item = (Vec<u8>, Option<Vec<u8>>)>) -> Result<()> {
+        let mut batch = sled::Batch::default();
+        for (key, value) in writes {
+            match value {
+                Some(value) => batch.insert(key, value),
+                None => batch.remove(key),
+            }
+        }
+        self.tree.apply_batch(batch)?;
+        Ok(())
+    }
+
+    /// Every entry whose key starts with `prefix`, in key order.
+    pub fn scan_prefix(&self, prefix: &[u8]) -> impl Iterator<Item = Result<Entry>> + use<> {
+        self.tree.scan_prefix(prefix).map(|entry| {
+            let (key, value) = entry?;
+            Ok((key.to_vec(), value.to_vec()))
+        })
+    }
+
+    /// Every entry, in key order.
+    pub fn iter(&self) -> impl Iterator<Item = Result<Entry>> + use<> {
+        self.scan_prefix(&[])
+    }
+
+    /// Removes every entry.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn clear(&self) -> Result<()> {
+        self.tree.clear()?;
+        Ok(())
+    }
+
+    /// The number of entries (a full scan).
+    pub fn len(&self) -> usize {
+        self.tree.len()
+    }
+
+    /// Whether the tree is empty.
+    pub fn is_empty(&self) -> bool {
+        self.tree.is_empty()
+    }
+}
+
