@@ -248,7 +248,10 @@ impl<'s> Stage<'s> {
                 check_node_fields(node)?;
                 self.load_node(node.id)?;
                 if let Some(parent) = node.parent {
-                    self.staged_children.entry(parent).or_default().insert(node.id);
+                    self.staged_children
+                        .entry(parent)
+                        .or_default()
+                        .insert(node.id);
                 }
                 self.after_nodes.insert(node.id, Some(node.clone()));
             }
@@ -267,7 +270,10 @@ impl<'s> Stage<'s> {
                 check_edge_fields(edge)?;
                 self.load_edge(edge.id)?;
                 for end in [edge.src, edge.dst] {
-                    self.staged_incidence.entry(end).or_default().insert(edge.id);
+                    self.staged_incidence
+                        .entry(end)
+                        .or_default()
+                        .insert(edge.id);
                 }
                 self.after_edges.insert(edge.id, Some(edge.clone()));
             }
@@ -295,7 +301,10 @@ impl<'s> Stage<'s> {
         let mut children = Vec::new();
         for child in candidates {
             self.load_node(child)?;
-            if self.node(child).is_some_and(|node| node.parent == Some(node_id)) {
+            if self
+                .node(child)
+                .is_some_and(|node| node.parent == Some(node_id))
+            {
                 children.push(child);
             }
         }
@@ -304,8 +313,7 @@ impl<'s> Stage<'s> {
 
     /// The edges touching `node_id` in the staged state, sorted.
     fn incident_edges(&mut self, node_id: NodeId) -> Result<Vec<EdgeId>> {
-        let mut candidates: BTreeSet<EdgeId> =
-            self.store.edges_of(node_id)?.into_iter().collect();
+        let mut candidates: BTreeSet<EdgeId> = self.store.edges_of(node_id)?.into_iter().collect();
         if let Some(staged) = self.staged_incidence.get(&node_id) {
             candidates.extend(staged.iter().copied());
         }
@@ -568,7 +576,11 @@ impl<'s> Stage<'s> {
                     for (tree, key, value) in node_index_entries(new) {
                         writes.insert(tree, key, value);
                     }
-                    writes.insert(tree::NODES, keys::id(node_id.0).to_vec(), encode(new)?.to_vec());
+                    writes.insert(
+                        tree::NODES,
+                        keys::id(node_id.0).to_vec(),
+                        encode(new)?.to_vec(),
+                    );
                 }
                 None => writes.remove(tree::NODES, keys::id(node_id.0).to_vec()),
             }
@@ -618,7 +630,11 @@ impl<'s> Stage<'s> {
         if record.nodes.is_empty() && record.edges.is_empty() {
             return Ok(None);
         }
-        writes.insert(tree::META, meta::REVISION.to_vec(), revision.to_be_bytes().to_vec());
+        writes.insert(
+            tree::META,
+            meta::REVISION.to_vec(),
+            revision.to_be_bytes().to_vec(),
+        );
         writes.insert(tree::META, meta::COUNTS.to_vec(), counts.to_bytes());
         writes.insert(
             tree::CHANGES,
@@ -686,11 +702,19 @@ impl Writes {
     }
 
     fn remove(&mut self, tree: &'static str, key: Vec<u8>) {
-        self.trees.entry(tree).or_default().entry(key).or_insert(None);
+        self.trees
+            .entry(tree)
+            .or_default()
+            .entry(key)
+            .or_insert(None);
     }
 
     fn scope_touched(&mut self, scope: Scope, revision: u64) {
-        self.insert(tree::SCOPE_REV, keys::scope(scope), revision.to_be_bytes().to_vec());
+        self.insert(
+            tree::SCOPE_REV,
+            keys::scope(scope),
+            revision.to_be_bytes().to_vec(),
+        );
     }
 }
 

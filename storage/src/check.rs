@@ -70,7 +70,8 @@ struct Expected {
 
 fn recompute(store: &Store) -> Result<Expected> {
     let mut entries: EntriesByTree = BTreeMap::new();
-    let mut push = |(tree, key, value): IndexEntry| entries.entry(tree).or_default().push((key, value));
+    let mut push =
+        |(tree, key, value): IndexEntry| entries.entry(tree).or_default().push((key, value));
     let mut counts = Counts::default();
     let mut parents: HashMap<NodeId, Option<NodeId>> = HashMap::new();
     let mut problems = Vec::new();
@@ -108,7 +109,10 @@ fn recompute(store: &Store) -> Result<Expected> {
         counts.add_edge(edge.relation.kind());
         for (end, node_id) in [("src", edge.src), ("dst", edge.dst)] {
             if !parents.contains_key(&node_id) {
-                problems.push(format!("edge {}: {end} node {node_id} does not exist", edge.id));
+                problems.push(format!(
+                    "edge {}: {end} node {node_id} does not exist",
+                    edge.id
+                ));
             }
         }
         let Some(scope) = Scope::of_edge(&ancestry(edge.src), &ancestry(edge.dst)) else {
@@ -212,7 +216,11 @@ impl Store {
         for (index, entries) in expected.entries {
             let tree = self.raw().tree(index)?;
             for chunk in entries.chunks(10_000) {
-                tree.apply(chunk.iter().map(|(key, value)| (key.clone(), Some(value.clone()))))?;
+                tree.apply(
+                    chunk
+                        .iter()
+                        .map(|(key, value)| (key.clone(), Some(value.clone()))),
+                )?;
             }
         }
         // Every stored snapshot is gone; stamp each scope so that readers rebuild theirs.
@@ -220,9 +228,11 @@ impl Store {
         let scope_rev = self.raw().tree(tree::SCOPE_REV)?;
         scope_rev.clear()?;
         for chunk in expected.scopes.chunks(10_000) {
-            scope_rev.apply(chunk.iter().map(|scope| {
-                (keys::scope(*scope), Some(revision.to_be_bytes().to_vec()))
-            }))?;
+            scope_rev.apply(
+                chunk
+                    .iter()
+                    .map(|scope| (keys::scope(*scope), Some(revision.to_be_bytes().to_vec()))),
+            )?;
         }
         meta_tree.insert(meta::COUNTS, &expected.counts.to_bytes())?;
         meta_tree.remove(meta::REBUILDING)?;

@@ -47,7 +47,9 @@ pub enum Error {
         reason: String,
     },
     /// The store was written by newer code.
-    #[error("store schema version {found} is newer than this build supports ({supported}): upgrade spade")]
+    #[error(
+        "store schema version {found} is newer than this build supports ({supported}): upgrade spade"
+    )]
     SchemaTooNew {
         /// The store's version.
         found: u32,
@@ -55,7 +57,9 @@ pub enum Error {
         supported: u32,
     },
     /// The store must be migrated before this code can use it.
-    #[error("store schema version {found} is older than {current}: open it through spade_migrations::open to migrate it")]
+    #[error(
+        "store schema version {found} is older than {current}: open it through spade_migrations::open to migrate it"
+    )]
     SchemaOutdated {
         /// The store's version.
         found: u32,
@@ -137,7 +141,9 @@ pub enum Error {
         parent_id: NodeId,
     },
     /// The parent is in another layer than the one above the node's.
-    #[error("node {node_id}: field parent {parent_id} is a {found}, but a {layer}'s parent must be a {expected}")]
+    #[error(
+        "node {node_id}: field parent {parent_id} is a {found}, but a {layer}'s parent must be a {expected}"
+    )]
     ParentWrongLayer {
         /// The node.
         node_id: NodeId,
@@ -151,7 +157,9 @@ pub enum Error {
         found: Layer,
     },
     /// An update that moves a node to another parent.
-    #[error("node {node_id}: field parent cannot change ({before:?} -> {after:?}); delete the node and insert it under a new id")]
+    #[error(
+        "node {node_id}: field parent cannot change ({before:?} -> {after:?}); delete the node and insert it under a new id"
+    )]
     ParentChanged {
         /// The node.
         node_id: NodeId,
@@ -191,7 +199,9 @@ pub enum Error {
         level_id: NodeId,
     },
     /// Deleting the Level a Target names as its transition level.
-    #[error("node {level_id}: cannot delete the transition level of target {target_id}; update the target first")]
+    #[error(
+        "node {level_id}: cannot delete the transition level of target {target_id}; update the target first"
+    )]
     TransitionLevelDeleted {
         /// The target.
         target_id: NodeId,
@@ -217,7 +227,9 @@ pub enum Error {
         node_id: NodeId,
     },
     /// A relation not allowed between the layers of the edge's ends.
-    #[error("edge {edge_id}: field relation {relation} is not allowed between a {src_layer} and a {dst_layer}")]
+    #[error(
+        "edge {edge_id}: field relation {relation} is not allowed between a {src_layer} and a {dst_layer}"
+    )]
     RelationNotAllowed {
         /// The edge.
         edge_id: EdgeId,
@@ -229,7 +241,9 @@ pub enum Error {
         dst_layer: Layer,
     },
     /// Deleting a node that still has children, without cascade.
-    #[error("node {node_id}: cannot delete, node {child_id} is still its child (delete with cascade to remove the subtree)")]
+    #[error(
+        "node {node_id}: cannot delete, node {child_id} is still its child (delete with cascade to remove the subtree)"
+    )]
     NodeHasChildren {
         /// The node.
         node_id: NodeId,
@@ -237,7 +251,9 @@ pub enum Error {
         child_id: NodeId,
     },
     /// Deleting a node that still has edges, without cascade.
-    #[error("node {node_id}: cannot delete, edge {edge_id} still joins it (delete with cascade to remove its edges)")]
+    #[error(
+        "node {node_id}: cannot delete, edge {edge_id} still joins it (delete with cascade to remove its edges)"
+    )]
     NodeHasEdges {
         /// The node.
         node_id: NodeId,

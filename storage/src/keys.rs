@@ -198,7 +198,10 @@ mod tests {
     #[test]
     fn big_endian_keys_sort_numerically() {
         assert!(id(255) < id(256));
-        assert!(child(Scope::Within(NodeId(1)), NodeId(2)) < child(Scope::Within(NodeId(1)), NodeId(300)));
+        assert!(
+            child(Scope::Within(NodeId(1)), NodeId(2))
+                < child(Scope::Within(NodeId(1)), NodeId(300))
+        );
     }
 
     #[test]
@@ -208,6 +211,9 @@ mod tests {
         let observational = projection(Scope::Global, RelationKind::Observational, EdgeId(1));
         assert!(!symbolic.starts_with(&traversable));
         assert!(!observational.starts_with(&traversable));
-        assert!(projection(Scope::Global, RelationKind::Traversable, EdgeId(1)).starts_with(&traversable));
+        assert!(
+            projection(Scope::Global, RelationKind::Traversable, EdgeId(1))
+                .starts_with(&traversable)
+        );
     }
 }

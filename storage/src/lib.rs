@@ -615,7 +615,8 @@ impl Store {
         &self.trees
     }
 
-    pub(crate) fn raw(&self) -> &RawStore {
+    /// Byte-level access to the store's trees, for tools and tests that inspect them.
+    pub fn raw(&self) -> &RawStore {
         &self.raw
     }
 }

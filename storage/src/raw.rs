@@ -34,10 +34,7 @@ impl RawStore {
     /// [`Error::Engine`] if sled cannot open it (another process holds it, the files are
     /// damaged, the path is not a directory).
     pub fn open(path: &Path) -> Result<RawStore> {
-        let db = sled::Config::new()
-            .path(path)
-            .flush_every_ms(None)
-            .open()?;
+        let db = sled::Config::new().path(path).flush_every_ms(None).open()?;
         Ok(RawStore {
             db,
             path: path.to_owned(),
@@ -168,7 +165,10 @@ impl RawTree {
     ///
     /// # Errors
     /// [`Error::Engine`] on an I/O failure.
-    pub fn apply(&self, writes: impl IntoIterator<Item = (Vec<u8>, Option<Vec<u8>>)>) -> Result<()> {
+    pub fn apply(
+        &self,
+        writes: impl IntoIterator<Item = (Vec<u8>, Option<Vec<u8>>)>,
+    ) -> Result<()> {
         let mut batch = sled::Batch::default();
         for (key, value) in writes {
             match value {
@@ -212,4 +212,3 @@ impl RawTree {
         self.tree.is_empty()
     }
 }
-

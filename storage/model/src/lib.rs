@@ -159,7 +159,9 @@ pub enum InspectionStatus {
 }
 
 /// The fields that only nodes of one layer have; the variant decides the node's [`Layer`].
-#[derive(Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(
+    Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq,
+)]
 #[serde(rename_all = "snake_case", tag = "layer")]
 pub enum LayerFields {
     /// A Target: its inspection status and the Level the robot enters and leaves it through
@@ -197,7 +199,9 @@ impl LayerFields {
 }
 
 /// A free-form typed attribute value.
-#[derive(Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(
+    Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum AttrValue {
     /// A flag.
@@ -213,7 +217,9 @@ pub enum AttrValue {
 }
 
 /// A node of the 3DLSG.
-#[derive(Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(
+    Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq,
+)]
 pub struct Node {
     /// Stable id.
     pub id: NodeId,
@@ -286,14 +292,7 @@ impl Node {
 
     /// A Feature observed from `pose`.
     pub fn feature(id: NodeId, pose: NodeId, name: &str, class: &str, position: [f64; 3]) -> Node {
-        Node::with_fields(
-            id,
-            Some(pose),
-            name,
-            class,
-            position,
-            LayerFields::Feature,
-        )
+        Node::with_fields(id, Some(pose), name, class, position, LayerFields::Feature)
     }
 
     /// A node with explicit layer fields and no attributes.
@@ -375,7 +374,9 @@ pub enum SymbolicKind {
 }
 
 /// An edge's relation and its relation-specific attributes.
-#[derive(Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(
+    Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq,
+)]
 #[serde(rename_all = "snake_case", tag = "relation")]
 pub enum Relation {
     /// A symbolic statement (scene understanding).
@@ -458,7 +459,9 @@ impl RelationKind {
 
     /// The kind with this code.
     pub fn from_code(code: u8) -> Option<RelationKind> {
-        RelationKind::ALL.into_iter().find(|kind| kind.code() == code)
+        RelationKind::ALL
+            .into_iter()
+            .find(|kind| kind.code() == code)
     }
 
     /// Lower-case name, as used in JSON.
@@ -557,7 +560,9 @@ impl fmt::Display for TaskMode {
 
 /// An edge of one relation between two nodes. Edges are undirected for planning: `src` and
 /// `dst` keep the order the mapping system gave (for an observation, observer first).
-#[derive(Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(
+    Archive, RkyvSerialize, RkyvDeserialize, Serialize, Deserialize, Clone, Debug, PartialEq,
+)]
 pub struct Edge {
     /// Stable id.
     pub id: EdgeId,

@@ -133,10 +133,7 @@ mod tests {
             Scope::of_edge(&ids(&[10, 2, 1]), &ids(&[11, 2, 1])),
             Some(Scope::Within(NodeId(2)))
         );
-        assert_eq!(
-            Scope::of_edge(&ids(&[1]), &ids(&[5])),
-            Some(Scope::Global)
-        );
+        assert_eq!(Scope::of_edge(&ids(&[1]), &ids(&[5])), Some(Scope::Global));
     }
 
     #[test]

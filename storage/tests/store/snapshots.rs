@@ -1,0 +1,124 @@
+//! rkyv layer snapshots: CSR contents, rebuild on write, unaligned bytes.
+
+use spade_model::{Edge, EdgeId, NodeId, Relation, Scope, TaskMode};
+use spade_storage::{CsrGraph, LayerSnapshot, WriteBatch};
+
+use crate::fixtures::{open_temp, small_city};
+
+#[test]
+fn a_snapshot_is_the_projected_csr_and_is_reused_until_its_scope_changes() {
+    let (_dir, store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let level = Scope::Within(NodeId(7));
+
+    let first = store.snapshot(level, TaskMode::PathFinding).expect("build");
+    assert!(first.was_rebuilt());
+    let graph = first.graph().expect("valid");
+    let node_ids: Vec<u64> = graph.node_ids.iter().map(|id| id.to_native()).collect();
+    assert_eq!(node_ids, [8, 9]);
+    assert_eq!(graph.targets.len(), 2, "one undirected edge, two arcs");
+    assert_eq!(graph.weights[0].to_native(), 10.0);
+    assert_eq!(first.revision().expect("revision"), 1);
+
+    let second = store.snapshot(level, TaskMode::PathFinding).expect("reuse");
+    assert!(!second.was_rebuilt());
+
+    // A write elsewhere leaves it alone ...
+    let mut batch = WriteBatch::new("elsewhere");
+    batch.upsert_edge(Edge::new(
+        EdgeId(40),
+        NodeId(3),
+        NodeId(4),
+        Relation::traversable(11.0),
+    ));
+    store.apply(&batch).expect("write");
+    assert!(
+        !store
+            .snapshot(level, TaskMode::PathFinding)
+            .expect("reuse")
+            .was_rebuilt()
+    );
+
+    // ... a write in its scope rebuilds it.
+    let mut batch = WriteBatch::new("here");
+    batch.upsert_edge(Edge::new(
+        EdgeId(41),
+        NodeId(9),
+        NodeId(8),
+        Relation::traversable(12.0),
+    ));
+    let commit = store.apply(&batch).expect("write");
+    let rebuilt = store
+        .snapshot(level, TaskMode::PathFinding)
+        .expect("rebuild");
+    assert!(rebuilt.was_rebuilt());
+    assert_eq!(rebuilt.revision().expect("revision"), commit.revision);
+    assert_eq!(rebuilt.graph().expect("valid").targets.len(), 4);
+}
+
+#[test]
+fn snapshots_read_from_deliberately_unaligned_bytes() {
+    let edges = vec![
+        Edge::new(
+            EdgeId(1),
+            NodeId(10),
+            NodeId(11),
+            Relation::traversable(1.5),
+        ),
+        Edge::new(
+            EdgeId(2),
+            NodeId(11),
+            NodeId(12),
+            Relation::traversable(2.5),
+        ),
+    ];
+    let graph = CsrGraph::from_edges(7, TaskMode::PathFinding, &edges);
+    let archived = rkyv::to_bytes::<rkyv::rancor::Error>(&graph).expect("encode");
+
+    for offset in 1..16 {
+        // The archive starts `offset` bytes into a 16-aligned buffer, as sled may hand it.
+        let mut buffer = rkyv::util::AlignedVec::<16>::new();
+        buffer.extend_from_slice(&vec![0u8; offset]);
+        buffer.extend_from_slice(&archived);
+        let unaligned = &buffer[offset..];
+        if offset % 8 != 0 {
+            // The root holds u64s: reading it in place from these bytes fails the checked
+            // access, which is why the store never does.
+            assert!(
+                rkyv::access::<spade_storage::ArchivedCsrGraph, rkyv::rancor::Error>(unaligned)
+                    .is_err(),
+                "offset {offset}"
+            );
+        }
+        // ... the snapshot copies and validates.
+        let snapshot = LayerSnapshot::from_bytes(unaligned).expect("aligned copy validates");
+        let read = snapshot.graph().expect("valid");
+        assert_eq!(read.revision.to_native(), 7);
+        let weights: Vec<f64> = read.weights.iter().map(|w| w.to_native()).collect();
+        assert_eq!(weights, [1.5, 1.5, 2.5, 2.5]);
+    }
+}
+
+#[test]
+fn a_damaged_snapshot_is_an_error_not_a_crash() {
+    let graph = CsrGraph::from_edges(
+        1,
+        TaskMode::PathFinding,
+        &[Edge::new(
+            EdgeId(1),
+            NodeId(1),
+            NodeId(2),
+            Relation::traversable(1.0),
+        )],
+    );
+    let mut archived = rkyv::to_bytes::<rkyv::rancor::Error>(&graph)
+        .expect("encode")
+        .to_vec();
+    let len = archived.len();
+    // Point the root's relative offsets somewhere else.
+    for byte in &mut archived[len - 16..] {
+        *byte = 0xff;
+    }
+    assert!(LayerSnapshot::from_bytes(&archived).is_err());
+    assert!(LayerSnapshot::from_bytes(&[]).is_err());
+}
