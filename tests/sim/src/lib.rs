@@ -3,8 +3,9 @@
 //! A city is a roughly square street grid of blocks [`BLOCK_SPACING_M`] apart, one inspection
 //! target (building, car, tree, kiosk, bridge) per block, placed with a small seeded jitter.
 //! Each target has levels [`LEVEL_HEIGHT_M`] apart, each level a ring of view poses around the
-//! target, each pose a few features it observes. The edges make the graph multi-domain as in
-//! the SPADE paper:
+//! target, each pose 2-4 features it observes: about 100 nodes per target on average, so
+//! 10,000 targets make about a million nodes. The edges make the graph multi-domain as in the
+//! SPADE paper:
 //!
 //! * **Traversable**: pose rings (plus chords) inside every level; pose-0 of each level to
 //!   pose-0 of the level below, summarised by a Level-Level edge; the facing Level-0 poses of
@@ -227,53 +228,53 @@ struct TargetClass {
     feature_classes: &'static [&'static str],
 }
 
-/// The target classes of a city. On average a target has about 2 levels, 17 poses and 40
-/// features: 60 nodes. Without extras a city has about 2.15 edges per node, 0.43 of them
-/// traversable.
+/// The target classes of a city. On average a target has about 2.7 levels, 24 poses and 73
+/// features: 100 nodes, so 10,000 targets make about a million nodes. Without extras a city
+/// has about 2.1 edges per node, 0.36 of them traversable (so each unit of `K` adds 0.36).
 const TARGET_CLASSES: [TargetClass; 5] = [
     TargetClass {
         name: "building",
-        weight: 40,
-        levels: (2, 4),
+        weight: 45,
+        levels: (3, 5),
         poses_per_level: (8, 10),
         ring_radius_m: (8.0, 10.0),
-        features_per_pose: (2, 3),
+        features_per_pose: (2, 4),
         feature_classes: &["window", "door", "crack", "balcony"],
     },
     TargetClass {
         name: "car",
         weight: 20,
         levels: (1, 1),
-        poses_per_level: (6, 8),
+        poses_per_level: (8, 10),
         ring_radius_m: (5.0, 6.5),
-        features_per_pose: (1, 3),
+        features_per_pose: (2, 4),
         feature_classes: &["wheel", "door", "windshield", "dent"],
     },
     TargetClass {
         name: "tree",
-        weight: 15,
-        levels: (1, 1),
-        poses_per_level: (6, 7),
+        weight: 10,
+        levels: (1, 2),
+        poses_per_level: (6, 8),
         ring_radius_m: (6.0, 7.5),
-        features_per_pose: (1, 2),
+        features_per_pose: (2, 3),
         feature_classes: &["trunk", "canopy", "branch"],
     },
     TargetClass {
         name: "kiosk",
         weight: 15,
         levels: (1, 2),
-        poses_per_level: (6, 8),
+        poses_per_level: (8, 10),
         ring_radius_m: (6.0, 7.0),
-        features_per_pose: (1, 3),
+        features_per_pose: (2, 4),
         feature_classes: &["window", "door", "sign", "awning"],
     },
     TargetClass {
         name: "bridge",
         weight: 10,
-        levels: (2, 3),
-        poses_per_level: (8, 10),
+        levels: (2, 4),
+        poses_per_level: (10, 12),
         ring_radius_m: (9.0, 10.0),
-        features_per_pose: (2, 3),
+        features_per_pose: (2, 4),
         feature_classes: &["pillar", "deck", "railing", "crack"],
     },
 ];
@@ -310,10 +311,12 @@ impl Builder {
         let rng = ChaCha8Rng::seed_from_u64(config.seed);
         let mut extra_rng = rng.clone();
         extra_rng.set_stream(EXTRA_EDGE_STREAM);
-        // Capacities from the averages of TARGET_CLASSES, so that a big city does not regrow.
-        let nodes = config.targets.saturating_mul(60);
+        // Capacities from the averages of TARGET_CLASSES with a few percent of headroom, so
+        // that a big city does not regrow: 100.7 nodes per target, 2.11 edges per node and
+        // 0.36 more per unit of `K`.
+        let nodes = config.targets.saturating_mul(103);
         let extra = usize::try_from(config.extra_edges).unwrap_or(usize::MAX);
-        let edges = nodes.saturating_mul(extra.saturating_mul(5).saturating_add(22)) / 10;
+        let edges = nodes.saturating_mul(extra.saturating_mul(37).saturating_add(216)) / 100;
         Builder {
             rng,
             extra_rng,

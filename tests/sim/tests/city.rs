@@ -402,3 +402,17 @@ fn generation_timing() {
         }
     }
 }
+
+#[test]
+fn ten_thousand_targets_are_about_a_million_nodes() {
+    let counts = city(10_000, 42, 0).counts();
+    let nodes = counts.total_nodes();
+    assert!((950_000..=1_050_000).contains(&nodes), "{counts}");
+    for seed in [1, 2, 3] {
+        let per_target = city(1_000, seed, 0).counts().total_nodes() as f64 / 1_000.0;
+        assert!(
+            (95.0..=105.0).contains(&per_target),
+            "seed {seed}: {per_target}"
+        );
+    }
+}

@@ -1,0 +1,273 @@
+//! Migrations: a store built at an old schema version opens with the new code.
+
+use std::collections::BTreeMap;
+
+use spade_model::{Edge, EdgeId, Node, NodeId, Relation, Scope, SymbolicKind, TaskMode};
+use spade_storage::keys::tree;
+use spade_storage::{Error, RawStore, Store, WriteBatch};
+
+/// Two targets with a level and two poses each, joined at pose level: edges of every relation
+/// in several scopes.
+fn scene() -> WriteBatch {
+    let mut batch = WriteBatch::new("migration-fixture");
+    for (t, x) in [(1u64, 0.0), (10, 40.0)] {
+        let mut target = Node::target(NodeId(t), &format!("target-{t}"), "building", [x, 0.0, 0.0]);
+        target.fields = spade_model::LayerFields::Target {
+            inspection: spade_model::InspectionStatus::Pending,
+            transition_level: Some(NodeId(t + 1)),
+        };
+        batch
+            .upsert_node(target)
+            .upsert_node(Node::level(
+                NodeId(t + 1),
+                NodeId(t),
+                "level-0",
+                0,
+                [x, 0.0, 0.0],
+            ))
+            .upsert_node(Node::pose(
+                NodeId(t + 2),
+                NodeId(t + 1),
+                "pose-0",
+                [x - 5.0, 0.0, 1.5],
+                0.0,
+            ))
+            .upsert_node(Node::pose(
+                NodeId(t + 3),
+                NodeId(t + 1),
+                "pose-1",
+                [x + 5.0, 0.0, 1.5],
+                0.0,
+            ))
+            .upsert_edge(Edge::new(
+                EdgeId(t),
+                NodeId(t + 2),
+                NodeId(t + 3),
+                Relation::traversable(10.0),
+            ))
+            .upsert_edge(Edge::new(
+                EdgeId(t + 1),
+                NodeId(t + 2),
+                NodeId(t + 3),
+                Relation::Symbolic {
+                    kind: SymbolicKind::Adjacent,
+                },
+            ))
+            .upsert_edge(Edge::new(
+                EdgeId(t + 2),
+                NodeId(t),
+                NodeId(t + 1),
+                Relation::Symbolic {
+                    kind: SymbolicKind::ParentChild,
+                },
+            ));
+    }
+    batch
+        .upsert_edge(Edge::new(
+            EdgeId(100),
+            NodeId(1),
+            NodeId(10),
+            Relation::traversable(40.0),
+        ))
+        .upsert_edge(Edge::new(
+            EdgeId(101),
+            NodeId(1),
+            NodeId(10),
+            Relation::Observational {
+                confidence: 0.7,
+                distance: 40.0,
+            },
+        ))
+        .upsert_edge(Edge::new(
+            EdgeId(102),
+            NodeId(4),
+            NodeId(12),
+            Relation::traversable(30.0),
+        ));
+    batch
+}
+
+fn scopes() -> Vec<Scope> {
+    vec![
+        Scope::Global,
+        Scope::Within(NodeId(1)),
+        Scope::Within(NodeId(2)),
+        Scope::Within(NodeId(11)),
+        Scope::between(NodeId(1), NodeId(10)),
+    ]
+}
+
+fn projections(store: &Store) -> BTreeMap<(Scope, TaskMode), Vec<Edge>> {
+    let mut all = BTreeMap::new();
+    for scope in scopes() {
+        for mode in TaskMode::ALL {
+            all.insert(
+                (scope, mode),
+                store.project(scope, mode).expect("project").edges,
+            );
+        }
+    }
+    all
+}
+
+/// Turns a current store into exactly what schema version 1 wrote: version 1 had no
+/// projection index, no scope stamps and no snapshots, and its other trees are unchanged.
+fn downgrade_to_v1(path: &std::path::Path) {
+    let raw = RawStore::open(path).expect("raw open");
+    for name in [tree::PROJECTION, tree::SCOPE_REV, tree::SNAPSHOTS] {
+        raw.drop_tree(name).expect("drop");
+    }
+    raw.set_schema_version(1).expect("set version");
+}
+
+fn dump(raw: &RawStore) -> BTreeMap<String, Vec<(Vec<u8>, Vec<u8>)>> {
+    raw.tree_names()
+        .into_iter()
+        .map(|name| {
+            let entries = raw
+                .tree(&name)
+                .expect("tree")
+                .iter()
+                .collect::<Result<_, _>>()
+                .expect("read");
+            (name, entries)
+        })
+        .collect()
+}
+
+#[test]
+fn a_new_store_runs_every_step() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let raw = RawStore::open(dir.path()).expect("open");
+    let applied =
+        spade_migrations::migrate_to(&raw, spade_migrations::latest_version()).expect("migrate");
+    assert_eq!(applied, [1, 2]);
+    assert_eq!(
+        raw.schema_version().expect("version"),
+        Some(spade_storage::SCHEMA_VERSION)
+    );
+    // and none the second time
+    assert!(
+        spade_migrations::migrate_to(&raw, 2)
+            .expect("migrate")
+            .is_empty()
+    );
+}
+
+#[test]
+fn a_version_1_store_gets_its_projection_index_at_open() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let expected = {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+        projections(&store)
+    };
+    downgrade_to_v1(dir.path());
+
+    // The current code refuses to use it unmigrated ...
+    let error = Store::open(dir.path()).err().expect("outdated");
+    assert!(
+        matches!(
+            error,
+            Error::SchemaOutdated {
+                found: 1,
+                current: 2
+            }
+        ),
+        "{error}"
+    );
+
+    // ... and migrates it at open.
+    let store = spade_migrations::open(dir.path()).expect("migrate at open");
+    assert_eq!(store.stats().expect("stats").schema_version, 2);
+    let report = store.check_consistency().expect("check");
+    assert!(report.is_consistent(), "{report:#?}");
+    assert_eq!(projections(&store), expected);
+    assert_eq!(
+        store
+            .project(Scope::Global, TaskMode::PathFinding)
+            .expect("p")
+            .entries_read,
+        1
+    );
+    // Snapshots build from the migrated index.
+    let snapshot = store
+        .snapshot(Scope::Within(NodeId(2)), TaskMode::PathFinding)
+        .expect("snapshot");
+    assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+    // And writes go on from the migrated revision.
+    let mut batch = WriteBatch::new("after-migration");
+    batch.delete_edge(EdgeId(102));
+    assert_eq!(store.apply(&batch).expect("write").revision, 2);
+    assert!(store.check_consistency().expect("check").is_consistent());
+}
+
+#[test]
+fn step_2_is_idempotent() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+    }
+    downgrade_to_v1(dir.path());
+    let raw = RawStore::open(dir.path()).expect("open");
+    spade_migrations::migrate_to(&raw, 2).expect("first run");
+    let once = dump(&raw);
+    // As if the process died after the step but before it recorded its version.
+    raw.set_schema_version(1).expect("rewind");
+    spade_migrations::migrate_to(&raw, 2).expect("second run");
+    assert_eq!(dump(&raw), once);
+}
+
+#[test]
+fn a_store_from_newer_code_is_left_untouched() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let raw = RawStore::open(dir.path()).expect("open");
+    raw.set_schema_version(9).expect("set");
+    let before = dump(&raw);
+    let error = spade_migrations::migrate_to(&raw, 2).expect_err("too new");
+    assert!(
+        matches!(
+            error,
+            Error::SchemaTooNew {
+                found: 9,
+                supported: 2
+            }
+        ),
+        "{error}"
+    );
+    assert_eq!(dump(&raw), before);
+}
+
+#[test]
+fn frozen_v1_edges_read_todays_encoding() {
+    // Version 2 did not change the edge encoding; this guards that the frozen copy still
+    // matches it byte for byte, for every relation.
+    for (relation, kind) in [
+        (
+            Relation::traversable(2.0),
+            spade_model::RelationKind::Traversable,
+        ),
+        (
+            Relation::Symbolic {
+                kind: SymbolicKind::Custom("x".into()),
+            },
+            spade_model::RelationKind::Symbolic,
+        ),
+        (
+            Relation::Observational {
+                confidence: 0.1,
+                distance: 3.0,
+            },
+            spade_model::RelationKind::Observational,
+        ),
+    ] {
+        let edge = Edge::new(EdgeId(5), NodeId(6), NodeId(7), relation);
+        let bytes = spade_storage::codec::encode(&edge).expect("encode");
+        let read = spade_migrations::frozen::v1::decode_edge(&bytes[..]).expect("decode");
+        assert_eq!(
+            (read.id, read.src, read.dst, read.relation_kind()),
+            (5, NodeId(6), NodeId(7), kind)
+        );
+    }
+}
