@@ -120,19 +120,8 @@ fn downgrade_to_v1(path: &std::path::Path) {
     raw.set_schema_version(1).expect("set version");
 }
 
-fn dump(raw: &RawStore) -> BTreeMap<String, Vec<(Vec<u8>, Vec<u8>)>> {
-    raw.tree_names()
-        .into_iter()
-        .map(|name| {
-            let entries = raw
-                .tree(&name)
-                .expect("tree")
-                .iter()
-                .collect::<Result<_, _>>()
-                .expect("read");
-            (name, entries)
-        })
-        .collect()
+fn dump(raw: &RawStore) -> spade_storage::raw::Dump {
+    raw.dump().expect("dump")
 }
 
 #[test]

@@ -307,6 +307,7 @@ impl Store {
             .duration_since(UNIX_EPOCH)
             .map(|elapsed| u64::try_from(elapsed.as_millis()).unwrap_or(u64::MAX))
             .unwrap_or(0);
+        let started = std::time::Instant::now();
         let Some(prepared) = batch::prepare(self, batch, current + 1, wall_time_ms)? else {
             return Ok(Commit {
                 revision: current,
@@ -314,12 +315,17 @@ impl Store {
                 edges_changed: 0,
             });
         };
+        let prepared_at = std::time::Instant::now();
         self.commit(&prepared.writes)?;
+        let committed_at = std::time::Instant::now();
         self.raw.flush()?;
         tracing::debug!(
             revision = prepared.record.revision,
             nodes = prepared.record.nodes.len(),
             edges = prepared.record.edges.len(),
+            validate_us = (prepared_at - started).as_micros() as u64,
+            commit_us = (committed_at - prepared_at).as_micros() as u64,
+            flush_us = committed_at.elapsed().as_micros() as u64,
             "committed batch"
         );
         debug_assert_eq!(self.counts().ok(), Some(prepared.counts));

@@ -25,6 +25,9 @@ pub struct RawTree {
 /// A key and its value.
 pub type Entry = (Vec<u8>, Vec<u8>);
 
+/// Every entry of every tree, by tree name.
+pub type Dump = std::collections::BTreeMap<String, Vec<Entry>>;
+
 impl RawStore {
     /// Opens the store at `path`, creating an empty one if there is none.
     ///
@@ -75,6 +78,20 @@ impl RawStore {
             .collect();
         names.sort();
         names
+    }
+
+    /// Every entry of every tree: what tests compare to check that nothing changed.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn dump(&self) -> Result<Dump> {
+        self.tree_names()
+            .into_iter()
+            .map(|name| {
+                let entries = self.tree(&name)?.iter().collect::<Result<Vec<Entry>>>()?;
+                Ok((name, entries))
+            })
+            .collect()
     }
 
     /// The schema version recorded in the store; `None` for a store never initialised.

@@ -1,7 +1,5 @@
 //! A hand-built scene and helpers.
 
-use std::collections::BTreeMap;
-
 use spade_model::{
     Edge, EdgeId, InspectionStatus, LayerFields, Node, NodeId, Relation, SymbolicKind,
 };
@@ -153,18 +151,6 @@ pub fn small_city() -> WriteBatch {
 }
 
 /// Every tree of the store, key by key: what "nothing changed" is checked against.
-pub fn dump(store: &Store) -> BTreeMap<String, Vec<(Vec<u8>, Vec<u8>)>> {
-    let raw = store.raw();
-    raw.tree_names()
-        .into_iter()
-        .map(|name| {
-            let entries = raw
-                .tree(&name)
-                .expect("tree")
-                .iter()
-                .collect::<Result<Vec<_>, _>>()
-                .expect("entries");
-            (name, entries)
-        })
-        .collect()
+pub fn dump(store: &Store) -> spade_storage::raw::Dump {
+    store.raw().dump().expect("dump")
 }
