@@ -60,7 +60,8 @@ pub use batch::{ChangeRecord, EdgeChange, MAX_TEXT_BYTES, NodeChange, Op, WriteB
 pub use check::{ConsistencyReport, IndexMismatch};
 pub use error::{Entity, Error, Result};
 pub use raw::{RawStore, RawTree};
-pub use snapshot::{ArchivedCsrGraph, CsrGraph, LayerSnapshot};
+pub use snapshot::LayerSnapshot;
+pub use spade_model::{ArchivedCsrGraph, CsrGraph};
 
 use crate::codec::decode;
 use crate::keys::{meta, tree};
@@ -239,7 +240,12 @@ pub struct Store {
     raw: RawStore,
     trees: Trees,
     writer: Mutex<()>,
+    graphs: GraphCache,
 }
+
+/// Owned local graphs by (scope, mode), each stamped with its scope's revision.
+type GraphCache =
+    std::sync::RwLock<std::collections::HashMap<(Scope, TaskMode), std::sync::Arc<CsrGraph>>>;
 
 impl Store {
     /// Opens a store whose schema is already [`SCHEMA_VERSION`]. Use `spade_migrations::open`
@@ -278,6 +284,7 @@ impl Store {
             raw,
             trees,
             writer: Mutex::new(()),
+            graphs: GraphCache::default(),
         };
         if store.trees.meta.get(meta::REBUILDING)?.is_some() {
             tracing::warn!("a previous index rebuild did not finish; rebuilding again");
@@ -615,6 +622,10 @@ impl Store {
     /// [`Error::Engine`] on an I/O failure.
     pub fn flush(&self) -> Result<()> {
         self.raw.flush()
+    }
+
+    pub(crate) fn graph_cache(&self) -> &GraphCache {
+        &self.graphs
     }
 
     pub(crate) fn trees(&self) -> &Trees {

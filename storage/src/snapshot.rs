@@ -6,107 +6,10 @@
 
 use rkyv::rancor;
 use rkyv::util::AlignedVec;
-use rkyv::{Archive, Deserialize, Serialize};
-use spade_model::{Edge, Relation, Scope, TaskMode, TraversalStatus};
+use spade_model::{ArchivedCsrGraph, CsrGraph, Scope, TaskMode};
 
 use crate::codec::{aligned, encode};
 use crate::{Error, Result, Store, keys};
-
-/// Status code of an edge without a traversal status (not a traversable edge).
-pub const STATUS_NONE: u8 = u8::MAX;
-
-/// A projected local graph in compressed sparse row form. Edges are undirected: each appears
-/// once in each direction.
-#[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
-pub struct CsrGraph {
-    /// The scope's last revision this graph reflects.
-    pub revision: u64,
-    /// [`TaskMode::code`] of the mode projected.
-    pub mode_code: u8,
-    /// Node ids, ascending; a node's index here is its CSR index.
-    pub node_ids: Vec<u64>,
-    /// `offsets[i]..offsets[i + 1]` are the arcs of node `i`; `node_ids.len() + 1` entries.
-    pub offsets: Vec<u32>,
-    /// Arc heads, as node indexes.
-    pub targets: Vec<u32>,
-    /// Arc weights ([`Relation::weight`]).
-    pub weights: Vec<f64>,
-    /// Arc traversal status: 0 Traversable, 1 Blocked, 2 Unknown, [`STATUS_NONE`] otherwise.
-    pub status: Vec<u8>,
-    /// Arc relation codes.
-    pub relations: Vec<u8>,
-    /// Arc edge ids.
-    pub edge_ids: Vec<u64>,
-}
-
-/// The status code of a relation in [`CsrGraph::status`].
-pub fn status_code(relation: &Relation) -> u8 {
-    match relation {
-        Relation::Traversable { status, .. } => match status {
-            TraversalStatus::Traversable => 0,
-            TraversalStatus::Blocked => 1,
-            TraversalStatus::Unknown => 2,
-        },
-        Relation::Symbolic { .. } | Relation::Observational { .. } => STATUS_NONE,
-    }
-}
-
-impl CsrGraph {
-    /// Builds the CSR of `edges`, stamped with `revision`.
-    ///
-    /// # Panics
-    /// Never for a graph of fewer than 2^32 arcs, which a local graph cannot reach: node and
-    /// arc indexes are u32 (`debug_assert`ed).
-    pub fn from_edges(revision: u64, mode: TaskMode, edges: &[Edge]) -> CsrGraph {
-        let mut node_ids: Vec<u64> = edges
-            .iter()
-            .flat_map(|edge| [edge.src.0, edge.dst.0])
-            .collect();
-        node_ids.sort_unstable();
-        node_ids.dedup();
-        let index = |id: u64| node_ids.binary_search(&id).unwrap_or_default();
-        let mut degree = vec![0u32; node_ids.len() + 1];
-        for edge in edges {
-            degree[index(edge.src.0) + 1] += 1;
-            degree[index(edge.dst.0) + 1] += 1;
-        }
-        let mut offsets = degree;
-        for i in 1..offsets.len() {
-            offsets[i] += offsets[i - 1];
-        }
-        let arcs = edges.len() * 2;
-        debug_assert!(u32::try_from(arcs).is_ok());
-        let mut cursor: Vec<u32> = offsets[..node_ids.len()].to_vec();
-        let mut targets = vec![0u32; arcs];
-        let mut weights = vec![0f64; arcs];
-        let mut status = vec![STATUS_NONE; arcs];
-        let mut relations = vec![0u8; arcs];
-        let mut edge_ids = vec![0u64; arcs];
-        for edge in edges {
-            let (src, dst) = (index(edge.src.0), index(edge.dst.0));
-            for (from, to) in [(src, dst), (dst, src)] {
-                let slot = cursor[from] as usize;
-                cursor[from] += 1;
-                targets[slot] = u32::try_from(to).unwrap_or(u32::MAX);
-                weights[slot] = edge.relation.weight();
-                status[slot] = status_code(&edge.relation);
-                relations[slot] = edge.relation.kind().code();
-                edge_ids[slot] = edge.id.0;
-            }
-        }
-        CsrGraph {
-            revision,
-            mode_code: mode.code(),
-            node_ids,
-            offsets,
-            targets,
-            weights,
-            status,
-            relations,
-            edge_ids,
-        }
-    }
-}
 
 /// A validated, aligned archive of a [`CsrGraph`], read in place.
 pub struct LayerSnapshot {
@@ -200,5 +103,79 @@ impl Store {
         let bytes = encode(&graph)?;
         self.trees().snapshots.insert(key, bytes.as_slice())?;
         LayerSnapshot::from_aligned(bytes, true)
+    }
+}
+
+impl Store {
+    /// The CSR of `scope` for `mode` as an owned graph, from the in-memory cache when no write
+    /// has touched the scope since it was loaded, else from [`Store::snapshot`]. A cache hit
+    /// costs one revision lookup.
+    ///
+    /// # Errors
+    /// As [`Store::snapshot`].
+    pub fn local_graph(&self, scope: Scope, mode: TaskMode) -> Result<std::sync::Arc<CsrGraph>> {
+        let touched = self.scope_revision(scope)?;
+        let key = (scope, mode);
+        {
+            let cache = self
+                .graph_cache()
+                .read()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            if let Some(graph) = cache.get(&key) {
+                if graph.revision >= touched {
+                    return Ok(graph.clone());
+                }
+            }
+        }
+        let snapshot = self.snapshot(scope, mode)?;
+        let graph: CsrGraph = rkyv::deserialize::<CsrGraph, rancor::Error>(snapshot.graph()?)
+            .map_err(|error| Error::Corrupt {
+                what: format!("layer snapshot of {scope}"),
+                reason: error.to_string(),
+            })?;
+        let graph = std::sync::Arc::new(graph);
+        self.graph_cache()
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .insert(key, graph.clone());
+        Ok(graph)
+    }
+}
+
+impl spade_model::read::SceneRead for Store {
+    type Error = Error;
+
+    fn node(&self, node_id: spade_model::NodeId) -> Result<Option<spade_model::Node>> {
+        Store::node(self, node_id)
+    }
+
+    fn children(&self, scope: Scope) -> Result<Vec<spade_model::NodeId>> {
+        Store::children(self, scope)
+    }
+
+    fn child_by_name(&self, scope: Scope, name: &str) -> Result<Option<spade_model::NodeId>> {
+        Store::child_by_name(self, scope, name)
+    }
+
+    fn nodes_by_class(&self, class: &str) -> Result<Vec<spade_model::NodeId>> {
+        Store::nodes_by_class(self, class)
+    }
+
+    fn local_graph(&self, scope: Scope, mode: TaskMode) -> Result<std::sync::Arc<CsrGraph>> {
+        Store::local_graph(self, scope, mode)
+    }
+
+    fn for_each_node(&self, visit: &mut dyn FnMut(&spade_model::Node)) -> Result<()> {
+        for node in self.nodes() {
+            visit(&node?);
+        }
+        Ok(())
+    }
+
+    fn for_each_edge(&self, visit: &mut dyn FnMut(&spade_model::Edge)) -> Result<()> {
+        for edge in self.edges() {
+            visit(&edge?);
+        }
+        Ok(())
     }
 }

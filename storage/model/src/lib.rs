@@ -27,8 +27,14 @@ use std::fmt;
 use rkyv::{Archive, Deserialize as RkyvDeserialize, Serialize as RkyvSerialize};
 use serde::{Deserialize, Serialize};
 
+mod csr;
+pub mod read;
 mod scope;
 
+pub use csr::{
+    ArchivedCsrGraph, CsrGraph, STATUS_BLOCKED, STATUS_NONE, STATUS_TRAVERSABLE, STATUS_UNKNOWN,
+    status_code,
+};
 pub use scope::Scope;
 
 /// Stable id of a node, chosen by the mapping system. `0` is reserved (it encodes the global

@@ -11,7 +11,22 @@ fn a_snapshot_is_the_projected_csr_and_is_reused_until_its_scope_changes() {
     store.apply(&small_city()).expect("valid batch");
     let level = Scope::Within(NodeId(7));
 
-    let first = store.snapshot(level, TaskMode::PathFinding).expect("build");
+    let cached = store
+        .local_graph(level, TaskMode::PathFinding)
+        .expect("load");
+    let first = store
+        .snapshot(level, TaskMode::PathFinding)
+        .expect("stored by local_graph");
+    assert!(!first.was_rebuilt());
+    let first = {
+        store
+            .raw()
+            .tree("snapshots")
+            .expect("tree")
+            .clear()
+            .expect("clear");
+        store.snapshot(level, TaskMode::PathFinding).expect("build")
+    };
     assert!(first.was_rebuilt());
     let graph = first.graph().expect("valid");
     let node_ids: Vec<u64> = graph.node_ids.iter().map(|id| id.to_native()).collect();
@@ -54,6 +69,19 @@ fn a_snapshot_is_the_projected_csr_and_is_reused_until_its_scope_changes() {
     assert!(rebuilt.was_rebuilt());
     assert_eq!(rebuilt.revision().expect("revision"), commit.revision);
     assert_eq!(rebuilt.graph().expect("valid").targets.len(), 4);
+    // The in-memory cache follows the same stamps.
+    assert_eq!(cached.arc_count(), 2);
+    let reloaded = store
+        .local_graph(level, TaskMode::PathFinding)
+        .expect("reload");
+    assert_eq!(reloaded.arc_count(), 4);
+    assert_eq!(reloaded.revision, commit.revision);
+    assert!(std::sync::Arc::ptr_eq(
+        &reloaded,
+        &store
+            .local_graph(level, TaskMode::PathFinding)
+            .expect("hit")
+    ));
 }
 
 #[test]

@@ -1,0 +1,59 @@
+//! The read interface planners work over. The store implements it on disk; planners' tests
+//! implement it in memory. It is synchronous and pure of any storage engine type.
+
+use std::sync::Arc;
+
+use crate::{CsrGraph, Edge, Node, NodeId, Scope, TaskMode};
+
+/// Read access to a 3DLSG.
+///
+/// Lists are sorted by id. `local_graph` is the hot call of planning: implementations are
+/// expected to cache the CSR per (scope, mode) and revision, so that repeated queries over an
+/// unchanged local graph cost a map lookup.
+pub trait SceneRead {
+    /// What a read can fail with.
+    type Error: std::error::Error + Send + Sync + 'static;
+
+    /// A node by id.
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn node(&self, node_id: NodeId) -> Result<Option<Node>, Self::Error>;
+
+    /// The members of a local graph (the Targets for [`Scope::Global`]), by id.
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn children(&self, scope: Scope) -> Result<Vec<NodeId>, Self::Error>;
+
+    /// The member of `scope` with this exact name.
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn child_by_name(&self, scope: Scope, name: &str) -> Result<Option<NodeId>, Self::Error>;
+
+    /// The nodes of a semantic class, by id.
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn nodes_by_class(&self, class: &str) -> Result<Vec<NodeId>, Self::Error>;
+
+    /// The CSR of `scope` projected for `mode`: only the relations the mode names.
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn local_graph(&self, scope: Scope, mode: TaskMode) -> Result<Arc<CsrGraph>, Self::Error>;
+
+    /// Calls `visit` for every node, by id (index building: k-d trees, name tables).
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn for_each_node(&self, visit: &mut dyn FnMut(&Node)) -> Result<(), Self::Error>;
+
+    /// Calls `visit` for every edge of every relation, by id (the flat baselines, which plan on
+    /// the original multi-domain graph).
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn for_each_edge(&self, visit: &mut dyn FnMut(&Edge)) -> Result<(), Self::Error>;
+}
