@@ -26,6 +26,12 @@ pub enum Error {
     /// The embedded database failed (I/O, a corrupt file, another process holding the lock).
     #[error("storage engine: {0}")]
     Engine(#[from] sled::Error),
+    /// Another process (or another open handle in this one) holds the store.
+    #[error("store {} is in use by another process", path.display())]
+    Locked {
+        /// The store's folder.
+        path: std::path::PathBuf,
+    },
     /// A sled transaction failed to commit.
     #[error("transaction failed: {reason}")]
     Transaction {
@@ -280,6 +286,7 @@ impl Error {
         !matches!(
             self,
             Error::Engine(_)
+                | Error::Locked { .. }
                 | Error::Transaction { .. }
                 | Error::Corrupt { .. }
                 | Error::Encode { .. }

@@ -9,6 +9,13 @@ use crate::codec::FORMAT;
 use crate::keys::{meta, tree};
 use crate::{Error, Result};
 
+/// How long [`RawStore::open`] waits for another holder of the store's lock to let go.
+const LOCK_WAIT: std::time::Duration = std::time::Duration::from_secs(3);
+
+fn is_lock_error(error: &sled::Error) -> bool {
+    matches!(error, sled::Error::Io(io) if io.to_string().contains("could not acquire lock"))
+}
+
 /// An open store at the byte level.
 #[derive(Clone)]
 pub struct RawStore {
@@ -34,14 +41,32 @@ impl RawStore {
     /// The background flusher is off: every acknowledged write batch flushes itself.
     ///
     /// # Errors
-    /// [`Error::Engine`] if sled cannot open it (another process holds it, the files are
-    /// damaged, the path is not a directory).
+    /// [`Error::Locked`] if another process holds it, [`Error::Engine`] if sled cannot open it
+    /// (the files are damaged, the path is not a directory).
     pub fn open(path: &Path) -> Result<RawStore> {
-        let db = sled::Config::new().path(path).flush_every_ms(None).open()?;
-        Ok(RawStore {
-            db,
-            path: path.to_owned(),
-        })
+        let config = sled::Config::new().path(path).flush_every_ms(None);
+        // sled's file lock outlives a closed store for a moment, while its background threads
+        // let go of it: a store closed and reopened by one process must wait that out.
+        let deadline = std::time::Instant::now() + LOCK_WAIT;
+        loop {
+            match config.open() {
+                Ok(db) => {
+                    return Ok(RawStore {
+                        db,
+                        path: path.to_owned(),
+                    });
+                }
+                Err(error) if is_lock_error(&error) => {
+                    if std::time::Instant::now() >= deadline {
+                        return Err(Error::Locked {
+                            path: path.to_owned(),
+                        });
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                Err(error) => return Err(error.into()),
+            }
+        }
     }
 
     /// The folder the store lives in.
