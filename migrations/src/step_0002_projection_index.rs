@@ -52,6 +52,8 @@ pub fn apply(raw: &RawStore) -> Result<()> {
     let scope_rev = raw.tree(tree::SCOPE_REV)?;
     projection.clear()?;
     scope_rev.clear()?;
+    // Snapshots are stamped against scope_rev: none may survive its rebuild.
+    raw.tree(tree::SNAPSHOTS)?.clear()?;
     let mut pending = Vec::with_capacity(CHUNK);
     let mut scopes = std::collections::BTreeSet::new();
     for entry in raw.tree(tree::EDGES)?.iter() {

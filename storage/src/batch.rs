@@ -1,11 +1,12 @@
 //! Write batches: what a caller asks to change, and how the store turns it into one atomic
 //! set of key writes after validating all of it.
 //!
-//! A batch is validated against the state it would leave behind, so the order of its items
-//! does not matter: a Target may name a transition Level that comes later in the same batch,
-//! and a Pose may be inserted before its Level. Only then are the key writes of every tree
-//! (primary data, indexes, counters, the change record) derived from the difference between
-//! the committed and the staged state.
+//! The items of a batch apply in order (a later item on the same id wins), and the batch is
+//! validated against the state it leaves behind, so references may point forward: a Target may
+//! name a transition Level that comes later in the same batch, and a Pose may be inserted before
+//! its Level. Deleting what an earlier item deleted (a cascade, say) is a no-op. Only then are the
+//! key writes of every tree (primary data, indexes, counters, the change record) derived from
+//! the difference between the committed and the staged state.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
@@ -258,6 +259,14 @@ impl<'s> Stage<'s> {
             Op::DeleteNode { node_id, cascade } => {
                 self.load_node(*node_id)?;
                 if self.node(*node_id).is_none() {
+                    // Deleting again what an earlier item of this batch deleted is a no-op, so
+                    // that a cascade and an explicit deletion of part of it may come in any order.
+                    if self.deleted_here(
+                        self.before_nodes.get(node_id),
+                        self.after_nodes.get(node_id),
+                    ) {
+                        return Ok(());
+                    }
                     return Err(Error::NodeNotFound { node_id: *node_id });
                 }
                 if *cascade {
@@ -280,12 +289,23 @@ impl<'s> Stage<'s> {
             Op::DeleteEdge { edge_id } => {
                 self.load_edge(*edge_id)?;
                 if self.edge(*edge_id).is_none() {
+                    if self.deleted_here(
+                        self.before_edges.get(edge_id),
+                        self.after_edges.get(edge_id),
+                    ) {
+                        return Ok(());
+                    }
                     return Err(Error::EdgeNotFound { edge_id: *edge_id });
                 }
                 self.after_edges.insert(*edge_id, None);
             }
         }
         Ok(())
+    }
+
+    /// Whether an item existed before this batch and an earlier item of it deleted it.
+    fn deleted_here<T>(&self, before: Option<&Option<T>>, after: Option<&Option<T>>) -> bool {
+        matches!((before, after), (Some(Some(_)), Some(None)))
     }
 
     /// The children of `node_id` in the staged state, sorted.

@@ -147,6 +147,8 @@ impl Store {
     /// [`crate::Error::Engine`] on an I/O failure, [`crate::Error::Corrupt`] if a primary
     /// value does not decode.
     pub fn check_consistency(&self) -> Result<ConsistencyReport> {
+        // No batch may commit between reading the primary data and the indexes.
+        let _writer = self.lock_writer();
         let expected = recompute(self)?;
         let mut report = ConsistencyReport {
             nodes: expected.nodes,
@@ -202,10 +204,10 @@ impl Store {
     /// # Errors
     /// As [`Store::check_consistency`].
     pub fn rebuild_indexes(&self) -> Result<()> {
-        let _writer = self
-            .writer
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        // Projections and snapshots would read the trees half rebuilt: keep them out. (Lock
+        // order, everywhere: maintenance before writer.)
+        let _exclusive = self.lock_exclusive();
+        let _writer = self.lock_writer();
         let meta_tree = self.raw().tree(tree::META)?;
         meta_tree.insert(meta::REBUILDING, &[1])?;
         self.raw().flush()?;
@@ -236,6 +238,10 @@ impl Store {
         }
         meta_tree.insert(meta::COUNTS, &expected.counts.to_bytes())?;
         meta_tree.remove(meta::REBUILDING)?;
+        self.graph_cache()
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clear();
         self.raw().flush()
     }
 }

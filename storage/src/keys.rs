@@ -94,6 +94,8 @@ pub fn scope(scope: Scope) -> Vec<u8> {
             key.extend_from_slice(&id(node.0));
         }
         Scope::Between(a, b) => {
+            // Canonical order, whichever way round the caller built it.
+            let (a, b) = if a <= b { (a, b) } else { (b, a) };
             key.push(SCOPE_BETWEEN);
             key.extend_from_slice(&id(a.0));
             key.extend_from_slice(&id(b.0));

@@ -234,12 +234,19 @@ impl Trees {
     }
 }
 
-/// An open store. Cheap to share behind an `Arc`: reads never wait for writes; writes are
-/// serialised by an internal lock.
+/// An open store, to share behind an `Arc`. Writes are serialised by an internal lock; reads
+/// do not take it. Reads of one key see a batch entirely or not at all; projections and
+/// snapshots of one scope likewise (they retry a scan that overlapped a commit touching the
+/// scope), while listings of several keys (children, classes) may straddle a concurrent
+/// commit. sled itself holds reads of the database for the moment a transaction commits: keep
+/// batches to thousands of records, not millions, where reads must stay fast.
 pub struct Store {
     raw: RawStore,
     trees: Trees,
     writer: Mutex<()>,
+    /// Taken shared by projections and snapshots, exclusively by an index rebuild, which
+    /// empties and refills the trees they read.
+    maintenance: std::sync::RwLock<()>,
     graphs: GraphCache,
 }
 
@@ -263,7 +270,6 @@ impl Store {
     /// # Errors
     /// As [`Store::open`].
     pub fn from_raw(raw: RawStore) -> Result<Store> {
-        raw.check_format()?;
         match raw.schema_version()?.unwrap_or(0) {
             SCHEMA_VERSION => {}
             found if found > SCHEMA_VERSION => {
@@ -279,11 +285,13 @@ impl Store {
                 });
             }
         }
+        raw.check_format()?;
         let trees = Trees::open(raw.db())?;
         let store = Store {
             raw,
             trees,
             writer: Mutex::new(()),
+            maintenance: std::sync::RwLock::new(()),
             graphs: GraphCache::default(),
         };
         if store.trees.meta.get(meta::REBUILDING)?.is_some() {
@@ -305,10 +313,7 @@ impl Store {
     /// The first validation error, naming the offending id and field; then nothing has been
     /// written. [`Error::Engine`] / [`Error::Transaction`] if the commit or the flush fails.
     pub fn apply(&self, batch: &WriteBatch) -> Result<Commit> {
-        let _writer = self
-            .writer
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let _writer = self.lock_writer();
         let current = self.revision()?;
         let wall_time_ms = SystemTime::now()
             .duration_since(UNIX_EPOCH)
@@ -316,6 +321,9 @@ impl Store {
             .unwrap_or(0);
         let started = std::time::Instant::now();
         let Some(prepared) = batch::prepare(self, batch, current + 1, wall_time_ms)? else {
+            // Nothing to write, but a retry after a failed flush lands here: make sure what the
+            // caller sees as committed is durable before saying so.
+            self.raw.flush()?;
             return Ok(Commit {
                 revision: current,
                 nodes_changed: 0,
@@ -519,6 +527,14 @@ impl Store {
     /// # Errors
     /// As [`Store::node`].
     pub fn project(&self, scope: Scope, mode: TaskMode) -> Result<Projection> {
+        let _shared = self.lock_shared();
+        Ok(self
+            .scan_consistent(scope, || self.project_scan(scope, mode))?
+            .0)
+    }
+
+    /// One prefix scan per relation of `mode`, without consistency or locking.
+    pub(crate) fn project_scan(&self, scope: Scope, mode: TaskMode) -> Result<Projection> {
         let mut edges = Vec::new();
         let mut entries_read = 0;
         for &relation in mode.relations() {
@@ -547,6 +563,13 @@ impl Store {
     /// # Errors
     /// As [`Store::node`].
     pub fn project_by_filter(&self, scope: Scope, mode: TaskMode) -> Result<Projection> {
+        let _shared = self.lock_shared();
+        Ok(self
+            .scan_consistent(scope, || self.filter_scan(scope, mode))?
+            .0)
+    }
+
+    fn filter_scan(&self, scope: Scope, mode: TaskMode) -> Result<Projection> {
         let relations = mode.relations();
         let mut edges = Vec::new();
         let mut entries_read = 0;
@@ -599,7 +622,8 @@ impl Store {
             .transpose()
     }
 
-    /// Schema version, revision, counts and the global graph's size per mode.
+    /// Schema version, revision, counts and the global graph's size per mode. Each figure is
+    /// consistent by itself; taken while a batch commits, they may straddle it.
     ///
     /// # Errors
     /// As [`Store::node`].
@@ -622,6 +646,45 @@ impl Store {
     /// [`Error::Engine`] on an I/O failure.
     pub fn flush(&self) -> Result<()> {
         self.raw.flush()
+    }
+
+    pub(crate) fn lock_writer(&self) -> std::sync::MutexGuard<'_, ()> {
+        self.writer
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    pub(crate) fn lock_shared(&self) -> std::sync::RwLockReadGuard<'_, ()> {
+        self.maintenance
+            .read()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    pub(crate) fn lock_exclusive(&self) -> std::sync::RwLockWriteGuard<'_, ()> {
+        self.maintenance
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Runs `scan` of `scope` until no batch touched the scope while it ran, and returns what it
+    /// read with the scope's revision. A scan is many reads: without this, one that overlaps a
+    /// commit could see part of a batch. After a few tries it waits for writers instead.
+    pub(crate) fn scan_consistent<T>(
+        &self,
+        scope: Scope,
+        mut scan: impl FnMut() -> Result<T>,
+    ) -> Result<(T, u64)> {
+        const OPTIMISTIC_TRIES: usize = 8;
+        for _ in 0..OPTIMISTIC_TRIES {
+            let before = self.scope_revision(scope)?;
+            let value = scan()?;
+            if self.scope_revision(scope)? == before {
+                return Ok((value, before));
+            }
+        }
+        let _writer = self.lock_writer();
+        let revision = self.scope_revision(scope)?;
+        Ok((scan()?, revision))
     }
 
     pub(crate) fn graph_cache(&self) -> &GraphCache {

@@ -29,7 +29,26 @@ impl LayerSnapshot {
 
     fn from_aligned(bytes: AlignedVec, rebuilt: bool) -> Result<LayerSnapshot> {
         let snapshot = LayerSnapshot { bytes, rebuilt };
-        snapshot.graph()?;
+        let graph = snapshot.graph()?;
+        // bytecheck proves the archive is memory-safe to read; this proves it is a CSR, so that
+        // a planner indexing by its offsets and heads stays in bounds.
+        let problem = spade_model::csr_shape_problem(
+            graph.node_ids.len(),
+            graph.offsets.iter().map(|offset| offset.to_native()),
+            graph.targets.iter().map(|head| head.to_native()),
+            [
+                graph.weights.len(),
+                graph.status.len(),
+                graph.relations.len(),
+                graph.edge_ids.len(),
+            ],
+        );
+        if let Some(problem) = problem {
+            return Err(Error::Corrupt {
+                what: "layer snapshot".to_owned(),
+                reason: problem,
+            });
+        }
         Ok(snapshot)
     }
 
@@ -72,12 +91,12 @@ impl Store {
     /// # Errors
     /// [`Error::Engine`] on an I/O failure.
     pub fn scope_revision(&self, scope: Scope) -> Result<u64> {
-        Ok(self
-            .trees()
-            .scope_rev
-            .get(keys::scope(scope))?
-            .and_then(|bytes| keys::read_u64(&bytes))
-            .unwrap_or(0))
+        match self.trees().scope_rev.get(keys::scope(scope))? {
+            None => Ok(0),
+            Some(bytes) => keys::read_u64(&bytes)
+                .filter(|_| bytes.len() == 8)
+                .ok_or_else(|| crate::corrupt(&format!("scope_rev of {scope}"), "not 8 bytes")),
+        }
     }
 
     /// The CSR snapshot of `scope` projected for `mode`: the stored one if no write has touched
@@ -90,15 +109,24 @@ impl Store {
     /// [`Error::Corrupt`] if a stored snapshot or an index entry does not decode,
     /// [`Error::Engine`] on an I/O failure.
     pub fn snapshot(&self, scope: Scope, mode: TaskMode) -> Result<LayerSnapshot> {
+        let _shared = self.lock_shared();
+        self.snapshot_shared(scope, mode)
+    }
+
+    fn snapshot_shared(&self, scope: Scope, mode: TaskMode) -> Result<LayerSnapshot> {
         let key = keys::snapshot(scope, mode);
         let touched = self.scope_revision(scope)?;
         if let Some(bytes) = self.trees().snapshots.get(&key)? {
-            let stored = LayerSnapshot::from_bytes(&bytes)?;
-            if stored.revision()? >= touched {
-                return Ok(stored);
+            match LayerSnapshot::from_bytes(&bytes) {
+                Ok(stored) if stored.revision()? >= touched => return Ok(stored),
+                Ok(_) => {}
+                Err(error) => {
+                    tracing::warn!(%scope, %mode, %error, "stored snapshot is damaged; rebuilding it");
+                }
             }
         }
-        let projection = self.project(scope, mode)?;
+        let (projection, touched) =
+            self.scan_consistent(scope, || self.project_scan(scope, mode))?;
         let graph = CsrGraph::from_edges(touched, mode, &projection.edges);
         let bytes = encode(&graph)?;
         self.trees().snapshots.insert(key, bytes.as_slice())?;
@@ -114,6 +142,7 @@ impl Store {
     /// # Errors
     /// As [`Store::snapshot`].
     pub fn local_graph(&self, scope: Scope, mode: TaskMode) -> Result<std::sync::Arc<CsrGraph>> {
+        let _shared = self.lock_shared();
         let touched = self.scope_revision(scope)?;
         let key = (scope, mode);
         {
@@ -127,7 +156,7 @@ impl Store {
                 }
             }
         }
-        let snapshot = self.snapshot(scope, mode)?;
+        let snapshot = self.snapshot_shared(scope, mode)?;
         let graph: CsrGraph = rkyv::deserialize::<CsrGraph, rancor::Error>(snapshot.graph()?)
             .map_err(|error| Error::Corrupt {
                 what: format!("layer snapshot of {scope}"),

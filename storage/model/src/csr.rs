@@ -106,7 +106,57 @@ impl CsrGraph {
     }
 }
 
+/// Why arrays do not form a CSR graph, if they do not: offsets not ascending from 0 to the
+/// number of arcs, an arc head out of range, per-arc arrays of different lengths.
+pub fn csr_shape_problem(
+    nodes: usize,
+    offsets: impl ExactSizeIterator<Item = u32>,
+    targets: impl ExactSizeIterator<Item = u32>,
+    per_arc_lengths: [usize; 4],
+) -> Option<String> {
+    let arcs = targets.len();
+    if offsets.len() != nodes + 1 {
+        return Some(format!("{} offsets for {nodes} nodes", offsets.len()));
+    }
+    if let Some(length) = per_arc_lengths.iter().find(|&&length| length != arcs) {
+        return Some(format!(
+            "a per-arc array has {length} entries for {arcs} arcs"
+        ));
+    }
+    let mut previous = 0u32;
+    for (index, offset) in offsets.enumerate() {
+        if (index == 0 && offset != 0) || offset < previous || offset as usize > arcs {
+            return Some(format!("offset {index} is {offset}"));
+        }
+        previous = offset;
+    }
+    if previous as usize != arcs {
+        return Some(format!("last offset {previous} for {arcs} arcs"));
+    }
+    for (arc, head) in targets.enumerate() {
+        if head as usize >= nodes {
+            return Some(format!("arc {arc} points at node index {head} of {nodes}"));
+        }
+    }
+    None
+}
+
 impl CsrGraph {
+    /// Why this graph is malformed, if it is (see [`csr_shape_problem`]).
+    pub fn shape_problem(&self) -> Option<String> {
+        csr_shape_problem(
+            self.node_ids.len(),
+            self.offsets.iter().copied(),
+            self.targets.iter().copied(),
+            [
+                self.weights.len(),
+                self.status.len(),
+                self.relations.len(),
+                self.edge_ids.len(),
+            ],
+        )
+    }
+
     /// Number of nodes.
     pub fn node_count(&self) -> usize {
         self.node_ids.len()
@@ -184,5 +234,12 @@ mod tests {
             .collect();
         assert_eq!(blocked, [true, false]);
         assert_eq!(graph.arcs(99), 0..0);
+        assert_eq!(graph.shape_problem(), None);
+        let mut broken = graph.clone();
+        broken.targets[0] = 7;
+        assert!(broken.shape_problem().is_some());
+        broken = graph;
+        broken.offsets.pop();
+        assert!(broken.shape_problem().is_some());
     }
 }

@@ -33,7 +33,7 @@ mod scope;
 
 pub use csr::{
     ArchivedCsrGraph, CsrGraph, STATUS_BLOCKED, STATUS_NONE, STATUS_TRAVERSABLE, STATUS_UNKNOWN,
-    status_code,
+    csr_shape_problem, status_code,
 };
 pub use scope::Scope;
 

@@ -112,7 +112,13 @@ impl FromStr for Scope {
         match parts.as_slice() {
             ["global"] => Ok(Scope::Global),
             ["within", node] => Ok(Scope::Within(id(node)?)),
-            ["between", a, b] if a != b => Ok(Scope::between(id(a)?, id(b)?)),
+            ["between", a, b] => {
+                let (a, b) = (id(a)?, id(b)?);
+                if a == b {
+                    return Err(error());
+                }
+                Ok(Scope::between(a, b))
+            }
             _ => Err(error()),
         }
     }
@@ -178,6 +184,7 @@ mod tests {
             assert_eq!(scope.to_string().parse::<Scope>(), Ok(scope));
         }
         assert!("between:3:3".parse::<Scope>().is_err());
+        assert!("between:3:03".parse::<Scope>().is_err());
         assert!("within:x".parse::<Scope>().is_err());
     }
 }

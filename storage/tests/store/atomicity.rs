@@ -106,3 +106,25 @@ fn cascade_deletes_a_subtree_and_its_edges_in_one_revision() {
     let counts = store.counts().expect("counts");
     assert_eq!(counts.nodes, [1, 1, 2, 1]);
 }
+
+#[test]
+fn a_cascade_and_explicit_deletions_inside_it_commute() {
+    for explicit_first in [false, true] {
+        let (_dir, store) = open_temp();
+        store.apply(&small_city()).expect("valid batch");
+        let mut batch = WriteBatch::new("demolition");
+        if explicit_first {
+            batch
+                .delete_edge(EdgeId(7))
+                .delete_node(NodeId(9))
+                .delete_node_cascade(NodeId(6));
+        } else {
+            batch
+                .delete_node_cascade(NodeId(6))
+                .delete_edge(EdgeId(7))
+                .delete_node(NodeId(9));
+        }
+        let commit = store.apply(&batch).expect("either order is valid");
+        assert_eq!((commit.nodes_changed, commit.edges_changed), (4, 4));
+    }
+}

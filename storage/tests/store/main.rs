@@ -1,6 +1,7 @@
 //! Integration tests of the store: one binary, a module per concern.
 
 mod atomicity;
+mod concurrency;
 mod fixtures;
 mod model_based;
 mod projection;

@@ -150,3 +150,65 @@ fn a_damaged_snapshot_is_an_error_not_a_crash() {
     assert!(LayerSnapshot::from_bytes(&archived).is_err());
     assert!(LayerSnapshot::from_bytes(&[]).is_err());
 }
+
+#[test]
+fn a_rebuild_drops_cached_graphs_and_snapshots() {
+    let (_dir, store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let level = Scope::Within(NodeId(2));
+    let before = store
+        .local_graph(level, TaskMode::PathFinding)
+        .expect("load");
+    assert_eq!(before.arc_count(), 2);
+    // Damage the projection index behind the store's back, and cache the damage.
+    let projection = store.raw().tree("projection").expect("tree");
+    for entry in projection.iter() {
+        let (key, _) = entry.expect("entry");
+        projection.remove(&key).expect("remove");
+    }
+    store
+        .raw()
+        .tree("snapshots")
+        .expect("tree")
+        .clear()
+        .expect("clear");
+    store
+        .raw()
+        .tree("scope_rev")
+        .expect("tree")
+        .clear()
+        .expect("clear");
+    let damaged = store
+        .snapshot(level, TaskMode::PathFinding)
+        .expect("build from damage");
+    assert_eq!(damaged.graph().expect("valid").targets.len(), 0);
+    assert!(!store.check_consistency().expect("check").is_consistent());
+
+    store.rebuild_indexes().expect("rebuild");
+    assert!(store.check_consistency().expect("check").is_consistent());
+    let snapshot = store
+        .snapshot(level, TaskMode::PathFinding)
+        .expect("rebuilt");
+    assert!(snapshot.was_rebuilt());
+    assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+    let graph = store
+        .local_graph(level, TaskMode::PathFinding)
+        .expect("reload");
+    assert_eq!(graph.arc_count(), 2);
+}
+
+#[test]
+fn a_damaged_stored_snapshot_is_rebuilt() {
+    let (_dir, store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let level = Scope::Within(NodeId(2));
+    store.snapshot(level, TaskMode::PathFinding).expect("build");
+    let snapshots = store.raw().tree("snapshots").expect("tree");
+    let (key, _) = snapshots.iter().next().expect("one").expect("entry");
+    snapshots.insert(&key, b"garbage").expect("damage");
+    let snapshot = store
+        .snapshot(level, TaskMode::PathFinding)
+        .expect("rebuilt");
+    assert!(snapshot.was_rebuilt());
+    assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+}

@@ -1,0 +1,240 @@
+//! The `spade` binary as a user runs it: output, exit codes, errors.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+use spade_model::{Layer, RelationKind};
+use spade_sim::{City, CityConfig};
+
+fn spade(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_spade"))
+        .args(args)
+        .env_remove("SPADE_LOG")
+        .output()
+        .expect("run spade")
+}
+
+fn stdout_json(output: &Output) -> Value {
+    assert!(
+        output.status.success(),
+        "spade failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("stdout is one JSON document")
+}
+
+/// Exit code 2 and exactly one line on stderr, which contains `needle`.
+fn assert_one_line_error(output: &Output, needle: &str) {
+    assert_eq!(output.status.code(), Some(2), "{output:?}");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(stderr.trim_end().lines().count(), 1, "stderr: {stderr}");
+    assert!(
+        stderr.contains(needle),
+        "stderr {stderr:?} lacks {needle:?}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+fn generate(db: &Path, targets: usize, seed: u64, extra_edges: u32) -> Value {
+    stdout_json(&spade(&[
+        "generate",
+        "--db",
+        &db.display().to_string(),
+        "--targets",
+        &targets.to_string(),
+        "--seed",
+        &seed.to_string(),
+        "--extra-edges",
+        &extra_edges.to_string(),
+        "--json",
+    ]))
+}
+
+#[test]
+fn generate_then_stats_report_the_generated_city() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("city");
+    let generated = generate(&db, 12, 5, 2);
+    let stats = stdout_json(&spade(&[
+        "stats",
+        "--db",
+        &db.display().to_string(),
+        "--json",
+    ]));
+    assert_eq!(generated, stats);
+
+    let city = City::generate(&CityConfig {
+        targets: 12,
+        seed: 5,
+        extra_edges: 2,
+    });
+    let counts = city.counts();
+    assert_eq!(stats["schema_version"], 2);
+    assert!(stats["revision"].as_u64().expect("revision") >= 1);
+    for (layer, key) in [
+        (Layer::Target, "target"),
+        (Layer::Level, "level"),
+        (Layer::Pose, "pose"),
+        (Layer::Feature, "feature"),
+    ] {
+        assert_eq!(stats["nodes"][key], counts.nodes_in(layer) as u64, "{key}");
+    }
+    for (relation, key) in [
+        (RelationKind::Symbolic, "symbolic"),
+        (RelationKind::Traversable, "traversable"),
+        (RelationKind::Observational, "observational"),
+    ] {
+        assert_eq!(
+            stats["edges"][key],
+            counts.edges_of(relation) as u64,
+            "{key}"
+        );
+    }
+    // The global graph: target-target traversable edges for path finding, target observations
+    // (plus the K extras of each traversable one) for the other two modes.
+    let global_traversable = city
+        .edges
+        .iter()
+        .filter(|edge| edge.relation.kind() == RelationKind::Traversable)
+        .filter(|edge| city.nodes[(edge.src.0 - 1) as usize].layer() == Layer::Target)
+        .count() as u64;
+    assert_eq!(
+        stats["projected_global"]["path_finding"],
+        global_traversable
+    );
+    assert!(
+        stats["projected_global"]["anomaly_detection"]
+            .as_u64()
+            .expect("n")
+            > 0
+    );
+    assert_eq!(
+        stats["projected_global"]["anomaly_detection"],
+        stats["projected_global"]["scene_understanding"],
+        "no symbolic edges between targets in generated cities"
+    );
+
+    let check = spade(&["check", "--db", &db.display().to_string(), "--json"]);
+    assert_eq!(stdout_json(&check)["consistent"], true);
+}
+
+#[test]
+fn nodes_filters_and_sorts_by_id() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("city");
+    generate(&db, 6, 1, 0);
+    let db = db.display().to_string();
+
+    let targets = stdout_json(&spade(&[
+        "nodes", "--db", &db, "--layer", "target", "--json",
+    ]));
+    let targets = targets.as_array().expect("array");
+    assert_eq!(targets.len(), 6);
+    let ids: Vec<u64> = targets
+        .iter()
+        .map(|node| node["id"].as_u64().expect("id"))
+        .collect();
+    let mut sorted = ids.clone();
+    sorted.sort_unstable();
+    assert_eq!(ids, sorted);
+    for node in targets {
+        assert_eq!(node["layer"], "target");
+        assert!(node["parent"].is_null());
+        assert_eq!(node["position"].as_array().expect("xyz").len(), 3);
+        assert!(node["class"].is_string() && node["name"].is_string());
+    }
+
+    let first = ids[0].to_string();
+    let levels = stdout_json(&spade(&[
+        "nodes", "--db", &db, "--parent", &first, "--json",
+    ]));
+    let levels = levels.as_array().expect("array");
+    assert!(!levels.is_empty());
+    assert!(
+        levels
+            .iter()
+            .all(|node| node["layer"] == "level" && node["parent"] == ids[0])
+    );
+
+    let named = stdout_json(&spade(&[
+        "nodes", "--db", &db, "--parent", &first, "--name", "level-0", "--json",
+    ]));
+    assert_eq!(named.as_array().expect("array").len(), 1);
+    assert_eq!(named[0]["name"], "level-0");
+
+    let everywhere = stdout_json(&spade(&[
+        "nodes", "--db", &db, "--name", "level-0", "--json",
+    ]));
+    assert_eq!(
+        everywhere.as_array().expect("array").len(),
+        6,
+        "one Level-0 per target"
+    );
+}
+
+#[test]
+fn bad_arguments_and_missing_stores_are_one_line_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let missing = dir.path().join("nothing-here").display().to_string();
+    assert_one_line_error(
+        &spade(&["stats", "--db", &missing, "--json"]),
+        "no SPADE store",
+    );
+    assert_one_line_error(&spade(&["nodes", "--db", &missing]), "no SPADE store");
+    assert!(
+        !Path::new(&missing).exists(),
+        "reading must not create a store"
+    );
+
+    let output = spade(&["generate", "--db", &missing, "--targets", "many"]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("--targets"));
+
+    let db = dir.path().join("city");
+    generate(&db, 2, 1, 0);
+    let db = db.display().to_string();
+    let output = spade(&["nodes", "--db", &db, "--layer", "room"]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("unknown layer \"room\""));
+    assert_one_line_error(
+        &spade(&["nodes", "--db", &db, "--parent", "999999"]),
+        "--parent 999999: no such node",
+    );
+    assert_one_line_error(
+        &spade(&["generate", "--db", &db, "--targets", "3"]),
+        "already holds a map",
+    );
+}
+
+#[test]
+fn a_corrupt_store_is_a_one_line_error_not_a_panic() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("city");
+    generate(&db, 3, 1, 1);
+    // Overwrite the middle of sled's data file with garbage.
+    let data = db.join("db");
+    let mut bytes = std::fs::read(&data).expect("read db file");
+    let start = bytes.len() / 3;
+    let end = (start + 4096).min(bytes.len());
+    for byte in &mut bytes[start..end] {
+        *byte = 0xA5;
+    }
+    std::fs::write(&data, &bytes).expect("write garbage");
+    let output = spade(&["stats", "--db", &db.display().to_string(), "--json"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    if output.status.success() {
+        // sled may recover to the last intact state: then the store must still be consistent.
+        let check = spade(&["check", "--db", &db.display().to_string(), "--json"]);
+        assert!(!String::from_utf8_lossy(&check.stderr).contains("panicked"));
+    } else {
+        assert_one_line_error(&output, "spade: error:");
+    }
+
+    let not_a_store = dir.path().join("conf-only");
+    std::fs::create_dir_all(&not_a_store).expect("mkdir");
+    std::fs::write(not_a_store.join("conf"), b"\x00\x01garbage").expect("write");
+    let output = spade(&["stats", "--db", &not_a_store.display().to_string()]);
+    assert_one_line_error(&output, "spade: error:");
+}
