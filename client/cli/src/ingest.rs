@@ -3,6 +3,7 @@
 use std::time::Instant;
 
 use anyhow::Result;
+use spade_model::Layer;
 use spade_sim::City;
 use spade_storage::{Store, WriteBatch};
 
@@ -28,8 +29,9 @@ impl IngestReport {
     }
 }
 
-/// Writes every node, then every edge, of `city` in batches of `batch_records`, each one
-/// validated, committed and flushed; `progress(done, total)` after each batch.
+/// Writes every node, then every edge, of `city` in batches of about `batch_records` (node
+/// batches end at a target boundary), each one validated, committed and flushed;
+/// `progress(done, total)` after each batch.
 ///
 /// # Errors
 /// The first batch the store refuses or fails to write; the batches before it stay committed.
@@ -61,11 +63,14 @@ pub fn load_city(
         Ok(())
     };
     for node in &city.nodes {
-        batch.upsert_node(node.clone());
-        if batch.len() == batch_records {
+        // A Target names its transition Level, so a batch ends only before a Target: each
+        // target comes with its whole subtree.
+        if batch.len() >= batch_records && node.layer() == Layer::Target {
             flush(&mut batch, &mut done)?;
         }
+        batch.upsert_node(node.clone());
     }
+    flush(&mut batch, &mut done)?;
     for edge in &city.edges {
         batch.upsert_edge(edge.clone());
         if batch.len() == batch_records {

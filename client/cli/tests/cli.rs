@@ -238,3 +238,27 @@ fn a_corrupt_store_is_a_one_line_error_not_a_panic() {
     let output = spade(&["stats", "--db", &not_a_store.display().to_string()]);
     assert_one_line_error(&output, "spade: error:");
 }
+
+#[test]
+fn small_batches_never_split_a_target_from_its_transition_level() {
+    // Regression: with batches cut by record count alone, a Target could land in one batch and
+    // the Level it names as its transition level in the next, and the ingest failed.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("city").display().to_string();
+    let output = spade(&[
+        "generate",
+        "--db",
+        &db,
+        "--targets",
+        "3",
+        "--batch-records",
+        "1",
+        "--json",
+    ]);
+    let stats = stdout_json(&output);
+    assert_eq!(stats["nodes"]["target"], 3);
+    assert!(
+        stats["revision"].as_u64().expect("revision") > 3,
+        "many small batches"
+    );
+}
