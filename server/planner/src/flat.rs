@@ -1,0 +1,106 @@
+//! The flat baselines: one Dijkstra over the whole Pose layer.
+//!
+//! * `flat`: the paper's "original graph": every edge between two poses, of every relation, in
+//!   one adjacency; the search skips the arcs that are not traversable (or Blocked) on the fly.
+//! * `flat-subsampled`: the same over the traversable pose edges only (Blocked ones are still
+//!   skipped on the fly, as in the projected local graphs).
+//!
+//! Both are built once per map revision and reused across queries.
+
+use std::collections::HashSet;
+
+use spade_model::read::SceneRead;
+use spade_model::{CsrGraph, Edge, NodeId, RelationKind, TaskMode};
+
+use crate::index::PoseIndex;
+use crate::search::{Counters, Goal, Path, Search};
+use crate::{Result, scene_error};
+
+/// A pose-layer graph for a flat baseline.
+#[derive(Debug)]
+pub struct FlatGraph {
+    graph: CsrGraph,
+    subsampled: bool,
+}
+
+/// A flat search's answer: the pose sequence with the edges taken.
+pub(crate) struct FlatPath {
+    /// `(pose, arrived by (edge, cost))`, the start first.
+    pub poses: Vec<(NodeId, Option<(spade_model::EdgeId, f64)>)>,
+}
+
+impl FlatGraph {
+    /// Reads every edge once and keeps those between two poses of `index` (`subsampled`: only
+    /// the traversable ones).
+    ///
+    /// # Errors
+    /// [`crate::PlanError::Scene`] if the scene cannot be read.
+    pub fn build<S: SceneRead>(scene: &S, index: &PoseIndex, subsampled: bool) -> Result<Self> {
+        let mut edges: Vec<Edge> = Vec::new();
+        scene
+            .for_each_edge(&mut |edge| {
+                let poses = index.pose(edge.src).is_some() && index.pose(edge.dst).is_some();
+                let kept = !subsampled || edge.relation.kind() == RelationKind::Traversable;
+                if poses && kept && edge.src != edge.dst {
+                    edges.push(edge.clone());
+                }
+            })
+            .map_err(scene_error)?;
+        Ok(FlatGraph {
+            graph: CsrGraph::from_edges(0, TaskMode::PathFinding, &edges),
+            subsampled,
+        })
+    }
+
+    /// Whether this is the traversable-only graph.
+    pub fn is_subsampled(&self) -> bool {
+        self.subsampled
+    }
+
+    /// Edges in the adjacency: the graph size the baseline exposes to every query.
+    pub fn edge_count(&self) -> usize {
+        self.graph.arc_count() / 2
+    }
+
+    /// The cheapest path from `start` to any of `goals`; `None` if there is none.
+    pub(crate) fn shortest(
+        &self,
+        search: &mut Search,
+        start: NodeId,
+        goals: &[NodeId],
+        counters: &mut Counters,
+    ) -> Option<FlatPath> {
+        if goals.contains(&start) {
+            return Some(FlatPath {
+                poses: vec![(start, None)],
+            });
+        }
+        let slot = |node: NodeId| {
+            self.graph
+                .index_of(node)
+                .and_then(|index| u32::try_from(index).ok())
+        };
+        let source = slot(start)?;
+        let wanted: HashSet<u32> = goals.iter().filter_map(|goal| slot(*goal)).collect();
+        let mut goal_slots: Vec<Goal> = wanted
+            .into_iter()
+            .map(|node| Goal {
+                node,
+                finish_cost: 0.0,
+            })
+            .collect();
+        goal_slots.sort_unstable_by_key(|goal| goal.node);
+        let Path { nodes, arcs, .. } =
+            search.shortest(&self.graph, source, &goal_slots, None, counters)?;
+        let mut poses = vec![(start, None)];
+        for (step, arc) in arcs.iter().enumerate() {
+            let arc = *arc as usize;
+            let head = nodes.get(step + 1).copied()? as usize;
+            let pose = self.graph.node_at(head)?;
+            let edge = self.graph.edge_at(arc)?;
+            let cost = self.graph.weights.get(arc).copied()?;
+            poses.push((pose, Some((edge, cost))));
+        }
+        Some(FlatPath { poses })
+    }
+}

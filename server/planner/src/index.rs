@@ -1,0 +1,513 @@
+//! The planner's index of a map revision: a k-d tree over the pose positions for localisation,
+//! one per level for the transition-pose search, and the small hierarchy tables (targets,
+//! levels, feature positions by class) that localisation and goal resolution need.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::num::NonZero;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use spade_model::read::SceneRead;
+use spade_model::{AttrValue, LayerFields, Node, NodeId};
+
+use crate::{PlanError, Result, scene_error};
+
+/// The attribute of a Level node that designates its transition pose (an `Int` pose id).
+pub const TRANSITION_POSE_ATTRIBUTE: &str = "transition_pose";
+/// The name of the pose that is a level's transition pose when none is designated.
+pub const DEFAULT_TRANSITION_POSE_NAME: &str = "pose-0";
+
+/// Where a robot is in the 3DLSG: the answer of [`PoseIndex::localize`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Localized {
+    /// The pose nearest the robot.
+    pub pose: NodeId,
+    /// That pose's level.
+    pub level: NodeId,
+    /// That level's target.
+    pub target: NodeId,
+    /// The robot's distance to the pose, metres.
+    pub distance_m: f64,
+    /// The robot's position as given, metres, map frame.
+    pub position: [f64; 3],
+}
+
+/// One view pose of the index.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseEntry {
+    /// Pose id.
+    pub id: NodeId,
+    /// Its level.
+    pub level: NodeId,
+    /// Its level's target.
+    pub target: NodeId,
+    /// Position, metres, map frame.
+    pub position: [f64; 3],
+    /// Heading, radians.
+    pub yaw_rad: f64,
+}
+
+/// One level of the index.
+#[derive(Debug)]
+pub struct LevelEntry {
+    /// Level id.
+    pub id: NodeId,
+    /// Its target.
+    pub target: NodeId,
+    /// Name, unique within the target.
+    pub name: String,
+    /// Level index (0 = ground).
+    pub index: i32,
+    /// The level's transition pose: the one designated by [`TRANSITION_POSE_ATTRIBUTE`], else
+    /// the pose named [`DEFAULT_TRANSITION_POSE_NAME`], else the pose of lowest id.
+    pub transition_pose: Option<NodeId>,
+    /// Its poses, by id.
+    pub poses: Vec<NodeId>,
+    tree: Option<ImmutableKdTree<f64, 3>>,
+}
+
+/// One target of the index.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TargetEntry {
+    /// Target id.
+    pub id: NodeId,
+    /// Name, unique among the targets.
+    pub name: String,
+    /// Semantic class.
+    pub class: String,
+    /// Position, metres, map frame.
+    pub position: [f64; 3],
+    /// The transition level (Level-0 in the paper): the target's designated one if it is a level
+    /// of this target, else its level of index 0, else its lowest level.
+    pub transition_level: Option<NodeId>,
+    /// Its levels, by id.
+    pub levels: Vec<NodeId>,
+}
+
+/// A feature position, by class.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FeatureEntry {
+    /// Feature id.
+    pub id: NodeId,
+    /// The pose that observes it (its parent).
+    pub pose: NodeId,
+    /// Position, metres, map frame.
+    pub position: [f64; 3],
+}
+
+/// The planner's index of one map revision. Build it once per revision with
+/// [`PoseIndex::build`] and rebuild it when nodes are added or removed (edge status changes
+/// do not touch it).
+#[derive(Debug)]
+pub struct PoseIndex {
+    tree: Option<ImmutableKdTree<f64, 3>>,
+    /// The pose slot of each tree item.
+    tree_slots: Vec<usize>,
+    /// Every pose, by id.
+    poses: Vec<PoseEntry>,
+    pose_slot: HashMap<NodeId, usize>,
+    levels: HashMap<NodeId, LevelEntry>,
+    targets: BTreeMap<NodeId, TargetEntry>,
+    target_names: BTreeMap<String, Vec<NodeId>>,
+    features_by_class: BTreeMap<String, Vec<FeatureEntry>>,
+    targets_by_class: BTreeMap<String, Vec<NodeId>>,
+}
+
+/// What the index keeps of a pose node while it is built.
+struct PoseNode {
+    id: NodeId,
+    parent: Option<NodeId>,
+    default_name: bool,
+    position: [f64; 3],
+    yaw_rad: f64,
+}
+
+/// How many poses the localisation looks at to break a distance tie by heading.
+const LOCALIZE_CANDIDATES: usize = 8;
+/// Distances closer than this count as a tie (metres).
+const TIE_M: f64 = 1e-9;
+
+fn finite(position: [f64; 3]) -> bool {
+    position.iter().all(|value| value.is_finite())
+}
+
+/// Squared Euclidean distance.
+pub(crate) fn distance_sq(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let [dx, dy, dz] = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    dx * dx + dy * dy + dz * dz
+}
+
+/// The absolute difference of two headings, in `[0, pi]`.
+fn heading_gap(a: f64, b: f64) -> f64 {
+    let gap = (a - b).rem_euclid(std::f64::consts::TAU);
+    gap.min(std::f64::consts::TAU - gap)
+}
+
+impl PoseIndex {
+    /// Reads every node once and builds the index.
+    ///
+    /// # Errors
+    /// [`PlanError::Scene`] if the scene cannot be read; [`PlanError::Inconsistent`] if a
+    /// pose's level or a level's target is missing.
+    pub fn build<S: SceneRead>(scene: &S) -> Result<PoseIndex> {
+        // Targets and levels are few and kept whole; poses and features are many, so only
+        // what the index needs is copied out of them.
+        let mut target_nodes: Vec<Node> = Vec::new();
+        let mut level_nodes: Vec<Node> = Vec::new();
+        let mut pose_nodes: Vec<PoseNode> = Vec::new();
+        let mut features_by_class: BTreeMap<String, Vec<FeatureEntry>> = BTreeMap::new();
+        scene
+            .for_each_node(&mut |node| match &node.fields {
+                LayerFields::Target { .. } => target_nodes.push(node.clone()),
+                LayerFields::Level { .. } => level_nodes.push(node.clone()),
+                LayerFields::Pose { yaw_rad } => pose_nodes.push(PoseNode {
+                    id: node.id,
+                    parent: node.parent,
+                    default_name: node.name == DEFAULT_TRANSITION_POSE_NAME,
+                    position: node.position,
+                    yaw_rad: *yaw_rad,
+                }),
+                LayerFields::Feature => {
+                    let Some(pose) = node.parent.filter(|_| finite(node.position)) else {
+                        return;
+                    };
+                    let entry = FeatureEntry {
+                        id: node.id,
+                        pose,
+                        position: node.position,
+                    };
+                    match features_by_class.get_mut(node.class.as_str()) {
+                        Some(entries) => entries.push(entry),
+                        None => {
+                            features_by_class.insert(node.class.clone(), vec![entry]);
+                        }
+                    }
+                }
+            })
+            .map_err(scene_error)?;
+
+        let mut targets = BTreeMap::new();
+        let mut target_names: BTreeMap<String, Vec<NodeId>> = BTreeMap::new();
+        let mut targets_by_class: BTreeMap<String, Vec<NodeId>> = BTreeMap::new();
+        let mut designated = HashMap::new();
+        for node in target_nodes {
+            if let LayerFields::Target {
+                transition_level: Some(level),
+                ..
+            } = node.fields
+            {
+                designated.insert(node.id, level);
+            }
+            target_names
+                .entry(node.name.clone())
+                .or_default()
+                .push(node.id);
+            targets_by_class
+                .entry(node.class.clone())
+                .or_default()
+                .push(node.id);
+            targets.insert(
+                node.id,
+                TargetEntry {
+                    id: node.id,
+                    name: node.name,
+                    class: node.class,
+                    position: node.position,
+                    transition_level: None,
+                    levels: Vec::new(),
+                },
+            );
+        }
+
+        let mut levels = HashMap::new();
+        let mut level_attrs: HashMap<NodeId, Option<NodeId>> = HashMap::new();
+        for node in level_nodes {
+            let Some(target) = node.parent.filter(|id| targets.contains_key(id)) else {
+                return Err(PlanError::Inconsistent {
+                    node_id: node.id,
+                    reason: "a level whose target is not in the map".to_owned(),
+                });
+            };
+            let index = match node.fields {
+                LayerFields::Level { index } => index,
+                LayerFields::Target { .. } | LayerFields::Pose { .. } | LayerFields::Feature => 0,
+            };
+            let designated_pose = match node.attributes.get(TRANSITION_POSE_ATTRIBUTE) {
+                Some(AttrValue::Int(id)) => u64::try_from(*id).ok().map(NodeId),
+                Some(
+                    AttrValue::Bool(_)
+                    | AttrValue::Float(_)
+                    | AttrValue::Text(_)
+                    | AttrValue::Vector(_),
+                )
+                | None => None,
+            };
+            level_attrs.insert(node.id, designated_pose);
+            if let Some(entry) = targets.get_mut(&target) {
+                entry.levels.push(node.id);
+            }
+            levels.insert(
+                node.id,
+                LevelEntry {
+                    id: node.id,
+                    target,
+                    name: node.name,
+                    index,
+                    transition_pose: None,
+                    poses: Vec::new(),
+                    tree: None,
+                },
+            );
+        }
+
+        let mut poses = Vec::with_capacity(pose_nodes.len());
+        let mut default_named: HashSet<NodeId> = HashSet::new();
+        for node in pose_nodes {
+            let Some(level) = node.parent.and_then(|id| levels.get_mut(&id)) else {
+                return Err(PlanError::Inconsistent {
+                    node_id: node.id,
+                    reason: "a pose whose level is not in the map".to_owned(),
+                });
+            };
+            level.poses.push(node.id);
+            if node.default_name {
+                default_named.insert(node.id);
+            }
+            poses.push(PoseEntry {
+                id: node.id,
+                level: level.id,
+                target: level.target,
+                position: node.position,
+                yaw_rad: node.yaw_rad,
+            });
+        }
+
+        // Transition poses and per-level trees.
+        let positions: HashMap<NodeId, [f64; 3]> =
+            poses.iter().map(|pose| (pose.id, pose.position)).collect();
+        for level in levels.values_mut() {
+            level.poses.sort_unstable();
+            let designated = level_attrs
+                .get(&level.id)
+                .copied()
+                .flatten()
+                .filter(|pose| level.poses.binary_search(pose).is_ok());
+            let by_name = level
+                .poses
+                .iter()
+                .copied()
+                .find(|pose| default_named.contains(pose));
+            level.transition_pose = designated
+                .or(by_name)
+                .or_else(|| level.poses.first().copied());
+            let points: Vec<[f64; 3]> = level
+                .poses
+                .iter()
+                .filter_map(|pose| positions.get(pose).copied())
+                .filter(|position| finite(*position))
+                .collect();
+            if points.len() == level.poses.len() && !points.is_empty() {
+                level.tree = Some(ImmutableKdTree::new_from_slice(&points));
+            }
+        }
+
+        // Transition levels.
+        for target in targets.values_mut() {
+            target.levels.sort_unstable();
+            let designated = designated
+                .get(&target.id)
+                .copied()
+                .filter(|level| target.levels.binary_search(level).is_ok());
+            let lowest = target
+                .levels
+                .iter()
+                .filter_map(|id| levels.get(id))
+                .min_by_key(|level| (level.index != 0, level.index, level.id))
+                .map(|level| level.id);
+            target.transition_level = designated.or(lowest);
+        }
+
+        poses.sort_unstable_by_key(|pose| pose.id);
+        let pose_slot = poses
+            .iter()
+            .enumerate()
+            .map(|(slot, pose)| (pose.id, slot))
+            .collect();
+        // Poses without a finite position stay plannable but cannot be localised at.
+        let tree_slots: Vec<usize> = (0..poses.len())
+            .filter(|slot| poses.get(*slot).is_some_and(|pose| finite(pose.position)))
+            .collect();
+        let points: Vec<[f64; 3]> = tree_slots
+            .iter()
+            .filter_map(|slot| poses.get(*slot).map(|pose| pose.position))
+            .collect();
+        let tree = (!points.is_empty()).then(|| ImmutableKdTree::new_from_slice(&points));
+
+        Ok(PoseIndex {
+            tree,
+            tree_slots,
+            poses,
+            pose_slot,
+            levels,
+            targets,
+            target_names,
+            features_by_class,
+            targets_by_class,
+        })
+    }
+
+    /// Number of poses indexed.
+    pub fn pose_count(&self) -> usize {
+        self.poses.len()
+    }
+
+    /// The nearest pose to the robot at `(x, y, z)` with heading `yaw_rad`, its level and its
+    /// target. Among poses at the same distance the one whose heading is closest to the robot's
+    /// wins, then the lowest id.
+    ///
+    /// # Errors
+    /// [`PlanError::NonFiniteStart`] for a NaN or infinite input; [`PlanError::EmptyMap`] if
+    /// the map has no pose; [`PlanError::TooFarFromMap`] if the nearest pose is farther than
+    /// `max_distance_m`.
+    pub fn localize(&self, start: [f64; 4], max_distance_m: f64) -> Result<Localized> {
+        for (field, value) in ["x", "y", "z", "yaw"].into_iter().zip(start) {
+            if !value.is_finite() {
+                return Err(PlanError::NonFiniteStart { field });
+            }
+        }
+        let [x, y, z, yaw_rad] = start;
+        let position = [x, y, z];
+        let Some(tree) = &self.tree else {
+            return Err(PlanError::EmptyMap);
+        };
+        let count = NonZero::new(LOCALIZE_CANDIDATES.min(self.tree_slots.len()))
+            .ok_or(PlanError::EmptyMap)?;
+        let near = tree.nearest_n::<SquaredEuclidean>(&position, count);
+        let best = near
+            .iter()
+            .filter_map(|hit| {
+                let slot = *self.tree_slots.get(usize::try_from(hit.item).ok()?)?;
+                let pose = self.poses.get(slot)?;
+                Some((distance_sq(pose.position, position).sqrt(), pose))
+            })
+            .min_by(|(da, a), (db, b)| {
+                let by_distance = if (da - db).abs() <= TIE_M {
+                    std::cmp::Ordering::Equal
+                } else {
+                    da.total_cmp(db)
+                };
+                by_distance
+                    .then_with(|| {
+                        heading_gap(a.yaw_rad, yaw_rad).total_cmp(&heading_gap(b.yaw_rad, yaw_rad))
+                    })
+                    .then_with(|| a.id.cmp(&b.id))
+            });
+        let Some((distance_m, pose)) = best else {
+            return Err(PlanError::EmptyMap);
+        };
+        if distance_m > max_distance_m {
+            return Err(PlanError::TooFarFromMap {
+                distance_m,
+                max_distance_m,
+                nearest_pose: pose.id,
+            });
+        }
+        Ok(Localized {
+            pose: pose.id,
+            level: pose.level,
+            target: pose.target,
+            distance_m,
+            position,
+        })
+    }
+
+    /// A pose by id.
+    pub fn pose(&self, pose_id: NodeId) -> Option<&PoseEntry> {
+        self.pose_slot
+            .get(&pose_id)
+            .and_then(|slot| self.poses.get(*slot))
+    }
+
+    /// A level by id.
+    pub fn level(&self, level_id: NodeId) -> Option<&LevelEntry> {
+        self.levels.get(&level_id)
+    }
+
+    /// A target by id.
+    pub fn target(&self, target_id: NodeId) -> Option<&TargetEntry> {
+        self.targets.get(&target_id)
+    }
+
+    /// The targets of this exact name (one in a well-formed map), by id.
+    pub fn targets_named(&self, name: &str) -> &[NodeId] {
+        self.target_names
+            .get(name)
+            .map(Vec::as_slice)
+            .unwrap_or(&[])
+    }
+
+    /// Every target name, sorted.
+    pub fn target_names(&self) -> impl Iterator<Item = &str> {
+        self.target_names.keys().map(String::as_str)
+    }
+
+    /// The features of a semantic class, by id.
+    pub fn features_of_class(&self, class: &str) -> &[FeatureEntry] {
+        self.features_by_class
+            .get(class)
+            .map(Vec::as_slice)
+            .unwrap_or(&[])
+    }
+
+    /// The targets of a semantic class, by id.
+    pub fn targets_of_class(&self, class: &str) -> &[NodeId] {
+        self.targets_by_class
+            .get(class)
+            .map(Vec::as_slice)
+            .unwrap_or(&[])
+    }
+
+    /// Every feature and target class, sorted, without repeats.
+    pub fn classes(&self) -> Vec<&str> {
+        let mut classes: Vec<&str> = self
+            .features_by_class
+            .keys()
+            .chain(self.targets_by_class.keys())
+            .map(String::as_str)
+            .collect();
+        classes.sort_unstable();
+        classes.dedup();
+        classes
+    }
+
+    /// The poses of `level_id` nearest first to `point` (k-d tree over the level's poses), ties
+    /// by id.
+    pub fn level_poses_by_distance(&self, level_id: NodeId, point: [f64; 3]) -> Vec<NodeId> {
+        let Some(level) = self.levels.get(&level_id) else {
+            return Vec::new();
+        };
+        let Some(count) = NonZero::new(level.poses.len()) else {
+            return Vec::new();
+        };
+        let mut ranked: Vec<(f64, NodeId)> = match &level.tree {
+            Some(tree) if finite(point) => tree
+                .nearest_n::<SquaredEuclidean>(&point, count)
+                .into_iter()
+                .filter_map(|hit| {
+                    let pose = *level.poses.get(usize::try_from(hit.item).ok()?)?;
+                    Some((hit.distance, pose))
+                })
+                .collect(),
+            Some(_) | None => level
+                .poses
+                .iter()
+                .map(|pose| {
+                    let at = self.pose(*pose).map(|entry| entry.position);
+                    let distance = at.map_or(f64::INFINITY, |at| distance_sq(at, point));
+                    (distance, *pose)
+                })
+                .collect(),
+        };
+        ranked.sort_by(|(da, a), (db, b)| da.total_cmp(db).then(a.cmp(b)));
+        ranked.into_iter().map(|(_, pose)| pose).collect()
+    }
+}

@@ -1,0 +1,231 @@
+//! The SPADE planner: localisation, semantic goals, and hierarchical routes over a 3DLSG.
+//!
+//! The planner is pure: it works over [`SceneRead`](spade_model::read::SceneRead) (the store
+//! implements it; [`MemoryScene`] does in memory) and never does I/O itself. A plan goes as in
+//! the paper:
+//!
+//! 1. [`PoseIndex::localize`]: the nearest pose to the robot (k-d tree), its level and target.
+//! 2. [`resolve`]: the goal's terminal Target, Level and Pose ([`Goal`], [`parse_goal`]).
+//! 3. The global route: Dijkstra on the target graph (`Scope::Global`, path finding; Blocked
+//!    edges never used), with k loopless alternatives (Yen) on request.
+//! 4. Per segment, the local route through only the local graphs on the way (rules below).
+//! 5. At the terminal target, down to the terminal level and pose.
+//!
+//! Two baselines answer through the same [`Planner`]: [`PlannerKind::Flat`] and
+//! [`PlannerKind::FlatSubsampled`]. Every [`Route`] reports per step what it touched
+//! ([`Touched`]): graphs loaded, nodes settled, edges relaxed, edges exposed (the edges of the
+//! projected local graphs loaded, each graph counted once per plan), microseconds.
+//!
+//! # The rules of the local walk
+//!
+//! * **Transition level** of a target: its designated one (`LayerFields::Target`), else its
+//!   level of index 0, else its lowest level.
+//! * **Transition pose** of a level (the terminal pose of `GoTo <level> of <target>`): the pose
+//!   designated by the level's [`TRANSITION_POSE_ATTRIBUTE`] attribute, else the pose named
+//!   [`DEFAULT_TRANSITION_POSE_NAME`] (`pose-0`), else its lowest-id pose.
+//! * **Between levels** of one target: Dijkstra on `G_L` (`Scope::Within(target)`) gives the
+//!   level sequence; each step leaves through a pose with a crossing in
+//!   `Scope::between(level, next)`, the one whose reach plus crossing is cheapest (in a
+//!   generated city: pose-0, the stairs). A step whose crossing cannot be reached bans that
+//!   Level-Level edge and replans on `G_L`.
+//! * **Between targets**: the exit is the pose of the current target's transition level nearest
+//!   (k-d tree) the next target among those with a passable crossing in
+//!   `Scope::between(target, next)`, else the next nearest (then exits on other levels); the
+//!   crossing taken from it is its cheapest, into the closest reachable pose of the next target.
+//!   No exit reachable: that Target-Target edge is banned and the global route replanned from
+//!   the current target (at most `PlanOptions::max_replans` times).
+//! * **`GoTo <target>`** ends at the first pose of the target's transition level the route
+//!   reaches; `Inspect` ends at the pose observing the feature.
+//! * **Costs**: a route costs the sum of its pose edges, crossings included, so a level change
+//!   costs its pose crossing. Target-Target and Level-Level costs only choose the sequences.
+//!   The walk follows the paper's rules rather than the pose-optimal path, so its cost is at
+//!   least the flat optimum (7% above it on one corner-to-corner query of a 10,000-target city).
+//!
+//! ```
+//! use spade_model::{Edge, EdgeId, LayerFields, InspectionStatus, Node, NodeId, Relation};
+//! use spade_planner::{MemoryScene, PlanOptions, Planner, PlannerKind};
+//!
+//! // Two kiosks, each one level of two poses; pose 4 faces pose 7 across the street.
+//! let target = |id: u64, name: &str, x: f64| {
+//!     let fields = LayerFields::Target {
+//!         inspection: InspectionStatus::Pending,
+//!         transition_level: Some(NodeId(id + 1)),
+//!     };
+//!     Node::with_fields(NodeId(id), None, name, "kiosk", [x, 0.0, 0.0], fields)
+//! };
+//! let nodes = vec![
+//!     target(1, "kiosk-1", 0.0),
+//!     Node::level(NodeId(2), NodeId(1), "level-0", 0, [0.0, 0.0, 0.0]),
+//!     Node::pose(NodeId(3), NodeId(2), "pose-0", [-5.0, 0.0, 1.5], 0.0),
+//!     Node::pose(NodeId(4), NodeId(2), "pose-1", [5.0, 0.0, 1.5], 0.0),
+//!     target(5, "kiosk-2", 40.0),
+//!     Node::level(NodeId(6), NodeId(5), "level-0", 0, [40.0, 0.0, 0.0]),
+//!     Node::pose(NodeId(7), NodeId(6), "pose-0", [35.0, 0.0, 1.5], 0.0),
+//!     Node::pose(NodeId(8), NodeId(6), "pose-1", [45.0, 0.0, 1.5], 0.0),
+//! ];
+//! let edge = |id: u64, a: u64, b: u64, cost: f64| {
+//!     Edge::new(EdgeId(id), NodeId(a), NodeId(b), Relation::traversable(cost))
+//! };
+//! let edges = vec![
+//!     edge(1, 3, 4, 10.0),  // inside kiosk-1
+//!     edge(2, 7, 8, 10.0),  // inside kiosk-2
+//!     edge(3, 4, 7, 30.0),  // the street crossing between them
+//!     edge(4, 1, 5, 40.0),  // the Target-Target edge it realises
+//! ];
+//! let scene = MemoryScene::new(nodes, edges)?;
+//!
+//! let mut planner = Planner::new(&scene, PlannerKind::Spade)?;
+//! let route = planner.plan(&scene, [-5.0, 0.5, 1.5, 0.0], "GoTo pose-1 of kiosk-2", &PlanOptions::default());
+//! // `pose-1` is a pose, not a level: the error lists the closest level names.
+//! assert!(route.unwrap_err().to_string().contains("level-0"));
+//!
+//! let route = planner.plan(&scene, [-5.0, 0.5, 1.5, 0.0], "Inspect #8", &PlanOptions::default())?;
+//! assert_eq!(route.targets, [NodeId(1), NodeId(5)]);
+//! assert_eq!(route.pose_ids(), [NodeId(3), NodeId(4), NodeId(7), NodeId(8)]);
+//! assert_eq!(route.cost_m, 50.0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use spade_model::{NodeId, Scope};
+
+mod flat;
+mod goal;
+mod index;
+mod memory;
+mod planner;
+mod resolve;
+mod route;
+mod search;
+mod spade;
+
+pub use flat::FlatGraph;
+pub use goal::{Goal, GoalParseError, parse_goal};
+pub use index::{
+    DEFAULT_TRANSITION_POSE_NAME, FeatureEntry, LevelEntry, Localized, PoseEntry, PoseIndex,
+    TRANSITION_POSE_ATTRIBUTE, TargetEntry,
+};
+pub use memory::{MemoryScene, MemorySceneError};
+pub use planner::{PlanOptions, Planner, PlannerKind, UnknownPlanner};
+pub use resolve::{NameKind, Terminal, resolve};
+pub use route::{GlobalRoute, Route, RoutePose, Segment, Step, StepStats, Touched};
+
+/// What planning can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// The map has no pose to localise the robot at.
+    #[error("the map has no pose to localise the robot at")]
+    EmptyMap,
+    /// A coordinate of the robot's start is NaN or infinite.
+    #[error("start.{field} is not finite")]
+    NonFiniteStart {
+        /// `x`, `y`, `z` or `yaw`.
+        field: &'static str,
+    },
+    /// The robot is farther than allowed from every pose.
+    #[error(
+        "the robot is {distance_m:.2} m from the nearest pose (#{nearest_pose}), farther than \
+         the allowed {max_distance_m} m"
+    )]
+    TooFarFromMap {
+        /// Distance to the nearest pose, metres.
+        distance_m: f64,
+        /// The allowed distance, metres.
+        max_distance_m: f64,
+        /// The nearest pose.
+        nearest_pose: NodeId,
+    },
+    /// The goal does not parse.
+    #[error(transparent)]
+    Parse(#[from] GoalParseError),
+    /// A name in the goal names nothing.
+    #[error("unknown {kind} `{name}`{}{}", in_text(.within), closest_text(.candidates))]
+    UnknownName {
+        /// What the name should have named.
+        kind: NameKind,
+        /// The name as given.
+        name: String,
+        /// Where it was looked up (`level-1 of building-2`), if not the whole map.
+        within: Option<String>,
+        /// The closest names by edit distance, closest first.
+        candidates: Vec<String>,
+    },
+    /// A name in the goal names several nodes.
+    #[error("ambiguous {kind} `{name}`: it names {}; use `#<id>`", .candidates.join(", "))]
+    AmbiguousName {
+        /// What the name names.
+        kind: NameKind,
+        /// The name as given.
+        name: String,
+        /// What it names, each with its id.
+        candidates: Vec<String>,
+    },
+    /// No node has this id.
+    #[error("no node #{node_id} in the map")]
+    UnknownNode {
+        /// The id asked for.
+        node_id: NodeId,
+    },
+    /// The node cannot be planned to.
+    #[error("cannot plan to #{node_id}: {reason}")]
+    NotPlannable {
+        /// The node.
+        node_id: NodeId,
+        /// Why.
+        reason: String,
+    },
+    /// No route without Blocked edges.
+    #[error("no path from #{from} to #{to}{}", scope_text(.scope))]
+    NoPath {
+        /// Where the search started (a target, level or pose).
+        from: NodeId,
+        /// What it had to reach.
+        to: NodeId,
+        /// The graph searched: the target graph, a local graph, or `None` for a flat
+        /// baseline's pose layer.
+        scope: Option<Scope>,
+    },
+    /// The map contradicts itself, or the planner's index is of another revision.
+    #[error("inconsistent map at #{node_id}: {reason}")]
+    Inconsistent {
+        /// The node.
+        node_id: NodeId,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The scene could not be read.
+    #[error("reading the scene failed: {source}")]
+    Scene {
+        /// The reader's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// The planner's result type.
+pub type Result<T, E = PlanError> = std::result::Result<T, E>;
+
+pub(crate) fn scene_error<E: std::error::Error + Send + Sync + 'static>(error: E) -> PlanError {
+    PlanError::Scene {
+        source: Box::new(error),
+    }
+}
+
+fn in_text(within: &Option<String>) -> String {
+    within
+        .as_ref()
+        .map_or_else(String::new, |within| format!(" in {within}"))
+}
+
+fn closest_text(candidates: &[String]) -> String {
+    if candidates.is_empty() {
+        String::new()
+    } else {
+        format!("; closest: {}", candidates.join(", "))
+    }
+}
+
+fn scope_text(scope: &Option<Scope>) -> String {
+    match scope {
+        Some(scope) => format!(" in {scope}"),
+        None => " in the pose layer".to_owned(),
+    }
+}

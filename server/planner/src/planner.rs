@@ -1,0 +1,374 @@
+//! The one planning interface, over SPADE and the two flat baselines.
+
+use std::fmt;
+use std::str::FromStr;
+use std::sync::Arc;
+use std::time::Instant;
+
+use spade_model::NodeId;
+use spade_model::read::SceneRead;
+
+use crate::flat::FlatGraph;
+use crate::index::PoseIndex;
+use crate::resolve::resolve;
+use crate::route::{Route, RoutePose, Segment, Step, StepStats, Touched};
+use crate::search::{Counters, Search};
+use crate::spade::Walk;
+use crate::{Goal, Localized, PlanError, Result, Terminal, parse_goal};
+
+/// Which planner answers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PlannerKind {
+    /// Hierarchical: global on the target graph, local layer graphs only on the way.
+    Spade,
+    /// Dijkstra over the whole pose layer of the multi-domain graph, filtering on the fly.
+    Flat,
+    /// Dijkstra over the traversable pose subgraph.
+    FlatSubsampled,
+}
+
+impl PlannerKind {
+    /// Every kind.
+    pub const ALL: [PlannerKind; 3] = [
+        PlannerKind::Spade,
+        PlannerKind::Flat,
+        PlannerKind::FlatSubsampled,
+    ];
+
+    /// The name used on the command line and in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlannerKind::Spade => "spade",
+            PlannerKind::Flat => "flat",
+            PlannerKind::FlatSubsampled => "flat-subsampled",
+        }
+    }
+}
+
+impl fmt::Display for PlannerKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The error of parsing a [`PlannerKind`].
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown planner `{0}`: expected spade, flat or flat-subsampled")]
+pub struct UnknownPlanner(pub String);
+
+impl FromStr for PlannerKind {
+    type Err = UnknownPlanner;
+
+    fn from_str(name: &str) -> std::result::Result<PlannerKind, UnknownPlanner> {
+        PlannerKind::ALL
+            .into_iter()
+            .find(|kind| kind.as_str() == name)
+            .ok_or_else(|| UnknownPlanner(name.to_owned()))
+    }
+}
+
+/// Options of one plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanOptions {
+    /// The farthest the robot may be from every pose and still be localised, metres.
+    pub max_distance_m: f64,
+    /// How many next-best loopless global routes to report besides the best (Yen); spade only.
+    pub alternatives: usize,
+    /// How many times a plan may ban a Target-Target edge whose segment has no local route and
+    /// replan globally before it gives up.
+    pub max_replans: usize,
+}
+
+impl Default for PlanOptions {
+    fn default() -> PlanOptions {
+        PlanOptions {
+            max_distance_m: 10.0,
+            alternatives: 0,
+            max_replans: 16,
+        }
+    }
+}
+
+/// A planner for one map revision: the index (and a flat baseline's graph) built once, and
+/// search state reused across queries. Clones share the index and start with fresh search
+/// state, so each thread can hold its own.
+#[derive(Debug)]
+pub struct Planner {
+    kind: PlannerKind,
+    index: Arc<PoseIndex>,
+    flat: Option<Arc<FlatGraph>>,
+    search: Search,
+}
+
+impl Clone for Planner {
+    fn clone(&self) -> Planner {
+        Planner {
+            kind: self.kind,
+            index: self.index.clone(),
+            flat: self.flat.clone(),
+            search: Search::default(),
+        }
+    }
+}
+
+fn micros_since(started: Instant) -> u64 {
+    u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX)
+}
+
+impl Planner {
+    /// A planner of `kind` over `scene`: builds its [`PoseIndex`] and, for a flat baseline, its
+    /// pose-layer graph.
+    ///
+    /// # Errors
+    /// As [`PoseIndex::build`] and [`FlatGraph::build`].
+    pub fn new<S: SceneRead>(scene: &S, kind: PlannerKind) -> Result<Planner> {
+        let index = Arc::new(PoseIndex::build(scene)?);
+        Planner::with_index(scene, index, kind)
+    }
+
+    /// A planner sharing an index already built for this revision (planners of several kinds
+    /// over one map).
+    ///
+    /// # Errors
+    /// As [`FlatGraph::build`].
+    pub fn with_index<S: SceneRead>(
+        scene: &S,
+        index: Arc<PoseIndex>,
+        kind: PlannerKind,
+    ) -> Result<Planner> {
+        let flat = match kind {
+            PlannerKind::Spade => None,
+            PlannerKind::Flat => Some(Arc::new(FlatGraph::build(scene, &index, false)?)),
+            PlannerKind::FlatSubsampled => Some(Arc::new(FlatGraph::build(scene, &index, true)?)),
+        };
+        Ok(Planner {
+            kind,
+            index,
+            flat,
+            search: Search::default(),
+        })
+    }
+
+    /// The planner's kind.
+    pub fn kind(&self) -> PlannerKind {
+        self.kind
+    }
+
+    /// The index it plans with.
+    pub fn index(&self) -> &Arc<PoseIndex> {
+        &self.index
+    }
+
+    /// The flat baseline's graph; `None` for spade.
+    pub fn flat_graph(&self) -> Option<&FlatGraph> {
+        self.flat.as_deref()
+    }
+
+    /// Plans from the robot at `start` (`[x, y, z, yaw]`: metres, map frame, z up, yaw in
+    /// radians) to the goal written in the goal grammar ([`parse_goal`]).
+    ///
+    /// # Errors
+    /// [`PlanError::Parse`] for a goal that does not parse; as [`Planner::plan_goal`] otherwise.
+    pub fn plan<S: SceneRead>(
+        &mut self,
+        scene: &S,
+        start: [f64; 4],
+        goal: &str,
+        options: &PlanOptions,
+    ) -> Result<Route> {
+        let goal = parse_goal(goal)?;
+        self.plan_goal(scene, start, &goal, options)
+    }
+
+    /// Plans from the robot at `start` to a parsed goal.
+    ///
+    /// # Errors
+    /// Localisation errors ([`PlanError::EmptyMap`], [`PlanError::TooFarFromMap`],
+    /// [`PlanError::NonFiniteStart`]), resolution errors ([`PlanError::UnknownName`],
+    /// [`PlanError::AmbiguousName`], [`PlanError::UnknownNode`], [`PlanError::NotPlannable`]),
+    /// [`PlanError::NoPath`] when the terminal pose cannot be reached without Blocked edges,
+    /// and [`PlanError::Scene`] when a read fails.
+    pub fn plan_goal<S: SceneRead>(
+        &mut self,
+        scene: &S,
+        start: [f64; 4],
+        goal: &Goal,
+        options: &PlanOptions,
+    ) -> Result<Route> {
+        let started = Instant::now();
+        let localized = self.index.localize(start, options.max_distance_m)?;
+        let localize_step = StepStats {
+            step: Step::Localize,
+            touched: Touched {
+                micros: micros_since(started),
+                ..Touched::default()
+            },
+            scopes_loaded: Vec::new(),
+        };
+        let resolve_started = Instant::now();
+        let terminal = resolve(scene, &self.index, goal, localized.position)?;
+        let resolve_step = StepStats {
+            step: Step::Resolve,
+            touched: Touched {
+                micros: micros_since(resolve_started),
+                ..Touched::default()
+            },
+            scopes_loaded: Vec::new(),
+        };
+        let mut route = self.plan_from(scene, &localized, &terminal, options)?;
+        route.steps.insert(0, resolve_step);
+        route.steps.insert(0, localize_step);
+        route.micros = micros_since(started);
+        Ok(route)
+    }
+
+    /// Plans from an already localised robot to already resolved terminal nodes (the
+    /// navigation stream replans this way).
+    ///
+    /// # Errors
+    /// [`PlanError::NoPath`], [`PlanError::Inconsistent`] or [`PlanError::Scene`].
+    pub fn plan_from<S: SceneRead>(
+        &mut self,
+        scene: &S,
+        start: &Localized,
+        terminal: &Terminal,
+        options: &PlanOptions,
+    ) -> Result<Route> {
+        let started = Instant::now();
+        let mut route = match &self.flat {
+            None => {
+                let mut walk = Walk::new(scene, &self.index, &mut self.search);
+                let outcome =
+                    walk.plan(start, terminal, options.alternatives, options.max_replans)?;
+                let cost_m = outcome.segments.iter().map(Segment::cost_m).sum();
+                Route {
+                    planner: self.kind,
+                    start: *start,
+                    terminal: Terminal {
+                        pose: Some(outcome.final_pose),
+                        ..*terminal
+                    },
+                    targets: outcome.targets,
+                    global_cost_m: outcome.global_cost_m,
+                    alternatives: outcome.alternatives,
+                    segments: outcome.segments,
+                    cost_m,
+                    steps: walk.into_steps(),
+                    micros: 0,
+                }
+            }
+            Some(flat) => {
+                let flat = flat.clone();
+                self.plan_flat(&flat, start, terminal)?
+            }
+        };
+        route.micros = micros_since(started);
+        Ok(route)
+    }
+
+    fn plan_flat(
+        &mut self,
+        flat: &FlatGraph,
+        start: &Localized,
+        terminal: &Terminal,
+    ) -> Result<Route> {
+        let started = Instant::now();
+        let goals: Vec<NodeId> = match terminal.pose {
+            Some(pose) => vec![pose],
+            None => self
+                .index
+                .level(terminal.level)
+                .map(|level| level.poses.clone())
+                .unwrap_or_default(),
+        };
+        let mut counters = Counters::default();
+        let path = flat
+            .shortest(&mut self.search, start.pose, &goals, &mut counters)
+            .ok_or(PlanError::NoPath {
+                from: start.pose,
+                to: terminal.pose.unwrap_or(terminal.level),
+                scope: None,
+            })?;
+        let mut poses = Vec::with_capacity(path.poses.len());
+        for (pose, via) in path.poses {
+            let entry = self.index.pose(pose).ok_or(PlanError::Inconsistent {
+                node_id: pose,
+                reason: "a pose missing from the planner's index".to_owned(),
+            })?;
+            poses.push(RoutePose {
+                pose,
+                level: entry.level,
+                target: entry.target,
+                position: entry.position,
+                via_edge: via.map(|(edge, _)| edge),
+                edge_cost_m: via.map_or(0.0, |(_, cost)| cost),
+            });
+        }
+        let final_pose = poses.last().map_or(start.pose, |pose| pose.pose);
+        let cost_m = poses.iter().map(|pose| pose.edge_cost_m).sum();
+        let segments = split_by_target(&poses, terminal.target);
+        let targets = segments.iter().map(|segment| segment.from_target).collect();
+        let step = StepStats {
+            step: Step::Flat,
+            touched: Touched {
+                graphs_loaded: 1,
+                nodes_settled: counters.settled,
+                edges_relaxed: counters.relaxed,
+                edges_exposed: flat.edge_count() as u64,
+                micros: micros_since(started),
+            },
+            scopes_loaded: Vec::new(),
+        };
+        Ok(Route {
+            planner: self.kind,
+            start: *start,
+            terminal: Terminal {
+                pose: Some(final_pose),
+                ..*terminal
+            },
+            targets,
+            global_cost_m: 0.0,
+            alternatives: Vec::new(),
+            segments,
+            cost_m,
+            steps: vec![step],
+            micros: 0,
+        })
+    }
+}
+
+/// A flat pose sequence cut into segments where it crosses from one target into another, the
+/// last one inside the final target (as spade's terminal segment).
+fn split_by_target(poses: &[RoutePose], terminal_target: NodeId) -> Vec<Segment> {
+    let mut segments: Vec<Segment> = Vec::new();
+    let mut current: Vec<RoutePose> = Vec::new();
+    for pose in poses {
+        if let Some(last) = current.last().copied() {
+            if last.target != pose.target {
+                current.push(*pose);
+                segments.push(segment_of(last.target, pose.target, current));
+                current = vec![RoutePose {
+                    via_edge: None,
+                    edge_cost_m: 0.0,
+                    ..*pose
+                }];
+                continue;
+            }
+        }
+        current.push(*pose);
+    }
+    let target = current.last().map_or(terminal_target, |pose| pose.target);
+    segments.push(segment_of(target, target, current));
+    segments
+}
+
+fn segment_of(from_target: NodeId, to_target: NodeId, poses: Vec<RoutePose>) -> Segment {
+    let mut levels: Vec<NodeId> = poses.iter().map(|pose| pose.level).collect();
+    levels.dedup();
+    Segment {
+        from_target,
+        to_target,
+        levels,
+        poses,
+    }
+}

@@ -1,0 +1,8 @@
+//! The planner's integration tests: one binary, one module per concern.
+
+mod grammar;
+mod localize;
+mod props;
+mod support;
+mod walk;
+mod yen;
