@@ -3,6 +3,11 @@
 
 use std::process::ExitCode;
 
+/// sled allocates and frees a node copy on most writes; glibc's allocator made that a third
+/// of ingest time. mimalloc ingests 1.66x faster (BENCHMARKS.md).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use clap::Parser;
 
 fn main() -> ExitCode {
