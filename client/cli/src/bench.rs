@@ -8,8 +8,14 @@
 //!   projected through the (scope, relation) index vs. read whole and filtered, per number of
 //!   extra edges: entries read and median time of each, and their ratio.
 //!
+//! * **planner** ([`planner`]): spade vs. flat vs. flat-subsampled on cross-city queries, per
+//!   city size and extra edges; and on the largest store, spade's first plan after open (cold:
+//!   local graphs read from disk) and warm.
+//!
 //! Timings are medians over repetitions in one process; ratios compare figures from the same
 //! run. Only `--release` builds give meaningful numbers.
+
+mod planner;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -17,6 +23,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use spade_model::{Layer, NodeId, Scope, TaskMode};
+use spade_planner::{PlanOptions, Planner, PlannerKind};
 use spade_sim::{City, CityConfig};
 use spade_storage::Store;
 
@@ -34,6 +41,9 @@ struct Plan {
     projection_extra_edges: Vec<u32>,
     repetitions: usize,
     reopens: usize,
+    planner_targets: Vec<usize>,
+    planner_queries: usize,
+    planner_repetitions: usize,
 }
 
 impl Plan {
@@ -48,6 +58,9 @@ impl Plan {
                 projection_extra_edges: vec![0, 2, 8],
                 repetitions: 21,
                 reopens: 3,
+                planner_targets: vec![100, 1_000],
+                planner_queries: 5,
+                planner_repetitions: 3,
             }
         } else {
             Plan {
@@ -59,6 +72,9 @@ impl Plan {
                 projection_extra_edges: vec![0, 2, 8],
                 repetitions: 101,
                 reopens: 5,
+                planner_targets: vec![100, 1_000, 10_000],
+                planner_queries: 15,
+                planner_repetitions: 5,
             }
         }
     }
@@ -85,6 +101,10 @@ struct OpenRow {
     median_open_ms: f64,
     median_project_global_ms: f64,
     global_edges: usize,
+    planner_build_s: f64,
+    cold_plan_us: f64,
+    warm_plan_median_us: f64,
+    plan_edges_exposed: u64,
 }
 
 #[derive(Debug, Serialize)]
@@ -107,13 +127,25 @@ struct Report {
     ingest: Vec<IngestRow>,
     open_and_project: Vec<OpenRow>,
     projection_vs_filter: Vec<ProjectionRow>,
+    planner: Vec<planner::PlannerRow>,
+}
+
+/// Which benchmarks `spade bench` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Suite {
+    /// Ingest, open, projections.
+    Storage,
+    /// Planners on generated cities.
+    Planner,
+    /// Both.
+    All,
 }
 
 /// Runs every storage benchmark and prints the JSON report (also to `out`).
 ///
 /// # Errors
 /// If a store cannot be written or read, or `out` cannot be written.
-pub fn run(quick: bool, out: Option<&Path>, work_dir: Option<&Path>) -> Result<()> {
+pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path>) -> Result<()> {
     if cfg!(debug_assertions) {
         eprintln!(
             "spade bench: this is a debug build; run `cargo run --release -p spade-cli -- bench` for real figures"
@@ -129,8 +161,41 @@ pub fn run(quick: bool, out: Option<&Path>, work_dir: Option<&Path>) -> Result<(
         ingest: Vec::new(),
         open_and_project: Vec::new(),
         projection_vs_filter: Vec::new(),
+        planner: Vec::new(),
     };
+    if suite != Suite::Planner {
+        storage_suite(&plan, &work, &mut report)?;
+    }
+    if suite != Suite::Storage {
+        for &targets in &plan.planner_targets {
+            for extra_edges in [0, 2, 8] {
+                let config = CityConfig {
+                    targets,
+                    seed: SEED,
+                    extra_edges,
+                };
+                for row in
+                    planner::bench_city(&config, plan.planner_queries, plan.planner_repetitions)?
+                {
+                    eprintln!(
+                        "plan {targets} targets K={extra_edges} {}: {:.0} us, {} edges exposed, cost x{:.3}",
+                        row.planner, row.median_us, row.median_edges_exposed, row.median_cost_ratio
+                    );
+                    report.planner.push(row);
+                }
+            }
+        }
+    }
 
+    let json = serde_json::to_string_pretty(&report)?;
+    println!("{json}");
+    if let Some(out) = out {
+        std::fs::write(out, &json).with_context(|| format!("cannot write {}", out.display()))?;
+    }
+    Ok(())
+}
+
+fn storage_suite(plan: &Plan, work: &Path, report: &mut Report) -> Result<()> {
     for &targets in &plan.ingest_targets {
         let config = CityConfig {
             targets,
@@ -145,9 +210,14 @@ pub fn run(quick: bool, out: Option<&Path>, work_dir: Option<&Path>) -> Result<(
         );
         report.ingest.push(row);
         if targets == plan.ingest_targets.iter().copied().max().unwrap_or(targets) {
+            let config = CityConfig {
+                targets,
+                seed: SEED,
+                extra_edges: plan.ingest_extra_edges,
+            };
             report
                 .open_and_project
-                .push(open_and_project(&dir, targets, plan.reopens)?);
+                .push(open_and_project(&dir, &config, plan.reopens)?);
         }
         std::fs::remove_dir_all(&dir).ok();
     }
@@ -187,12 +257,6 @@ pub fn run(quick: bool, out: Option<&Path>, work_dir: Option<&Path>) -> Result<(
         drop(store);
         std::fs::remove_dir_all(&dir).ok();
     }
-
-    let json = serde_json::to_string_pretty(&report)?;
-    println!("{json}");
-    if let Some(out) = out {
-        std::fs::write(out, &json).with_context(|| format!("cannot write {}", out.display()))?;
-    }
     Ok(())
 }
 
@@ -230,7 +294,7 @@ fn folder_bytes(dir: &Path) -> u64 {
         .sum()
 }
 
-fn open_and_project(dir: &Path, targets: usize, reopens: usize) -> Result<OpenRow> {
+fn open_and_project(dir: &Path, config: &CityConfig, reopens: usize) -> Result<OpenRow> {
     let mut opens = Vec::new();
     let mut projects = Vec::new();
     let mut global_edges = 0;
@@ -246,14 +310,36 @@ fn open_and_project(dir: &Path, targets: usize, reopens: usize) -> Result<OpenRo
         let counts = store.counts()?;
         records = (counts.nodes.iter().sum::<u64>() + counts.edges.iter().sum::<u64>()) as usize;
     }
+    // Spade over the store: the first plan reads every local graph on its way from disk.
+    let store = spade_migrations::open(dir)?;
+    let started = Instant::now();
+    let mut planner = Planner::new(&store, PlannerKind::Spade)?;
+    let planner_build_s = started.elapsed().as_secs_f64();
+    let city = City::generate(config);
+    let queries = planner::cross_city_queries(&city, 1)?;
+    let query = queries.first().context("no query")?;
+    let options = PlanOptions::default();
+    let started = Instant::now();
+    let route = planner.plan(&store, query.start, &query.goal, &options)?;
+    let cold_plan = started.elapsed();
+    let mut warm = Vec::new();
+    for _ in 0..21 {
+        let started = Instant::now();
+        planner.plan(&store, query.start, &query.goal, &options)?;
+        warm.push(started.elapsed());
+    }
     Ok(OpenRow {
-        targets,
+        targets: config.targets,
         records,
         first_open_ms: ms(opens[0]),
         first_project_global_ms: ms(projects[0]),
         median_open_ms: ms(median(&opens[1..])),
         median_project_global_ms: ms(median(&projects[1..])),
         global_edges,
+        planner_build_s,
+        cold_plan_us: us(cold_plan),
+        warm_plan_median_us: us(median(&warm)),
+        plan_edges_exposed: route.touched().edges_exposed,
     })
 }
 
@@ -309,7 +395,7 @@ fn projection_vs_filter(
     })
 }
 
-fn median(samples: &[Duration]) -> Duration {
+pub(crate) fn median(samples: &[Duration]) -> Duration {
     let mut sorted = samples.to_vec();
     sorted.sort_unstable();
     sorted.get(sorted.len() / 2).copied().unwrap_or_default()

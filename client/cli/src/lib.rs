@@ -16,6 +16,7 @@ use spade_storage::{Stats, Store};
 
 pub mod bench;
 pub mod ingest;
+pub mod plan;
 
 /// SPADE: scene-graph storage and path planning for robots.
 #[derive(Debug, Parser)]
@@ -77,6 +78,33 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Plan a route for a robot at a position to a goal.
+    ///
+    /// Goals: `GoTo <target>`, `GoTo <level> of <target>`, `Inspect <feature or class> in
+    /// <level> of <target>`, `Inspect <class>` (nearest instance), and ids as `#123`.
+    Plan {
+        /// Folder of the store.
+        #[arg(long)]
+        db: PathBuf,
+        /// The robot's position and heading: x,y,z[,yaw] in metres and radians, map frame.
+        #[arg(long, value_parser = plan::parse_start, allow_hyphen_values = true)]
+        from: [f64; 4],
+        /// The goal.
+        goal: String,
+        /// spade (hierarchical), flat (the whole original pose graph) or flat-subsampled (its
+        /// traversable edges only).
+        #[arg(long, default_value = "spade")]
+        planner: spade_planner::PlannerKind,
+        /// Also report this many next-best global routes (spade only).
+        #[arg(long, default_value_t = 0)]
+        alternatives: usize,
+        /// The farthest the robot may be from every pose, metres.
+        #[arg(long, default_value_t = 10.0)]
+        max_distance_m: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Check every index against the primary data.
     Check {
         /// Folder of the store.
@@ -86,11 +114,14 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Run the storage benchmarks (release builds only give meaningful figures).
+    /// Run the benchmarks and print JSON (release builds only give meaningful figures).
     Bench {
         /// Smaller cities and fewer repetitions, for checking that it runs.
         #[arg(long)]
         quick: bool,
+        /// Which benchmarks.
+        #[arg(long, value_enum, default_value = "all")]
+        suite: bench::Suite,
         /// Also write the JSON results to this file.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -145,12 +176,30 @@ pub fn run(cli: Cli) -> Result<()> {
             name.as_deref(),
             json,
         ),
+        Command::Plan {
+            db,
+            from,
+            goal,
+            planner,
+            alternatives,
+            max_distance_m,
+            json,
+        } => {
+            let store = open_existing(&db)?;
+            let options = spade_planner::PlanOptions {
+                max_distance_m,
+                alternatives,
+                ..spade_planner::PlanOptions::default()
+            };
+            plan::run(&store, from, &goal, planner, &options, json)
+        }
         Command::Check { db, json } => check(&open_existing(&db)?, json),
         Command::Bench {
             quick,
+            suite,
             out,
             work_dir,
-        } => bench::run(quick, out.as_deref(), work_dir.as_deref()),
+        } => bench::run(quick, suite, out.as_deref(), work_dir.as_deref()),
     }
 }
 
