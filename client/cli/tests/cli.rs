@@ -269,15 +269,21 @@ fn plan_prints_a_route_from_each_planner_and_names_what_is_wrong() {
     let db = dir.path().join("city");
     generate(&db, 9, 4, 2);
     let db = db.display().to_string();
-    let targets = stdout_json(&spade(&["nodes", "--db", &db, "--layer", "target", "--json"]));
+    let targets = stdout_json(&spade(&[
+        "nodes", "--db", &db, "--layer", "target", "--json",
+    ]));
     let last = targets.as_array().and_then(|t| t.last()).expect("targets")["name"]
         .as_str()
         .expect("name")
         .to_owned();
     let first = targets[0]["id"].as_u64().expect("id").to_string();
-    let level = stdout_json(&spade(&["nodes", "--db", &db, "--parent", &first, "--name", "level-0", "--json"]));
+    let level = stdout_json(&spade(&[
+        "nodes", "--db", &db, "--parent", &first, "--name", "level-0", "--json",
+    ]));
     let level = level[0]["id"].as_u64().expect("level").to_string();
-    let pose = stdout_json(&spade(&["nodes", "--db", &db, "--parent", &level, "--name", "pose-0", "--json"]));
+    let pose = stdout_json(&spade(&[
+        "nodes", "--db", &db, "--parent", &level, "--name", "pose-0", "--json",
+    ]));
     let position: Vec<f64> = pose[0]["position"]
         .as_array()
         .expect("xyz")
@@ -290,27 +296,55 @@ fn plan_prints_a_route_from_each_planner_and_names_what_is_wrong() {
     let mut costs = Vec::new();
     for planner in ["spade", "flat", "flat-subsampled"] {
         let route = stdout_json(&spade(&[
-            "plan", "--db", &db, "--from", &from, &goal, "--planner", planner, "--json",
+            "plan",
+            "--db",
+            &db,
+            "--from",
+            &from,
+            &goal,
+            "--planner",
+            planner,
+            "--json",
         ]));
         assert_eq!(route["planner"], planner);
         let poses = route["poses"].as_array().expect("poses");
-        assert_eq!(poses[0], pose[0]["id"], "{planner} starts at the localised pose");
+        assert_eq!(
+            poses[0], pose[0]["id"],
+            "{planner} starts at the localised pose"
+        );
         assert_eq!(route["targets"][0].as_u64().expect("id").to_string(), first);
         for key in ["edges_exposed", "nodes_settled", "micros"] {
             assert!(route[key].is_u64(), "{planner} {key}");
         }
         costs.push(route["cost"].as_f64().expect("cost"));
     }
-    assert!((costs[1] - costs[2]).abs() < 1e-9, "flat and flat-subsampled agree: {costs:?}");
-    assert!(costs[0] >= costs[1] - 1e-9, "spade is never below the optimum: {costs:?}");
+    assert!(
+        (costs[1] - costs[2]).abs() < 1e-9,
+        "flat and flat-subsampled agree: {costs:?}"
+    );
+    assert!(
+        costs[0] >= costs[1] - 1e-9,
+        "spade is never below the optimum: {costs:?}"
+    );
 
     let with_alternatives = stdout_json(&spade(&[
-        "plan", "--db", &db, "--from", &from, &goal, "--alternatives", "2", "--json",
+        "plan",
+        "--db",
+        &db,
+        "--from",
+        &from,
+        &goal,
+        "--alternatives",
+        "2",
+        "--json",
     ]));
     assert!(with_alternatives["alternatives"].is_array());
 
     let typo = format!("GoTo {}x", last);
-    assert_one_line_error(&spade(&["plan", "--db", &db, "--from", &from, &typo]), "closest:");
+    assert_one_line_error(
+        &spade(&["plan", "--db", &db, "--from", &from, &typo]),
+        "closest:",
+    );
     assert_one_line_error(
         &spade(&["plan", "--db", &db, "--from", &from, "GoTo level-0 of"]),
         "column",
@@ -322,6 +356,15 @@ fn plan_prints_a_route_from_each_planner_and_names_what_is_wrong() {
     let output = spade(&["plan", "--db", &db, "--from", "1,nan,0", &goal]);
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("y is \"nan\""));
-    let output = spade(&["plan", "--db", &db, "--from", &from, &goal, "--planner", "astar"]);
+    let output = spade(&[
+        "plan",
+        "--db",
+        &db,
+        "--from",
+        &from,
+        &goal,
+        "--planner",
+        "astar",
+    ]);
     assert_eq!(output.status.code(), Some(2));
 }
