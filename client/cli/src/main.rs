@@ -13,11 +13,22 @@ use clap::Parser;
 fn main() -> ExitCode {
     let cli = match spade_cli::Cli::try_parse() {
         Ok(cli) => cli,
-        Err(error) => {
-            let code = if error.use_stderr() { 2 } else { 0 };
-            // clap's own rendering: usage errors name the argument and suggest a fix.
-            let _ = error.print();
-            return ExitCode::from(code);
+        Err(error) if error.use_stderr() => {
+            // clap's message up to its usage hint names the argument and what is wrong with
+            // it; it is folded onto one line, like every other error of this binary.
+            let rendered = error.to_string();
+            let message = rendered
+                .split("\n\n")
+                .next()
+                .unwrap_or("invalid arguments")
+                .trim_start_matches("error: ");
+            let first = message.split_whitespace().collect::<Vec<_>>().join(" ");
+            eprintln!("spade: error: {first} (see `spade --help`)");
+            return ExitCode::from(2);
+        }
+        Err(help_or_version) => {
+            let _ = help_or_version.print();
+            return ExitCode::SUCCESS;
         }
     };
     tracing_subscriber::fmt()

@@ -187,16 +187,21 @@ fn bad_arguments_and_missing_stores_are_one_line_errors() {
         "reading must not create a store"
     );
 
-    let output = spade(&["generate", "--db", &missing, "--targets", "many"]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("--targets"));
+    assert_one_line_error(
+        &spade(&["generate", "--db", &missing, "--targets", "many"]),
+        "--targets",
+    );
+    assert_one_line_error(&spade(&["stats"]), "--db");
+    assert_one_line_error(&spade(&["frobnicate"]), "frobnicate");
+    assert!(spade(&["--help"]).status.success());
 
     let db = dir.path().join("city");
     generate(&db, 2, 1, 0);
     let db = db.display().to_string();
-    let output = spade(&["nodes", "--db", &db, "--layer", "room"]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("unknown layer \"room\""));
+    assert_one_line_error(
+        &spade(&["nodes", "--db", &db, "--layer", "room"]),
+        "unknown layer \"room\"",
+    );
     assert_one_line_error(
         &spade(&["nodes", "--db", &db, "--parent", "999999"]),
         "--parent 999999: no such node",
@@ -353,18 +358,21 @@ fn plan_prints_a_route_from_each_planner_and_names_what_is_wrong() {
         &spade(&["plan", "--db", &db, "--from", "5000,5000,0", &goal]),
         "farther than",
     );
-    let output = spade(&["plan", "--db", &db, "--from", "1,nan,0", &goal]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("y is \"nan\""));
-    let output = spade(&[
-        "plan",
-        "--db",
-        &db,
-        "--from",
-        &from,
-        &goal,
-        "--planner",
+    assert_one_line_error(
+        &spade(&["plan", "--db", &db, "--from", "1,nan,0", &goal]),
+        "y is \"nan\"",
+    );
+    assert_one_line_error(
+        &spade(&[
+            "plan",
+            "--db",
+            &db,
+            "--from",
+            &from,
+            &goal,
+            "--planner",
+            "astar",
+        ]),
         "astar",
-    ]);
-    assert_eq!(output.status.code(), Some(2));
+    );
 }
