@@ -23,6 +23,7 @@ pub use spade_storage::{Error, Result};
 pub mod frozen;
 mod step_0001_initial;
 mod step_0002_projection_index;
+mod step_0003_change_reasons;
 
 /// One schema step.
 pub struct Step {
@@ -45,6 +46,11 @@ pub const STEPS: &[Step] = &[
         version: 2,
         name: step_0002_projection_index::NAME,
         apply: step_0002_projection_index::apply,
+    },
+    Step {
+        version: 3,
+        name: step_0003_change_reasons::NAME,
+        apply: step_0003_change_reasons::apply,
     },
 ];
 

@@ -2,6 +2,7 @@
 
 use std::collections::BTreeMap;
 
+use spade_migrations::frozen::v2;
 use spade_model::{Edge, EdgeId, Node, NodeId, Relation, Scope, SymbolicKind, TaskMode};
 use spade_storage::keys::tree;
 use spade_storage::{Error, RawStore, Store, WriteBatch};
@@ -110,10 +111,39 @@ fn projections(store: &Store) -> BTreeMap<(Scope, TaskMode), Vec<Edge>> {
     all
 }
 
-/// Turns a current store into exactly what schema version 1 wrote: version 1 had no
-/// projection index, no scope stamps and no snapshots, and its other trees are unchanged.
+/// Rewrites every change record as version 2 wrote it (no reason), with the frozen types.
+fn downgrade_changes_to_v2(raw: &RawStore) {
+    let changes = raw.tree(tree::CHANGES).expect("tree");
+    let mut rewritten = Vec::new();
+    for entry in changes.iter() {
+        let (key, value) = entry.expect("entry");
+        if key.len() != 8 {
+            rewritten.push((key, None));
+            continue;
+        }
+        let bytes = spade_storage::codec::aligned(&value);
+        let record: spade_storage::ChangeRecord =
+            rkyv::from_bytes::<_, rkyv::rancor::Error>(&bytes).expect("current record");
+        let old = v2::ChangeRecord::from_current(record);
+        let encoded = rkyv::to_bytes::<rkyv::rancor::Error>(&old).expect("encode v2");
+        rewritten.push((key, Some(encoded.to_vec())));
+    }
+    changes.apply(rewritten).expect("rewrite");
+}
+
+/// Turns a current store into exactly what schema version 2 wrote: change records without a
+/// reason; every other tree is unchanged.
+fn downgrade_to_v2(path: &std::path::Path) {
+    let raw = RawStore::open(path).expect("raw open");
+    downgrade_changes_to_v2(&raw);
+    raw.set_schema_version(2).expect("set version");
+}
+
+/// Turns a current store into exactly what schema version 1 wrote: as version 2, and without
+/// the projection index, the scope stamps and the snapshots.
 fn downgrade_to_v1(path: &std::path::Path) {
     let raw = RawStore::open(path).expect("raw open");
+    downgrade_changes_to_v2(&raw);
     for name in [tree::PROJECTION, tree::SCOPE_REV, tree::SNAPSHOTS] {
         raw.drop_tree(name).expect("drop");
     }
@@ -130,14 +160,14 @@ fn a_new_store_runs_every_step() {
     let raw = RawStore::open(dir.path()).expect("open");
     let applied =
         spade_migrations::migrate_to(&raw, spade_migrations::latest_version()).expect("migrate");
-    assert_eq!(applied, [1, 2]);
+    assert_eq!(applied, [1, 2, 3]);
     assert_eq!(
         raw.schema_version().expect("version"),
         Some(spade_storage::SCHEMA_VERSION)
     );
     // and none the second time
     assert!(
-        spade_migrations::migrate_to(&raw, 2)
+        spade_migrations::migrate_to(&raw, 3)
             .expect("migrate")
             .is_empty()
     );
@@ -160,7 +190,7 @@ fn a_version_1_store_gets_its_projection_index_at_open() {
             error,
             Error::SchemaOutdated {
                 found: 1,
-                current: 2
+                current: 3
             }
         ),
         "{error}"
@@ -168,7 +198,7 @@ fn a_version_1_store_gets_its_projection_index_at_open() {
 
     // ... and migrates it at open.
     let store = spade_migrations::open(dir.path()).expect("migrate at open");
-    assert_eq!(store.stats().expect("stats").schema_version, 2);
+    assert_eq!(store.stats().expect("stats").schema_version, 3);
     let report = store.check_consistency().expect("check");
     assert!(report.is_consistent(), "{report:#?}");
     assert_eq!(projections(&store), expected);
@@ -220,7 +250,7 @@ fn a_store_from_newer_code_is_left_untouched() {
             error,
             Error::SchemaTooNew {
                 found: 9,
-                supported: 2
+                supported: 3
             }
         ),
         "{error}"
@@ -259,4 +289,78 @@ fn frozen_v1_edges_read_todays_encoding() {
             (5, NodeId(6), NodeId(7), kind)
         );
     }
+}
+
+#[test]
+fn version_2_change_records_gain_an_empty_reason() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let expected = {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+        let mut batch = WriteBatch::new("second");
+        batch.delete_edge(EdgeId(102));
+        store.apply(&batch).expect("write");
+        [
+            store.change(1).expect("read"),
+            store.change(2).expect("read"),
+        ]
+    };
+    downgrade_to_v2(dir.path());
+    let error = Store::open(dir.path()).err().expect("outdated");
+    assert!(
+        matches!(error, Error::SchemaOutdated { found: 2, .. }),
+        "{error}"
+    );
+
+    let store = spade_migrations::open(dir.path()).expect("migrate at open");
+    for (revision, expected) in [1u64, 2].into_iter().zip(expected) {
+        let record = store.change(revision).expect("decodes as version 3");
+        assert!(record.is_some(), "revision {revision}");
+        assert_eq!(record, expected, "revision {revision}");
+    }
+    let mut batch = WriteBatch::new("robot-1").with_reason("door found closed");
+    batch.delete_edge(EdgeId(100));
+    let commit = store.apply(&batch).expect("write with a reason");
+    let record = store
+        .change(commit.revision)
+        .expect("read")
+        .expect("record");
+    assert_eq!(record.reason.as_deref(), Some("door found closed"));
+    assert_eq!(record.session, "robot-1");
+}
+
+#[test]
+fn step_3_resumes_after_the_last_chunk_it_wrote() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+        let mut more = WriteBatch::new("more");
+        more.delete_edge(EdgeId(102));
+        store.apply(&more).expect("write");
+    }
+    downgrade_to_v2(dir.path());
+    // As if a run died after rewriting revision 1: that record is already in today's format
+    // and the marker says so.
+    {
+        let raw = RawStore::open(dir.path()).expect("open");
+        let changes = raw.tree(tree::CHANGES).expect("tree");
+        let key = spade_storage::keys::id(1).to_vec();
+        let stored = changes.get(&key).expect("get").expect("record 1");
+        let old = v2::decode_change(&stored).expect("a version-2 record");
+        let new = spade_storage::codec::encode(&old.into_current()).expect("encode");
+        changes
+            .apply([
+                (key, Some(new.to_vec())),
+                (
+                    b"~migration-0003-done-through".to_vec(),
+                    Some(1u64.to_be_bytes().to_vec()),
+                ),
+            ])
+            .expect("partial run");
+    }
+    let store = spade_migrations::open(dir.path()).expect("resume");
+    assert!(store.change(1).expect("record 1").is_some());
+    assert!(store.change(2).expect("record 2").is_some());
+    assert!(store.check_consistency().expect("check").is_consistent());
 }

@@ -46,6 +46,7 @@ pub enum Op {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct WriteBatch {
     session: String,
+    reason: Option<String>,
     ops: Vec<Op>,
 }
 
@@ -55,8 +56,21 @@ impl WriteBatch {
     pub fn new(session: &str) -> WriteBatch {
         WriteBatch {
             session: session.to_owned(),
+            reason: None,
             ops: Vec::new(),
         }
+    }
+
+    /// Says why the batch is written (`"obstruction reported by robot-3 at (12.0, 4.5)"`); the
+    /// reason is kept in the revision's change record.
+    pub fn with_reason(mut self, reason: &str) -> WriteBatch {
+        self.reason = Some(reason.to_owned());
+        self
+    }
+
+    /// Why the batch is written, if the writer said.
+    pub fn reason(&self) -> Option<&str> {
+        self.reason.as_deref()
     }
 
     /// Adds a node upsert.
@@ -152,6 +166,8 @@ pub struct ChangeRecord {
     pub revision: u64,
     /// The mapping session that wrote it.
     pub session: String,
+    /// Why, if the writer said (`WriteBatch::with_reason`). Added in schema version 3.
+    pub reason: Option<String>,
     /// Wall-clock time of the commit, milliseconds since the Unix epoch.
     pub wall_time_ms: u64,
     /// Node changes, by id.
@@ -178,6 +194,10 @@ pub(crate) fn prepare(
     revision: u64,
     wall_time_ms: u64,
 ) -> Result<Option<Prepared>> {
+    check_text(Entity::Batch, "session", &batch.session)?;
+    if let Some(reason) = &batch.reason {
+        check_text(Entity::Batch, "reason", reason)?;
+    }
     let mut stage = Stage::new(store);
     for op in &batch.ops {
         stage.apply(op)?;
@@ -571,6 +591,7 @@ impl<'s> Stage<'s> {
         let mut record = ChangeRecord {
             revision,
             session: batch.session.clone(),
+            reason: batch.reason.clone(),
             wall_time_ms,
             nodes: Vec::new(),
             edges: Vec::new(),

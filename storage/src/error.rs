@@ -9,6 +9,8 @@ pub enum Entity {
     Node(NodeId),
     /// An edge.
     Edge(EdgeId),
+    /// The batch itself (its session or reason).
+    Batch,
 }
 
 impl std::fmt::Display for Entity {
@@ -16,6 +18,7 @@ impl std::fmt::Display for Entity {
         match self {
             Entity::Node(id) => write!(f, "node {id}"),
             Entity::Edge(id) => write!(f, "edge {id}"),
+            Entity::Batch => f.write_str("batch"),
         }
     }
 }

@@ -18,6 +18,9 @@
 //! | `snapshots`  | scope, task-mode code                 | rkyv `CsrGraph`            |
 //! | `changes`    | revision                              | rkyv `ChangeRecord`        |
 //!
+//! (`changes` also holds migration progress markers under keys that are not 8 bytes long;
+//! whoever iterates it takes only 8-byte keys.)
+//!
 //! A scope is a one-byte tag and its ids: `0` for the global graph, `1, node` for the graph
 //! within a node, `2, a, b` for the crossings between two siblings.
 

@@ -67,7 +67,7 @@ use crate::codec::decode;
 use crate::keys::{meta, tree};
 
 /// The schema version this build reads and writes.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// Node counts per layer and edge counts per relation, kept in `meta` by every batch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -207,4 +207,8 @@ impl spade_model::read::SceneRead for Store {
         }
         Ok(())
     }
+
+    fn revision(&self) -> Result<u64> {
+        Store::revision(self)
+    }
 }

@@ -70,7 +70,7 @@ fn generate_then_stats_report_the_generated_city() {
         extra_edges: 2,
     });
     let counts = city.counts();
-    assert_eq!(stats["schema_version"], 2);
+    assert_eq!(stats["schema_version"], spade_storage::SCHEMA_VERSION);
     assert!(stats["revision"].as_u64().expect("revision") >= 1);
     for (layer, key) in [
         (Layer::Target, "target"),

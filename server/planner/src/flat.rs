@@ -5,7 +5,8 @@
 //! * `flat-subsampled`: the same over the traversable pose edges only (Blocked ones are still
 //!   skipped on the fly, as in the projected local graphs).
 //!
-//! Both are built once per map revision and reused across queries.
+//! Both are built once per map revision and reused across queries; a [`crate::Planner`] rebuilds
+//! its graph when [`SceneRead::revision`] has moved (an edge's status changed, say).
 
 use std::collections::HashSet;
 
@@ -21,6 +22,7 @@ use crate::{Result, scene_error};
 pub struct FlatGraph {
     graph: CsrGraph,
     subsampled: bool,
+    revision: u64,
 }
 
 /// A flat search's answer: the pose sequence with the edges taken.
@@ -31,11 +33,14 @@ pub(crate) struct FlatPath {
 
 impl FlatGraph {
     /// Reads every edge once and keeps those between two poses of `index` (`subsampled`: only
-    /// the traversable ones).
+    /// the traversable ones), stamped with the scene's revision.
     ///
     /// # Errors
     /// [`crate::PlanError::Scene`] if the scene cannot be read.
     pub fn build<S: SceneRead>(scene: &S, index: &PoseIndex, subsampled: bool) -> Result<Self> {
+        // Read before the edges: a write that lands during the read leaves the stamp behind
+        // the scene, so the next plan rebuilds rather than keeps a half-old graph.
+        let revision = scene.revision().map_err(scene_error)?;
         let mut edges: Vec<Edge> = Vec::new();
         scene
             .for_each_edge(&mut |edge| {
@@ -47,9 +52,15 @@ impl FlatGraph {
             })
             .map_err(scene_error)?;
         Ok(FlatGraph {
-            graph: CsrGraph::from_edges(0, TaskMode::PathFinding, &edges),
+            graph: CsrGraph::from_edges(revision, TaskMode::PathFinding, &edges),
             subsampled,
+            revision,
         })
+    }
+
+    /// The scene revision the graph was built from.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     /// Whether this is the traversable-only graph.

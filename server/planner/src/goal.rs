@@ -8,12 +8,17 @@
 //!
 //! Keywords (`GoTo`, `Inspect`, `of`, `in`) are case-insensitive; names are exact. A name is a
 //! run of non-blank characters, or a double-quoted string for names with blanks or names that
-//! are keywords (`"of"`).
+//! are keywords (`"of"`). A goal is at most [`MAX_GOAL_BYTES`] long.
 
 use std::fmt;
 use std::str::FromStr;
 
 use spade_model::NodeId;
+
+use crate::shown;
+
+/// The longest goal [`parse_goal`] reads, bytes.
+pub const MAX_GOAL_BYTES: usize = 1024;
 
 /// A parsed navigation goal, before its names are resolved against a map.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
@@ -154,7 +159,7 @@ impl<'a> Parser<'a> {
                         return Err(parser.error_at(
                             start,
                             "a node id `#<1..2^64-1>`",
-                            &format!("`{text}`"),
+                            &format!("`{}`", shown(text)),
                         ));
                     }
                 },
@@ -247,9 +252,9 @@ impl<'a> Parser<'a> {
 
 fn describe(token: &Token<'_>) -> String {
     match token.kind {
-        Kind::Quoted => format!("\"{}\"", token.text),
+        Kind::Quoted => format!("\"{}\"", shown(token.text)),
         Kind::Word if is_keyword(token.text) => format!("keyword `{}`", token.text),
-        Kind::Word | Kind::Id(_) => format!("`{}`", token.text),
+        Kind::Word | Kind::Id(_) => format!("`{}`", shown(token.text)),
     }
 }
 
@@ -274,8 +279,22 @@ fn describe(token: &Token<'_>) -> String {
 ///
 /// # Errors
 /// [`GoalParseError`] with the byte offset and column of the first token that does not fit the
-/// grammar.
+/// grammar; for a goal longer than [`MAX_GOAL_BYTES`], at the first byte past the limit (read
+/// no further).
 pub fn parse_goal(input: &str) -> Result<Goal, GoalParseError> {
+    if input.len() > MAX_GOAL_BYTES {
+        // The column of the last character boundary at or before the limit.
+        let cut = (0..=MAX_GOAL_BYTES)
+            .rev()
+            .find(|at| input.is_char_boundary(*at))
+            .unwrap_or(0);
+        return Err(GoalParseError {
+            offset: MAX_GOAL_BYTES,
+            column: input.get(..cut).map_or(0, |head| head.chars().count()) + 1,
+            expected: format!("a goal of at most {MAX_GOAL_BYTES} bytes"),
+            found: format!("{} bytes", input.len()),
+        });
+    }
     let mut parser = Parser::new(input)?;
     let goal = if parser.keyword("goto") {
         if let Some(node_id) = parser.node_id() {

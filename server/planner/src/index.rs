@@ -365,14 +365,21 @@ impl PoseIndex {
     /// wins, then the lowest id.
     ///
     /// # Errors
-    /// [`PlanError::NonFiniteStart`] for a NaN or infinite input; [`PlanError::EmptyMap`] if
-    /// the map has no pose; [`PlanError::TooFarFromMap`] if the nearest pose is farther than
-    /// `max_distance_m`.
+    /// [`PlanError::NonFiniteStart`] for a NaN or infinite input;
+    /// [`PlanError::InvalidOption`] for a `max_distance_m` that is not finite and `> 0` (a NaN
+    /// would let every distance through); [`PlanError::EmptyMap`] if the map has no pose;
+    /// [`PlanError::TooFarFromMap`] if the nearest pose is farther than `max_distance_m`.
     pub fn localize(&self, start: [f64; 4], max_distance_m: f64) -> Result<Localized> {
         for (field, value) in ["x", "y", "z", "yaw"].into_iter().zip(start) {
             if !value.is_finite() {
                 return Err(PlanError::NonFiniteStart { field });
             }
+        }
+        if !(max_distance_m.is_finite() && max_distance_m > 0.0) {
+            return Err(PlanError::InvalidOption {
+                field: "max_distance_m",
+                reason: format!("must be finite and > 0 metres, got {max_distance_m}"),
+            });
         }
         let [x, y, z, yaw_rad] = start;
         let position = [x, y, z];

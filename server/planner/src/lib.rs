@@ -24,16 +24,27 @@
 //!   designated by the level's [`TRANSITION_POSE_ATTRIBUTE`] attribute, else the pose named
 //!   [`DEFAULT_TRANSITION_POSE_NAME`] (`pose-0`), else its lowest-id pose.
 //! * **Between levels** of one target: Dijkstra on `G_L` (`Scope::Within(target)`) gives the
-//!   level sequence; each step leaves through a pose with a crossing in
-//!   `Scope::between(level, next)`, the one whose reach plus crossing is cheapest (in a
-//!   generated city: pose-0, the stairs). A step whose crossing cannot be reached bans that
-//!   Level-Level edge and replans on `G_L`.
+//!   level sequence; each step leaves through the level's transition pose when that pose has a
+//!   passable crossing in `Scope::between(level, next)` and can be reached, else through the
+//!   reachable pose with such a crossing whose reach plus crossing is cheapest (in a generated
+//!   city both are pose-0, the stairs); the crossing taken is that pose's cheapest. A step
+//!   whose crossing cannot be reached bans that Level-Level edge and replans on `G_L`.
 //! * **Between targets**: the exit is the pose of the current target's transition level nearest
 //!   (k-d tree) the next target among those with a passable crossing in
 //!   `Scope::between(target, next)`, else the next nearest (then exits on other levels); the
 //!   crossing taken from it is its cheapest, into the closest reachable pose of the next target.
-//!   No exit reachable: that Target-Target edge is banned and the global route replanned from
-//!   the current target (at most `PlanOptions::max_replans` times).
+//! * **Dead ends**: when the walk cannot go on from the pose a segment entered (the next
+//!   segment, or the terminal walk, finds no way from it), that segment is redone with that
+//!   entry pose banned, into its next choice, up to 4 other entries: the paper's "closest pose
+//!   of Level-0 of the next target that can be reached", reached meaning gone on from too.
+//! * **Replanning**: when no entry helps, or a segment has no exit it can reach, the
+//!   Target-Target edge it could not get along is banned and the global route replanned from
+//!   the current target; where no global route is left from a target (or the terminal walk
+//!   failed), the walk steps back a segment and bans the edge into that target. At most
+//!   `PlanOptions::max_replans` bans. When the walk gives up it reports its first failure if
+//!   that was local (`NoPath` in the `Scope::Within` graph of a level or target it could not get
+//!   through: a robot that cannot leave its level is told so), else `NoPath` on the target
+//!   graph.
 //! * **`GoTo <target>`** ends at the first pose of the target's transition level the route
 //!   reaches; `Inspect` ends at the pose observing the feature.
 //! * **Costs**: a route costs the sum of its pose edges, crossings included, so a level change
@@ -99,13 +110,13 @@ mod search;
 mod spade;
 
 pub use flat::FlatGraph;
-pub use goal::{Goal, GoalParseError, parse_goal};
+pub use goal::{Goal, GoalParseError, MAX_GOAL_BYTES, parse_goal};
 pub use index::{
     DEFAULT_TRANSITION_POSE_NAME, FeatureEntry, LevelEntry, Localized, PoseEntry, PoseIndex,
     TRANSITION_POSE_ATTRIBUTE, TargetEntry,
 };
 pub use memory::{MemoryScene, MemorySceneError};
-pub use planner::{PlanOptions, Planner, PlannerKind, UnknownPlanner};
+pub use planner::{MAX_ALTERNATIVES, PlanOptions, Planner, PlannerKind, UnknownPlanner};
 pub use resolve::{NameKind, Terminal, resolve};
 pub use route::{GlobalRoute, Route, RoutePose, Segment, Step, StepStats, Touched};
 
@@ -120,6 +131,14 @@ pub enum PlanError {
     NonFiniteStart {
         /// `x`, `y`, `z` or `yaw`.
         field: &'static str,
+    },
+    /// A [`PlanOptions`] field is out of bounds.
+    #[error("PlanOptions.{field}: {reason}")]
+    InvalidOption {
+        /// The field: `max_distance_m` or `alternatives`.
+        field: &'static str,
+        /// The bound it breaks and the value given.
+        reason: String,
     },
     /// The robot is farther than allowed from every pose.
     #[error(
@@ -142,11 +161,12 @@ pub enum PlanError {
     UnknownName {
         /// What the name should have named.
         kind: NameKind,
-        /// The name as given.
+        /// The name as given, cut to [`MAX_SHOWN_NAME_CHARS`] characters.
         name: String,
         /// Where it was looked up (`level-1 of building-2`), if not the whole map.
         within: Option<String>,
-        /// The closest names by edit distance, closest first.
+        /// The closest names by edit distance, closest first (none for a name longer than
+        /// [`MAX_SHOWN_NAME_CHARS`] characters, which is not compared).
         candidates: Vec<String>,
     },
     /// A name in the goal names several nodes.
@@ -154,7 +174,7 @@ pub enum PlanError {
     AmbiguousName {
         /// What the name names.
         kind: NameKind,
-        /// The name as given.
+        /// The name as given, cut to [`MAX_SHOWN_NAME_CHARS`] characters.
         name: String,
         /// What it names, each with its id.
         candidates: Vec<String>,
@@ -192,16 +212,30 @@ pub enum PlanError {
         /// What is wrong.
         reason: String,
     },
-    /// The scene could not be read.
-    #[error("reading the scene failed: {source}")]
+    /// The scene could not be read. The reader's error is the [`std::error::Error::source`],
+    /// not part of the message, so that a chain printer (`{:#}` of anyhow) shows it once.
+    #[error("reading the scene failed")]
     Scene {
         /// The reader's error.
+        #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
 /// The planner's result type.
 pub type Result<T, E = PlanError> = std::result::Result<T, E>;
+
+/// The most characters of a name (a goal's, a planner's) that an error repeats; longer ones
+/// are cut and end in `…`, and are not compared against the map's names.
+pub const MAX_SHOWN_NAME_CHARS: usize = 64;
+
+/// `name` as errors show it: at most [`MAX_SHOWN_NAME_CHARS`] characters, then `…`.
+pub(crate) fn shown(name: &str) -> String {
+    match name.char_indices().nth(MAX_SHOWN_NAME_CHARS) {
+        None => name.to_owned(),
+        Some((cut, _)) => format!("{}…", name.get(..cut).unwrap_or_default()),
+    }
+}
 
 pub(crate) fn scene_error<E: std::error::Error + Send + Sync + 'static>(error: E) -> PlanError {
     PlanError::Scene {

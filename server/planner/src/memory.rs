@@ -171,7 +171,8 @@ impl MemoryScene {
         })
     }
 
-    /// The scene's revision: 1 when built, one more per change.
+    /// The scene's revision: 1 when built, one more per change ([`MemoryScene::set_status`], the
+    /// only mutation); [`SceneRead::revision`] answers the same.
     pub fn revision(&self) -> u64 {
         self.revision
     }
@@ -303,5 +304,9 @@ impl SceneRead for MemoryScene {
     fn for_each_edge(&self, visit: &mut dyn FnMut(&Edge)) -> Result<(), Infallible> {
         self.edges.values().for_each(visit);
         Ok(())
+    }
+
+    fn revision(&self) -> Result<u64, Infallible> {
+        Ok(self.revision)
     }
 }

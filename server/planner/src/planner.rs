@@ -14,7 +14,7 @@ use crate::resolve::resolve;
 use crate::route::{Route, RoutePose, Segment, Step, StepStats, Touched};
 use crate::search::{Counters, Search};
 use crate::spade::Walk;
-use crate::{Goal, Localized, PlanError, Result, Terminal, parse_goal};
+use crate::{Goal, Localized, PlanError, Result, Terminal, parse_goal, scene_error, shown};
 
 /// Which planner answers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -51,7 +51,8 @@ impl fmt::Display for PlannerKind {
     }
 }
 
-/// The error of parsing a [`PlannerKind`].
+/// The error of parsing a [`PlannerKind`]: the name given (cut to
+/// [`crate::MAX_SHOWN_NAME_CHARS`] characters).
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("unknown planner `{0}`: expected spade, flat or flat-subsampled")]
 pub struct UnknownPlanner(pub String);
@@ -63,16 +64,26 @@ impl FromStr for PlannerKind {
         PlannerKind::ALL
             .into_iter()
             .find(|kind| kind.as_str() == name)
-            .ok_or_else(|| UnknownPlanner(name.to_owned()))
+            .ok_or_else(|| UnknownPlanner(shown(name)))
     }
 }
+
+/// The most next-best global routes a plan may ask for ([`PlanOptions::alternatives`]).
+pub const MAX_ALTERNATIVES: usize = 8;
 
 /// Options of one plan.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanOptions {
-    /// The farthest the robot may be from every pose and still be localised, metres.
+    /// The farthest the robot may be from every pose and still be localised, metres; finite
+    /// and `> 0`.
     pub max_distance_m: f64,
-    /// How many next-best loopless global routes to report besides the best (Yen); spade only.
+    /// How many next-best loopless global routes to report besides the best (Yen); spade only;
+    /// at most [`MAX_ALTERNATIVES`].
+    ///
+    /// They are not free: each one is a Yen iteration, a spur search over the target graph from
+    /// every target of the previous route, so it costs about as many global searches as the
+    /// route has targets. On a cross-city query of the 10,000-target city that is about 220 ms
+    /// per alternative (a review measurement), against under 5 ms for the plan without any.
     pub alternatives: usize,
     /// How many times a plan may ban a Target-Target edge whose segment has no local route and
     /// replan globally before it gives up.
@@ -89,9 +100,35 @@ impl Default for PlanOptions {
     }
 }
 
-/// A planner for one map revision: the index (and a flat baseline's graph) built once, and
-/// search state reused across queries. Clones share the index and start with fresh search
-/// state, so each thread can hold its own.
+impl PlanOptions {
+    /// Checks the options' bounds.
+    ///
+    /// # Errors
+    /// [`PlanError::InvalidOption`] naming the field: `max_distance_m` not finite or not
+    /// `> 0`, `alternatives` above [`MAX_ALTERNATIVES`].
+    pub fn validate(&self) -> Result<()> {
+        if !(self.max_distance_m.is_finite() && self.max_distance_m > 0.0) {
+            return Err(PlanError::InvalidOption {
+                field: "max_distance_m",
+                reason: format!("must be finite and > 0 metres, got {}", self.max_distance_m),
+            });
+        }
+        if self.alternatives > MAX_ALTERNATIVES {
+            return Err(PlanError::InvalidOption {
+                field: "alternatives",
+                reason: format!("at most {MAX_ALTERNATIVES}, got {}", self.alternatives),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A planner over one map: the index built once, a flat baseline's graph built once per scene
+/// revision (rebuilt by the first plan after [`SceneRead::revision`] moves, so a status change
+/// is seen), and search state reused across queries. Clones share the index and graph and
+/// start with fresh search state, so each thread can hold its own.
+///
+/// The index holds the nodes: build a new planner when nodes are added or removed.
 #[derive(Debug)]
 pub struct Planner {
     kind: PlannerKind,
@@ -168,7 +205,9 @@ impl Planner {
     /// radians) to the goal written in the goal grammar ([`parse_goal`]).
     ///
     /// # Errors
-    /// [`PlanError::Parse`] for a goal that does not parse; as [`Planner::plan_goal`] otherwise.
+    /// [`PlanError::InvalidOption`] for options out of bounds ([`PlanOptions::validate`]);
+    /// [`PlanError::Parse`] for a goal that does not parse (one longer than
+    /// [`crate::MAX_GOAL_BYTES`] included); as [`Planner::plan_goal`] otherwise.
     pub fn plan<S: SceneRead>(
         &mut self,
         scene: &S,
@@ -176,6 +215,7 @@ impl Planner {
         goal: &str,
         options: &PlanOptions,
     ) -> Result<Route> {
+        options.validate()?;
         let goal = parse_goal(goal)?;
         self.plan_goal(scene, start, &goal, options)
     }
@@ -183,7 +223,8 @@ impl Planner {
     /// Plans from the robot at `start` to a parsed goal.
     ///
     /// # Errors
-    /// Localisation errors ([`PlanError::EmptyMap`], [`PlanError::TooFarFromMap`],
+    /// [`PlanError::InvalidOption`] for options out of bounds; localisation errors
+    /// ([`PlanError::EmptyMap`], [`PlanError::TooFarFromMap`],
     /// [`PlanError::NonFiniteStart`]), resolution errors ([`PlanError::UnknownName`],
     /// [`PlanError::AmbiguousName`], [`PlanError::UnknownNode`], [`PlanError::NotPlannable`]),
     /// [`PlanError::NoPath`] when the terminal pose cannot be reached without Blocked edges,
@@ -196,6 +237,7 @@ impl Planner {
         options: &PlanOptions,
     ) -> Result<Route> {
         let started = Instant::now();
+        options.validate()?;
         let localized = self.index.localize(start, options.max_distance_m)?;
         let localize_step = StepStats {
             step: Step::Localize,
@@ -226,7 +268,8 @@ impl Planner {
     /// navigation stream replans this way).
     ///
     /// # Errors
-    /// [`PlanError::NoPath`], [`PlanError::Inconsistent`] or [`PlanError::Scene`].
+    /// [`PlanError::InvalidOption`], [`PlanError::NoPath`], [`PlanError::Inconsistent`] or
+    /// [`PlanError::Scene`].
     pub fn plan_from<S: SceneRead>(
         &mut self,
         scene: &S,
@@ -235,7 +278,9 @@ impl Planner {
         options: &PlanOptions,
     ) -> Result<Route> {
         let started = Instant::now();
-        let mut route = match &self.flat {
+        options.validate()?;
+        let flat = self.current_flat(scene)?;
+        let mut route = match flat {
             None => {
                 let mut walk = Walk::new(scene, &self.index, &mut self.search);
                 let outcome =
@@ -257,13 +302,25 @@ impl Planner {
                     micros: 0,
                 }
             }
-            Some(flat) => {
-                let flat = flat.clone();
-                self.plan_flat(&flat, start, terminal)?
-            }
+            Some(flat) => self.plan_flat(&flat, start, terminal)?,
         };
         route.micros = micros_since(started);
         Ok(route)
+    }
+
+    /// A flat baseline's graph for the scene's current revision, rebuilt if the scene moved on
+    /// since it was built; `None` for spade.
+    fn current_flat<S: SceneRead>(&mut self, scene: &S) -> Result<Option<Arc<FlatGraph>>> {
+        let Some(flat) = &self.flat else {
+            return Ok(None);
+        };
+        let revision = scene.revision().map_err(scene_error)?;
+        if flat.revision() == revision {
+            return Ok(Some(flat.clone()));
+        }
+        let rebuilt = Arc::new(FlatGraph::build(scene, &self.index, flat.is_subsampled())?);
+        self.flat = Some(rebuilt.clone());
+        Ok(Some(rebuilt))
     }
 
     fn plan_flat(

@@ -6,7 +6,7 @@ use spade_model::read::SceneRead;
 use spade_model::{Layer, NodeId, Scope};
 
 use crate::index::{PoseIndex, distance_sq};
-use crate::{Goal, PlanError, Result, scene_error};
+use crate::{Goal, MAX_SHOWN_NAME_CHARS, PlanError, Result, scene_error, shown};
 
 /// How many closest names an unknown-name error lists.
 const CANDIDATES: usize = 5;
@@ -56,8 +56,13 @@ impl fmt::Display for NameKind {
     }
 }
 
-/// Up to [`CANDIDATES`] of `names` closest to `name` by edit distance, closest first.
+/// Up to [`CANDIDATES`] of `names` closest to `name` by edit distance, closest first; none for
+/// a name longer than [`MAX_SHOWN_NAME_CHARS`] characters (an edit distance costs the product
+/// of the lengths, once per name of the map, and nothing that long is close to a map name).
 pub(crate) fn closest<'a>(name: &str, names: impl IntoIterator<Item = &'a str>) -> Vec<String> {
+    if name.chars().nth(MAX_SHOWN_NAME_CHARS).is_some() {
+        return Vec::new();
+    }
     let mut scored: Vec<(usize, &str)> = names
         .into_iter()
         .map(|candidate| (strsim::levenshtein(name, candidate), candidate))
@@ -97,13 +102,13 @@ fn resolve_target(index: &PoseIndex, name: &str) -> Result<NodeId> {
         [target] => Ok(*target),
         [] => Err(PlanError::UnknownName {
             kind: NameKind::Target,
-            name: name.to_owned(),
+            name: shown(name),
             within: None,
             candidates: closest(name, index.target_names()),
         }),
         many => Err(PlanError::AmbiguousName {
             kind: NameKind::Target,
-            name: name.to_owned(),
+            name: shown(name),
             candidates: many.iter().map(|id| format!("#{id}")).collect(),
         }),
     }
@@ -127,13 +132,13 @@ fn resolve_level(index: &PoseIndex, target: NodeId, name: &str) -> Result<NodeId
         [level] => Ok(*level),
         [] => Err(PlanError::UnknownName {
             kind: NameKind::Level,
-            name: name.to_owned(),
+            name: shown(name),
             within: Some(entry.name.clone()),
             candidates: closest(name, levels.iter().map(|level| level.name.as_str())),
         }),
         many => Err(PlanError::AmbiguousName {
             kind: NameKind::Level,
-            name: name.to_owned(),
+            name: shown(name),
             candidates: many.iter().map(|id| format!("#{id}")).collect(),
         }),
     }
@@ -262,7 +267,7 @@ fn inspect_class(index: &PoseIndex, class: &str, robot_at: [f64; 3]) -> Result<T
         Some(target) => go_to_target(index, target.id),
         None => Err(PlanError::UnknownName {
             kind: NameKind::Class,
-            name: class.to_owned(),
+            name: shown(class),
             within: None,
             candidates: closest(class, index.classes()),
         }),
@@ -317,7 +322,7 @@ fn inspect_in_level<S: SceneRead>(
                 .flat_map(|(_, _, name, class, _)| [name.as_str(), class.as_str()]);
             Err(PlanError::UnknownName {
                 kind: NameKind::Feature,
-                name: wanted.to_owned(),
+                name: shown(wanted),
                 within: Some(format!("{} of {target_name}", level_entry.name)),
                 candidates: closest(wanted, names),
             })
@@ -332,7 +337,7 @@ fn inspect_in_level<S: SceneRead>(
             };
             Err(PlanError::AmbiguousName {
                 kind: NameKind::Feature,
-                name: wanted.to_owned(),
+                name: shown(wanted),
                 candidates: many
                     .iter()
                     .map(|(feature, pose, name, ..)| {

@@ -41,7 +41,9 @@ pub enum Step {
     Resolve,
     /// The global route on the target graph (and its alternatives).
     Global,
-    /// The local route of one global segment, from one target into the next.
+    /// The local route of one global segment, from one target into the next. A segment the
+    /// walk redid (into another entry pose, or after a replan) has a step per attempt, each
+    /// with the index it was planned at.
     Segment {
         /// Index of the segment in [`Route::segments`].
         index: usize,

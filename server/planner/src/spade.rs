@@ -3,7 +3,7 @@
 //!
 //! The rules it follows are documented in the crate docs ("The rules of the local walk").
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -31,6 +31,56 @@ struct Crossing {
     edge: EdgeId,
     cost_m: f64,
 }
+
+/// A local search the walk could not complete: a `NoPath` in a local graph (`Scope::Within`
+/// a level or a target) or across one (`Scope::Between` two targets: no passable crossing).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct NoWay {
+    from: NodeId,
+    to: NodeId,
+    scope: Scope,
+}
+
+impl NoWay {
+    fn error(self) -> PlanError {
+        PlanError::NoPath {
+            from: self.from,
+            to: self.to,
+            scope: Some(self.scope),
+        }
+    }
+}
+
+/// The local route of one global segment, and where it started (to redo it into another
+/// entry pose).
+#[derive(Clone, Debug)]
+struct Leg {
+    from_target: NodeId,
+    to_target: NodeId,
+    start_level: NodeId,
+    start: NodeId,
+    hops: Vec<Hop>,
+    entry: NodeId,
+    entry_level: NodeId,
+    /// The cost of the Target-Target edge the segment realises.
+    global_cost_m: f64,
+}
+
+/// One move of the walk: into the next target, or to the terminal pose.
+enum Advance {
+    Into { hops: Vec<Hop>, entry: NodeId },
+    Arrived { hops: Vec<Hop>, final_pose: NodeId },
+}
+
+/// The global route the walk follows: targets, and the cost of each Target-Target hop.
+struct Planned {
+    targets: Vec<NodeId>,
+    hop_costs: Vec<f64>,
+}
+
+/// How many other entry poses a segment is redone into when the walk cannot go on from the one
+/// it chose, before the walk bans a Target-Target edge instead.
+const MAX_ENTRY_ATTEMPTS: usize = 4;
 
 /// What the spade planner returns besides the steps.
 pub(crate) struct Outcome {
@@ -66,6 +116,9 @@ pub(crate) struct Walk<'a, S: SceneRead> {
     index: &'a PoseIndex,
     search: &'a mut Search,
     loaded: HashMap<Scope, Arc<CsrGraph>>,
+    /// `(pose, level)` pairs `cross_levels` found no way between in this plan (the scene does
+    /// not change during one), so replans that meet them again do not search again.
+    no_level_way: HashSet<(NodeId, NodeId)>,
     acc: StepAcc,
     steps: Vec<StepStats>,
 }
@@ -81,6 +134,7 @@ impl<'a, S: SceneRead> Walk<'a, S> {
             index,
             search,
             loaded: HashMap::new(),
+            no_level_way: HashSet::new(),
             acc: StepAcc::new(),
             steps: Vec::new(),
         }
@@ -131,6 +185,10 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         self.index.pose(pose).map(|entry| entry.target)
     }
 
+    fn level_of_pose(&self, pose: NodeId) -> Result<NodeId> {
+        self.level_of(pose).ok_or_else(|| missing_pose(pose))
+    }
+
     /// The cheapest way inside `level` from `from` to one of `goals` (pose, finish cost).
     fn pose_walk(
         &mut self,
@@ -163,15 +221,20 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         let mut hops = Vec::with_capacity(path.arcs.len());
         for (step, arc) in path.arcs.iter().enumerate() {
             let arc = *arc as usize;
-            let head = path.nodes.get(step + 1).copied().unwrap_or_default() as usize;
-            let (Some(pose), Some(edge), Some(cost_m)) = (
-                graph.node_at(head),
-                graph.edge_at(arc),
-                graph.weights.get(arc).copied(),
-            ) else {
-                return Ok(None);
+            let hop = path.nodes.get(step + 1).and_then(|head| {
+                Some(Hop {
+                    pose: graph.node_at(*head as usize)?,
+                    edge: graph.edge_at(arc)?,
+                    cost_m: graph.weights.get(arc).copied()?,
+                })
+            });
+            let Some(hop) = hop else {
+                return Err(PlanError::Inconsistent {
+                    node_id: level,
+                    reason: "a search path that leaves its level's graph".to_owned(),
+                });
             };
-            hops.push(Hop { pose, edge, cost_m });
+            hops.push(hop);
         }
         let reached = hops.last().map_or(from, |hop| hop.pose);
         Ok(Some((hops, reached)))
@@ -219,7 +282,9 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         Ok(found)
     }
 
-    /// From `at` in level `from` across one Level-Level step into level `to`.
+    /// From `at` in level `from` across one Level-Level step into level `to`: out through the
+    /// level's transition pose if it has a passable crossing into `to` and can be reached, else
+    /// through the reachable exit whose reach plus crossing is cheapest.
     fn cross_level(
         &mut self,
         from: NodeId,
@@ -238,7 +303,20 @@ impl<'a, S: SceneRead> Walk<'a, S> {
                 None => goals.push((crossing.exit, crossing.cost_m)),
             }
         }
-        let Some((mut hops, exit)) = self.pose_walk(from, at, &goals)? else {
+        let transition = self
+            .index
+            .level(from)
+            .and_then(|level| level.transition_pose)
+            .and_then(|pose| goals.iter().find(|(exit, _)| *exit == pose).copied());
+        let through_transition = match transition {
+            Some(goal) => self.pose_walk(from, at, &[goal])?,
+            None => None,
+        };
+        let walked = match through_transition {
+            Some(walked) => Some(walked),
+            None => self.pose_walk(from, at, &goals)?,
+        };
+        let Some((mut hops, exit)) = walked else {
             return Ok(None);
         };
         let Some(crossing) = crossings
@@ -273,6 +351,24 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         if from == to {
             return Ok(Some((Vec::new(), at)));
         }
+        if self.no_level_way.contains(&(at, to)) {
+            return Ok(None);
+        }
+        let found = self.level_route(target, from, at, to)?;
+        if found.is_none() {
+            self.no_level_way.insert((at, to));
+        }
+        Ok(found)
+    }
+
+    /// [`Walk::cross_levels`] without the memo.
+    fn level_route(
+        &mut self,
+        target: NodeId,
+        from: NodeId,
+        at: NodeId,
+        to: NodeId,
+    ) -> Result<Option<(Vec<Hop>, NodeId)>> {
         let levels = self.graph(Scope::Within(target))?;
         let (Some(source), Some(goal)) = (
             levels.index_of(from).and_then(u32_index),
@@ -328,21 +424,28 @@ impl<'a, S: SceneRead> Walk<'a, S> {
     }
 
     /// The local route of the segment `(from, to)`, from `at` in level `level` of `from` into
-    /// `to`. Returns the hops and the pose entered.
+    /// `to`, not entering any of `banned_entries`. Returns the hops and the pose entered, or the
+    /// first local search that failed (the one toward the preferred exit).
     fn segment(
         &mut self,
         from: NodeId,
         to: NodeId,
         level: NodeId,
         at: NodeId,
-    ) -> Result<Option<(Vec<Hop>, NodeId)>> {
-        let crossings = self.crossings(
+        banned_entries: &[NodeId],
+    ) -> Result<Result<(Vec<Hop>, NodeId), NoWay>> {
+        let mut crossings = self.crossings(
             Scope::between(from, to),
             |walk, pose| walk.target_of(pose) == Some(from),
             |walk, pose| walk.target_of(pose) == Some(to),
         )?;
+        crossings.retain(|crossing| !banned_entries.contains(&crossing.entry));
         if crossings.is_empty() {
-            return Ok(None);
+            return Ok(Err(NoWay {
+                from: at,
+                to,
+                scope: Scope::between(from, to),
+            }));
         }
         let next_at = self
             .index
@@ -375,14 +478,23 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         others.dedup_by_key(|(_, exit)| *exit);
         ranked.extend(others.into_iter().map(|(_, exit)| exit));
 
+        let mut first_failure = None;
         for exit in ranked {
-            let Some(exit_level) = self.level_of(exit) else {
-                continue;
-            };
+            let exit_level = self.level_of_pose(exit)?;
             let Some((mut hops, here)) = self.cross_levels(from, level, at, exit_level)? else {
+                first_failure.get_or_insert(NoWay {
+                    from: at,
+                    to: exit_level,
+                    scope: Scope::Within(from),
+                });
                 continue;
             };
             let Some((more, _)) = self.pose_walk(exit_level, here, &[(exit, 0.0)])? else {
+                first_failure.get_or_insert(NoWay {
+                    from: here,
+                    to: exit,
+                    scope: Scope::Within(exit_level),
+                });
                 continue;
             };
             hops.extend(more);
@@ -403,17 +515,175 @@ impl<'a, S: SceneRead> Walk<'a, S> {
                 edge: crossing.edge,
                 cost_m: crossing.cost_m,
             });
-            return Ok(Some((hops, crossing.entry)));
+            return Ok(Ok((hops, crossing.entry)));
+        }
+        Ok(Err(first_failure.unwrap_or(NoWay {
+            from: at,
+            to,
+            scope: Scope::between(from, to),
+        })))
+    }
+
+    /// Inside the terminal target, from `at` in `level` down to the terminal level and pose.
+    fn terminal_walk(
+        &mut self,
+        terminal: &Terminal,
+        level: NodeId,
+        at: NodeId,
+    ) -> Result<Result<(Vec<Hop>, NodeId), NoWay>> {
+        let target = terminal.target;
+        let Some((mut hops, here)) = self.cross_levels(target, level, at, terminal.level)? else {
+            return Ok(Err(NoWay {
+                from: at,
+                to: terminal.level,
+                scope: Scope::Within(target),
+            }));
+        };
+        let Some(pose) = terminal.pose else {
+            return Ok(Ok((hops, here)));
+        };
+        let Some((more, reached)) = self.pose_walk(terminal.level, here, &[(pose, 0.0)])? else {
+            return Ok(Err(NoWay {
+                from: here,
+                to: pose,
+                scope: Scope::Within(terminal.level),
+            }));
+        };
+        hops.extend(more);
+        Ok(Ok((hops, reached)))
+    }
+
+    /// The walk's next move from `at` (in `level`) at `position` of the global route: the
+    /// segment into the next target, or the terminal walk in the last one.
+    fn advance(
+        &mut self,
+        planned: &Planned,
+        position: usize,
+        level: NodeId,
+        at: NodeId,
+        terminal: &Terminal,
+        banned_entries: &[NodeId],
+    ) -> Result<Result<Advance, NoWay>> {
+        let (Some(&from), next) = (
+            planned.targets.get(position),
+            planned.targets.get(position + 1),
+        ) else {
+            return Err(PlanError::Inconsistent {
+                node_id: terminal.target,
+                reason: "a walk past the end of its global route".to_owned(),
+            });
+        };
+        Ok(match next {
+            Some(&to) => self
+                .segment(from, to, level, at, banned_entries)?
+                .map(|(hops, entry)| Advance::Into { hops, entry }),
+            None => self
+                .terminal_walk(terminal, level, at)?
+                .map(|(hops, final_pose)| Advance::Arrived { hops, final_pose }),
+        })
+    }
+
+    /// The walk could not go on from the entry pose the last segment chose: redoes that segment
+    /// into its other entry poses (at most [`MAX_ENTRY_ATTEMPTS`]) until one lets the walk go
+    /// on. Returns the redone segment and the move it allows.
+    fn other_entry(
+        &mut self,
+        planned: &Planned,
+        legs: &[Leg],
+        terminal: &Terminal,
+    ) -> Result<Option<(Leg, Advance)>> {
+        let Some(previous) = legs.last() else {
+            return Ok(None);
+        };
+        let mut banned = vec![previous.entry];
+        for _ in 0..MAX_ENTRY_ATTEMPTS {
+            let redone = self.segment(
+                previous.from_target,
+                previous.to_target,
+                previous.start_level,
+                previous.start,
+                &banned,
+            )?;
+            let Ok((hops, entry)) = redone else {
+                return Ok(None);
+            };
+            let entry_level = self.level_of_pose(entry)?;
+            if let Ok(next) =
+                self.advance(planned, legs.len(), entry_level, entry, terminal, &[])?
+            {
+                let leg = Leg {
+                    hops,
+                    entry,
+                    entry_level,
+                    ..previous.clone()
+                };
+                return Ok(Some((leg, next)));
+            }
+            banned.push(entry);
         }
         Ok(None)
     }
 
+    /// Bans the Target-Target edge the walk could not get along (for a failed terminal walk,
+    /// the edge into the terminal target) and replans the rest of the global route from its
+    /// first target. Where no route is left from there, steps back a segment and bans the edge
+    /// into that target. Every ban counts against `max_replans`. Returns the target it gave up
+    /// at, if it did.
+    fn replan(
+        &mut self,
+        planned: &mut Planned,
+        legs: &mut Vec<Leg>,
+        bans: &mut Bans,
+        replans: &mut usize,
+        max_replans: usize,
+        terminal_target: NodeId,
+    ) -> Result<Option<NodeId>> {
+        let mut position = legs.len();
+        if planned.targets.get(position + 1).is_none() {
+            let Some(previous) = position.checked_sub(1) else {
+                return Ok(planned.targets.get(position).copied());
+            };
+            position = previous;
+        }
+        loop {
+            let (Some(&from), Some(&to)) = (
+                planned.targets.get(position),
+                planned.targets.get(position + 1),
+            ) else {
+                return Ok(Some(terminal_target));
+            };
+            *replans += 1;
+            if *replans > max_replans {
+                return Ok(Some(from));
+            }
+            let graph = self.graph(Scope::Global)?;
+            if let (Some(a), Some(b)) = (
+                graph.index_of(from).and_then(u32_index),
+                graph.index_of(to).and_then(u32_index),
+            ) {
+                ban_between(&graph, a, b, bans);
+            }
+            if let Some((tail, tail_costs)) = self
+                .global(from, terminal_target, 0, bans)?
+                .into_iter()
+                .next()
+            {
+                planned.targets.truncate(position);
+                planned.targets.extend(tail);
+                planned.hop_costs.truncate(position);
+                planned.hop_costs.extend(tail_costs);
+                legs.truncate(position);
+                return Ok(None);
+            }
+            let Some(previous) = position.checked_sub(1) else {
+                return Ok(Some(from));
+            };
+            position = previous;
+        }
+    }
+
     fn route_pose(&self, pose: NodeId, via: Option<(EdgeId, f64)>) -> Result<RoutePose> {
-        let entry = self.index.pose(pose).ok_or(PlanError::Inconsistent {
-            node_id: pose,
-            reason: "a pose missing from the planner's index (rebuild it for this revision)"
-                .to_owned(),
-        })?;
+        let entry = self.index.pose(pose).ok_or_else(|| missing_pose(pose))?;
         Ok(RoutePose {
             pose,
             level: entry.level,
@@ -491,6 +761,16 @@ impl<'a, S: SceneRead> Walk<'a, S> {
             .collect())
     }
 
+    /// A segment's leg, once its local route is found, and its step closed.
+    fn push_leg(&mut self, legs: &mut Vec<Leg>, leg: Leg) {
+        self.finish_step(Step::Segment {
+            index: legs.len(),
+            from_target: leg.from_target,
+            to_target: leg.to_target,
+        });
+        legs.push(leg);
+    }
+
     /// Plans from `start` to `terminal`.
     pub(crate) fn plan(
         &mut self,
@@ -499,11 +779,6 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         alternatives: usize,
         max_replans: usize,
     ) -> Result<Outcome> {
-        let no_global_path = |from: NodeId| PlanError::NoPath {
-            from,
-            to: terminal.target,
-            scope: Some(Scope::Global),
-        };
         let mut routes = self
             .global(
                 start.target,
@@ -512,9 +787,14 @@ impl<'a, S: SceneRead> Walk<'a, S> {
                 &Bans::default(),
             )?
             .into_iter();
-        let Some((mut planned, mut hop_costs)) = routes.next() else {
-            return Err(no_global_path(start.target));
+        let Some((targets, hop_costs)) = routes.next() else {
+            return Err(PlanError::NoPath {
+                from: start.target,
+                to: terminal.target,
+                scope: Some(Scope::Global),
+            });
         };
+        let mut planned = Planned { targets, hop_costs };
         let alternatives: Vec<GlobalRoute> = routes
             .map(|(targets, costs)| GlobalRoute {
                 targets,
@@ -525,82 +805,121 @@ impl<'a, S: SceneRead> Walk<'a, S> {
 
         let mut global_bans = Bans::default();
         let mut replans = 0;
-        let mut segments = Vec::new();
-        let mut followed = vec![start.target];
-        let mut global_cost_m = 0.0;
-        let (mut level, mut at) = (start.level, start.pose);
-        let mut position = 0;
-        while let (Some(&from), Some(&to)) = (planned.get(position), planned.get(position + 1)) {
-            match self.segment(from, to, level, at)? {
-                Some((hops, entry)) => {
-                    segments.push(self.make_segment(from, to, at, &hops)?);
-                    self.finish_step(Step::Segment {
-                        index: segments.len() - 1,
-                        from_target: from,
-                        to_target: to,
-                    });
-                    global_cost_m += hop_costs.get(position).copied().unwrap_or_default();
-                    followed.push(to);
-                    at = entry;
-                    level = self.level_of(entry).unwrap_or(level);
-                    position += 1;
-                }
-                None => {
-                    // No local way into `to`: ban that Target-Target edge, replan from here.
-                    replans += 1;
-                    if replans > max_replans {
-                        return Err(no_global_path(from));
-                    }
-                    let graph = self.graph(Scope::Global)?;
-                    if let (Some(a), Some(b)) = (
-                        graph.index_of(from).and_then(u32_index),
-                        graph.index_of(to).and_then(u32_index),
-                    ) {
-                        ban_between(&graph, a, b, &mut global_bans);
-                    }
-                    let Some((tail, tail_costs)) = self
-                        .global(from, terminal.target, 0, &global_bans)?
-                        .into_iter()
-                        .next()
-                    else {
-                        return Err(no_global_path(from));
+        let mut legs: Vec<Leg> = Vec::new();
+        let mut first_failure: Option<NoWay> = None;
+        // Where the robot is after the legs walked so far: (level, pose).
+        let here = |legs: &[Leg]| {
+            legs.last().map_or((start.level, start.pose), |leg| {
+                (leg.entry_level, leg.entry)
+            })
+        };
+        let arrived = loop {
+            let (level, at) = here(&legs);
+            let next = match self.advance(&planned, legs.len(), level, at, terminal, &[])? {
+                Ok(next) => next,
+                Err(failure) => {
+                    first_failure.get_or_insert(failure);
+                    // Another entry into this target first: the closest pose of it that can
+                    // be reached *and* gone on from.
+                    let Some((leg, next)) = self.other_entry(&planned, &legs, terminal)? else {
+                        let gave_up = self.replan(
+                            &mut planned,
+                            &mut legs,
+                            &mut global_bans,
+                            &mut replans,
+                            max_replans,
+                            terminal.target,
+                        )?;
+                        if let Some(at_target) = gave_up {
+                            return Err(give_up_error(first_failure, at_target, terminal));
+                        }
+                        continue;
                     };
-                    planned.truncate(position);
-                    planned.extend(tail);
-                    hop_costs.truncate(position);
-                    hop_costs.extend(tail_costs);
+                    legs.pop();
+                    self.push_leg(&mut legs, leg);
+                    next
                 }
-            }
-        }
-
-        let target = terminal.target;
-        let walk = self.cross_levels(target, level, at, terminal.level)?;
-        let (mut hops, here) = walk.ok_or(PlanError::NoPath {
-            from: at,
-            to: terminal.level,
-            scope: Some(Scope::Within(target)),
-        })?;
-        let final_pose = match terminal.pose {
-            None => here,
-            Some(pose) => {
-                let tail = self.pose_walk(terminal.level, here, &[(pose, 0.0)])?;
-                let (more, reached) = tail.ok_or(PlanError::NoPath {
-                    from: here,
-                    to: pose,
-                    scope: Some(Scope::Within(terminal.level)),
-                })?;
-                hops.extend(more);
-                reached
+            };
+            // Another entry may have moved the robot: from here on, where the move starts.
+            let (position, (level, at)) = (legs.len(), here(&legs));
+            match next {
+                Advance::Into { hops, entry } => {
+                    let (Some(&from_target), Some(&to_target)) = (
+                        planned.targets.get(position),
+                        planned.targets.get(position + 1),
+                    ) else {
+                        return Err(PlanError::Inconsistent {
+                            node_id: terminal.target,
+                            reason: "a segment past the end of its global route".to_owned(),
+                        });
+                    };
+                    let leg = Leg {
+                        from_target,
+                        to_target,
+                        start_level: level,
+                        start: at,
+                        hops,
+                        entry,
+                        entry_level: self.level_of_pose(entry)?,
+                        global_cost_m: planned.hop_costs.get(position).copied().unwrap_or(0.0),
+                    };
+                    self.push_leg(&mut legs, leg);
+                }
+                Advance::Arrived { hops, final_pose } => break (at, hops, final_pose),
             }
         };
+
+        let (at, hops, final_pose) = arrived;
+        let target = terminal.target;
+        let mut segments = Vec::with_capacity(legs.len() + 1);
+        for leg in &legs {
+            segments.push(self.make_segment(
+                leg.from_target,
+                leg.to_target,
+                leg.start,
+                &leg.hops,
+            )?);
+        }
         segments.push(self.make_segment(target, target, at, &hops)?);
         self.finish_step(Step::Terminal { target });
+        let mut followed = vec![start.target];
+        followed.extend(legs.iter().map(|leg| leg.to_target));
         Ok(Outcome {
             targets: followed,
-            global_cost_m,
+            global_cost_m: legs.iter().map(|leg| leg.global_cost_m).sum(),
             alternatives,
             segments,
             final_pose,
         })
+    }
+}
+
+fn missing_pose(pose: NodeId) -> PlanError {
+    PlanError::Inconsistent {
+        node_id: pose,
+        reason: "a pose missing from the planner's index (rebuild it for this revision)".to_owned(),
+    }
+}
+
+/// The error of a walk that gave up at `at_target`: its first failure if that was local (the
+/// robot cannot get out of a level or a target, whichever target the global route tried
+/// next), else `NoPath` on the target graph.
+fn give_up_error(
+    first_failure: Option<NoWay>,
+    at_target: NodeId,
+    terminal: &Terminal,
+) -> PlanError {
+    match first_failure {
+        Some(
+            failure @ NoWay {
+                scope: Scope::Within(_),
+                ..
+            },
+        ) => failure.error(),
+        Some(NoWay { .. }) | None => PlanError::NoPath {
+            from: at_target,
+            to: terminal.target,
+            scope: Some(Scope::Global),
+        },
     }
 }

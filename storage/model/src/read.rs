@@ -56,4 +56,12 @@ pub trait SceneRead {
     /// # Errors
     /// If the graph cannot be read.
     fn for_each_edge(&self, visit: &mut dyn FnMut(&Edge)) -> Result<(), Self::Error>;
+
+    /// The scene's revision: it moves whenever a node, an edge or an edge's status changes, so
+    /// that whatever was built from an older revision (a flat baseline's graph) can tell it is
+    /// stale. The store answers its last committed revision.
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn revision(&self) -> Result<u64, Self::Error>;
 }

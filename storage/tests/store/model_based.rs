@@ -182,7 +182,11 @@ impl Model {
                     next.nodes.insert(node.id, node.clone());
                 }
                 Op::DeleteNode { node_id, cascade } => {
-                    next.nodes.get(node_id)?;
+                    if !next.nodes.contains_key(node_id) {
+                        // deleting again what this batch deleted is a no-op
+                        self.nodes.get(node_id)?;
+                        continue;
+                    }
                     if *cascade {
                         next.delete_subtree(*node_id);
                     } else {
@@ -201,7 +205,9 @@ impl Model {
                     next.edges.insert(edge.id, edge.clone());
                 }
                 Op::DeleteEdge { edge_id } => {
-                    next.edges.remove(edge_id)?;
+                    if next.edges.remove(edge_id).is_none() {
+                        self.edges.get(edge_id)?;
+                    }
                 }
             }
         }

@@ -3,6 +3,7 @@
 mod grammar;
 mod localize;
 mod props;
+mod regressions;
 mod support;
 mod walk;
 mod yen;

@@ -6,7 +6,9 @@ use std::sync::Arc;
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 use spade_model::{Layer, Node, NodeId, Relation, TraversalStatus};
-use spade_planner::{PlanError, PlanOptions, Planner, PlannerKind, PoseIndex, parse_goal, resolve};
+use spade_planner::{
+    PlanError, PlanOptions, Planner, PlannerKind, PoseIndex, Route, parse_goal, resolve,
+};
 use spade_sim::City;
 
 use crate::support::{allowed_scopes, check_route, city, goal_poses, oracle_cost, same_cost};
@@ -62,6 +64,26 @@ fn start_near(city: &City, pick: usize) -> [f64; 4] {
     [x + 0.3, y - 0.2, z, 0.5]
 }
 
+/// How far the nearest pose is from `start`, by brute force over the city.
+fn nearest_pose_distance(city: &City, start: [f64; 4]) -> f64 {
+    city.nodes
+        .iter()
+        .filter(|node| node.layer() == Layer::Pose)
+        .map(|node| distance(node.position, start))
+        .min_by(f64::total_cmp)
+        .expect("a city has poses")
+}
+
+fn distance(at: [f64; 3], start: [f64; 4]) -> f64 {
+    ((at[0] - start[0]).powi(2) + (at[1] - start[1]).powi(2) + (at[2] - start[2]).powi(2)).sqrt()
+}
+
+/// Whether the route starts at a pose as near the robot as any (a tie may go either way).
+fn starts_at_a_nearest_pose(city: &City, route: &Route, start: [f64; 4]) -> bool {
+    let at = city.nodes[(route.start.pose.0 - 1) as usize].position;
+    (distance(at, start) - nearest_pose_distance(city, start)).abs() <= 1e-9
+}
+
 /// The poses the goal accepts, resolved apart from any planner.
 fn terminal_poses(
     scene: &spade_planner::MemoryScene,
@@ -106,9 +128,11 @@ proptest! {
         for (start_pick, kind, goal_pick) in queries {
             let start = start_near(&city, start_pick);
             let goal = goal_for(&city, kind, goal_pick);
+            let goals = terminal_poses(&scene, p.spade.index(), start, &goal);
             scene.clear_loads();
             let spade = p.spade.plan(&scene, start, &goal, &options).expect("spade plans");
-            prop_assert!(check_route(&spade, &scene).is_ok(), "{goal}: {:?}", check_route(&spade, &scene));
+            prop_assert!(check_route(&spade, &scene, &goals).is_ok(), "{goal}: {:?}", check_route(&spade, &scene, &goals));
+            prop_assert!(starts_at_a_nearest_pose(&city, &spade, start), "{goal}: starts at {}", spade.start.pose);
             // only the local graphs on the way
             let allowed = allowed_scopes(&scene, &spade.targets);
             for (scope, _) in scene.loads_unsorted() {
@@ -117,16 +141,21 @@ proptest! {
 
             let flat = p.flat.plan(&scene, start, &goal, &options).expect("flat plans");
             let subsampled = p.subsampled.plan(&scene, start, &goal, &options).expect("plans");
-            prop_assert!(check_route(&flat, &scene).is_ok(), "{:?}", check_route(&flat, &scene));
-            prop_assert!(check_route(&subsampled, &scene).is_ok());
+            prop_assert!(check_route(&flat, &scene, &goals).is_ok(), "{:?}", check_route(&flat, &scene, &goals));
+            prop_assert!(check_route(&subsampled, &scene, &goals).is_ok());
             prop_assert!(same_cost(flat.cost_m, subsampled.cost_m));
-            let goals = terminal_poses(&scene, p.spade.index(), start, &goal);
             let oracle = oracle_cost(&scene, spade.start.pose, &goals).expect("reachable");
             prop_assert!(same_cost(flat.cost_m, oracle), "flat {} oracle {oracle}", flat.cost_m);
             prop_assert!(spade.cost_m >= flat.cost_m - 1e-9 * flat.cost_m.max(1.0),
                 "{goal}: spade {} < flat {}", spade.cost_m, flat.cost_m);
-            // the flat planner exposes every pose edge; spade far fewer on a city of several targets
-            prop_assert!(flat.touched().edges_exposed >= subsampled.touched().edges_exposed);
+            // the flat planner exposes every pose edge, the subsampled one the traversable ones;
+            // spade only the local graphs on its way, fewer on a city of several targets
+            let exposed = |route: &Route| route.touched().edges_exposed;
+            prop_assert!(exposed(&flat) >= exposed(&subsampled));
+            if targets >= 4 {
+                prop_assert!(exposed(&spade) < exposed(&subsampled),
+                    "{goal}: spade exposed {} edges, flat-subsampled {}", exposed(&spade), exposed(&subsampled));
+            }
         }
     }
 
@@ -152,13 +181,14 @@ proptest! {
         for (start_pick, kind, goal_pick) in queries {
             let start = start_near(&city, start_pick);
             let goal = goal_for(&city, kind, goal_pick);
+            let goals = terminal_poses(&scene, p.spade.index(), start, &goal);
             let flat = p.flat.plan(&scene, start, &goal, &options);
             let subsampled = p.subsampled.plan(&scene, start, &goal, &options);
             let spade = p.spade.plan(&scene, start, &goal, &options);
             match (&flat, &subsampled) {
                 (Ok(flat), Ok(subsampled)) => {
-                    prop_assert!(check_route(flat, &scene).is_ok(), "{:?}", check_route(flat, &scene));
-                    prop_assert!(check_route(subsampled, &scene).is_ok());
+                    prop_assert!(check_route(flat, &scene, &goals).is_ok(), "{:?}", check_route(flat, &scene, &goals));
+                    prop_assert!(check_route(subsampled, &scene, &goals).is_ok());
                     prop_assert!(same_cost(flat.cost_m, subsampled.cost_m));
                 }
                 (Err(PlanError::NoPath { .. }), Err(PlanError::NoPath { .. })) => {}
@@ -166,7 +196,7 @@ proptest! {
             }
             match spade {
                 Ok(spade) => {
-                    prop_assert!(check_route(&spade, &scene).is_ok(), "{goal}: {:?}", check_route(&spade, &scene));
+                    prop_assert!(check_route(&spade, &scene, &goals).is_ok(), "{goal}: {:?}", check_route(&spade, &scene, &goals));
                     let Ok(flat) = &flat else {
                         return Err(TestCaseError::fail(format!("{goal}: spade found a way flat did not")));
                     };

@@ -22,19 +22,23 @@ pub fn city(targets: usize, seed: u64, extra_edges: u32) -> (City, MemoryScene) 
     (city, scene)
 }
 
-/// Checks what a user would: the route starts at the localised pose, ends at the terminal
-/// pose, every step is a Traversable, non-Blocked edge joining the two poses, and the cost is
-/// what those edges add up to.
-pub fn check_route(route: &Route, scene: &MemoryScene) -> Result<(), String> {
+/// Checks what a user would: the route starts at the localised pose, ends at one of `ends`
+/// (the goal's poses, worked out by the test, not read back from the route), every step is a
+/// Traversable, non-Blocked edge joining the two poses, and the cost is what those edges add
+/// up to.
+pub fn check_route(route: &Route, scene: &MemoryScene, ends: &[NodeId]) -> Result<(), String> {
     let poses = route.poses();
     let first = poses.first().ok_or("a route without poses")?;
     if first.pose != route.start.pose {
         return Err(format!("starts at {} not {}", first.pose, route.start.pose));
     }
     let last = poses.last().ok_or("a route without poses")?;
-    if Some(last.pose) != route.terminal.pose {
+    if !ends.contains(&last.pose) {
+        return Err(format!("ends at {} not at one of {ends:?}", last.pose));
+    }
+    if route.terminal.pose != Some(last.pose) {
         return Err(format!(
-            "ends at {} not {:?}",
+            "ends at {} but reports {:?}",
             last.pose, route.terminal.pose
         ));
     }

@@ -175,7 +175,7 @@ fn the_paper_walk_leaves_through_the_transition_pose_and_enters_the_next_target(
         "Inspect open-window in level-2 of building-2",
     )
     .expect("plans");
-    check_route(&route, &scene).expect("valid route");
+    check_route(&route, &scene, &[p.b2_poses[2][1]]).expect("valid route");
     let [b1l0, b1l1, b1l2] = p.b1_poses;
     let [b2l0, b2l1, b2l2] = p.b2_poses;
     let c = p.car_poses;
@@ -265,7 +265,7 @@ fn the_paper_walk_leaves_through_the_transition_pose_and_enters_the_next_target(
         "Inspect open-window in level-2 of building-2",
     )
     .expect("plans");
-    check_route(&flat, &scene).expect("valid flat route");
+    check_route(&flat, &scene, &[p.b2_poses[2][1]]).expect("valid flat route");
     assert!(flat.cost_m < route.cost_m);
     assert!(flat.pose_ids().contains(&c[1]));
     assert_eq!(flat.targets, [p.b1, p.car, p.b2]);
@@ -276,7 +276,7 @@ fn go_to_a_target_ends_where_the_route_enters_it() {
     let p = paper();
     let scene = p.builder.build();
     let route = plan(&scene, PlannerKind::Spade, "GoTo car-1").expect("plans");
-    check_route(&route, &scene).expect("valid");
+    check_route(&route, &scene, &p.car_poses).expect("valid");
     assert_eq!(route.targets, [p.b1, p.car]);
     assert_eq!(route.terminal.pose, Some(p.car_poses[0]));
     assert_eq!(route.terminal.level, p.car_level);
@@ -289,7 +289,7 @@ fn go_to_a_level_ends_at_its_transition_pose() {
     let p = paper();
     let scene = p.builder.build();
     let route = plan(&scene, PlannerKind::Spade, "GoTo level-1 of building-2").expect("plans");
-    check_route(&route, &scene).expect("valid");
+    check_route(&route, &scene, &[p.b2_poses[1][0]]).expect("valid");
     assert_eq!(route.terminal.pose, Some(p.b2_poses[1][0]));
 
     // A designated transition pose wins over pose-0.
@@ -301,7 +301,7 @@ fn go_to_a_level_ends_at_its_transition_pose() {
     );
     let scene = p.builder.build();
     let route = plan(&scene, PlannerKind::Spade, "GoTo level-1 of building-2").expect("plans");
-    check_route(&route, &scene).expect("valid");
+    check_route(&route, &scene, &[designated]).expect("valid");
     assert_eq!(route.terminal.pose, Some(designated));
 }
 
@@ -310,7 +310,7 @@ fn a_goal_in_the_current_target_never_loads_the_target_graph() {
     let p = paper();
     let scene = p.builder.build();
     let route = plan(&scene, PlannerKind::Spade, "GoTo level-0 of building-1").expect("plans");
-    check_route(&route, &scene).expect("valid");
+    check_route(&route, &scene, &[p.b1_poses[0][0]]).expect("valid");
     assert_eq!(route.targets, [p.b1]);
     assert_eq!(route.terminal.pose, Some(p.b1_poses[0][0]));
     let loaded: BTreeSet<Scope> = route
@@ -332,7 +332,7 @@ fn inspect_a_pose_by_id_and_the_nearest_class_instance() {
         &format!("Inspect #{}", p.window),
     )
     .expect("plans");
-    check_route(&by_id, &scene).expect("valid");
+    check_route(&by_id, &scene, &[p.b2_poses[2][1]]).expect("valid");
     assert_eq!(by_id.terminal.pose, Some(p.b2_poses[2][1]));
     let by_class = plan(&scene, PlannerKind::Spade, "Inspect open-window").expect("plans");
     assert_eq!(by_class.pose_ids(), by_id.pose_ids());
@@ -342,7 +342,7 @@ fn inspect_a_pose_by_id_and_the_nearest_class_instance() {
         &format!("GoTo #{}", p.car_poses[3]),
     )
     .expect("plans");
-    check_route(&pose, &scene).expect("valid");
+    check_route(&pose, &scene, &[p.car_poses[3]]).expect("valid");
     assert_eq!(pose.terminal.pose, Some(p.car_poses[3]));
     let target = plan(&scene, PlannerKind::Spade, &format!("GoTo #{}", p.tree)).expect("plans");
     assert_eq!(target.targets, [p.b1, p.tree]);
@@ -384,7 +384,7 @@ fn a_blocked_ring_edge_is_walked_around() {
         .set_status(p.b1_ring_2_1, TraversalStatus::Blocked)
         .expect("traversable edge");
     let route = plan(&scene, PlannerKind::Spade, "GoTo car-1").expect("plans");
-    check_route(&route, &scene).expect("valid");
+    check_route(&route, &scene, &p.car_poses).expect("valid");
     assert!(
         route
             .poses()
@@ -403,7 +403,7 @@ fn a_blocked_exit_crossing_leaves_through_the_next_nearest_exit() {
         .set_status(p.b1_car_east, TraversalStatus::Blocked)
         .expect("traversable edge");
     let route = plan(&scene, PlannerKind::Spade, "GoTo car-1").expect("plans");
-    check_route(&route, &scene).expect("valid");
+    check_route(&route, &scene, &p.car_poses).expect("valid");
     assert_eq!(route.terminal.pose, Some(p.car_poses[1]));
     assert_eq!(route.targets, [p.b1, p.car]);
 }
@@ -418,7 +418,7 @@ fn no_local_way_into_the_next_target_replans_globally() {
             .expect("traversable edge");
     }
     let route = plan(&scene, PlannerKind::Spade, "GoTo building-2").expect("plans");
-    check_route(&route, &scene).expect("valid");
+    check_route(&route, &scene, &p.b2_poses[0]).expect("valid");
     assert_eq!(route.targets, [p.b1, p.kiosk, p.car, p.b2]);
 
     // A Blocked Target-Target edge is never planned over in the first place.
@@ -427,7 +427,7 @@ fn no_local_way_into_the_next_target_replans_globally() {
         .set_status(p.b1_car, TraversalStatus::Blocked)
         .expect("traversable edge");
     let route = plan(&scene, PlannerKind::Spade, "GoTo building-2").expect("plans");
-    check_route(&route, &scene).expect("valid");
+    check_route(&route, &scene, &p.b2_poses[0]).expect("valid");
     assert_eq!(route.targets, [p.b1, p.kiosk, p.car, p.b2]);
     let global = route.steps.iter().find(|step| step.step == Step::Global);
     assert!(global.is_some_and(|step| step.scopes_loaded == [Scope::Global]));

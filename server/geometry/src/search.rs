@@ -1,0 +1,665 @@
+//! The local detour: A* over a lattice in the occupancy map, then line-of-sight smoothing.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::fmt;
+
+use crate::collision::{CheckStats, Scratch, distance, norm, sub};
+use crate::error::{GeometryError, Result, finite_box, finite_point};
+use crate::key::{KeyMap, KeySet, VoxelKey};
+use crate::map::{Bounds, OccupancyMap};
+use crate::robot::{ParryShape, Robot};
+
+/// How far a lattice node's clearance test reaches beyond the collision check's, metres: the
+/// search's notion of free is stricter than the check's by this much, so every path it finds
+/// passes the check despite rounding.
+const STENCIL_SLACK_M: f64 = 1e-3;
+/// The most voxels the robot's stencil (the voxels its shape can touch from one node) may
+/// hold: a robot of metres at a resolution of millimetres is refused rather than searched.
+pub const MAX_STENCIL_VOXELS: u64 = 200_000;
+/// Tolerance of the bounds tests, metres.
+const BOUNDS_TOLERANCE_M: f64 = 1e-9;
+
+/// Which lattice neighbours a search step may reach.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum Connectivity {
+    /// The 6 face neighbours.
+    Six,
+    /// The 26 face, edge and corner neighbours (8 in a one-layer search).
+    TwentySix,
+}
+
+/// How a detour is searched.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct SearchOptions {
+    /// The lattice neighbours. Default [`Connectivity::TwentySix`].
+    pub connectivity: Connectivity,
+    /// The most nodes the search expands before it gives up. Default 200,000 (a 40 m x 40 m
+    /// layer at 0.2 m is 40,000 nodes).
+    pub max_expansions: u64,
+    /// Where the robot's centre may go, besides the map's window. `None`: the window. A robot
+    /// that keeps to the ground passes a box whose z range is the start's height, so the search
+    /// is one layer (start and end at one height).
+    pub bounds_m: Option<Bounds>,
+}
+
+impl Default for SearchOptions {
+    fn default() -> Self {
+        Self {
+            connectivity: Connectivity::TwentySix,
+            max_expansions: 200_000,
+            bounds_m: None,
+        }
+    }
+}
+
+/// What a search touched.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub struct SearchStats {
+    /// Lattice nodes expanded.
+    pub expansions: u64,
+    /// Lattice nodes whose clearance was tested.
+    pub nodes_tested: u64,
+    /// Voxels of the robot's stencil (those its shape can touch from a node).
+    pub stencil_voxels: u64,
+    /// Nodes of the lattice path before smoothing (0 when the direct segment was free).
+    pub lattice_waypoints: u64,
+    /// Every collision check the search ran: the direct segment, links to the goal, smoothing.
+    pub checks: CheckStats,
+}
+
+/// A collision-free way from the blocked stretch's start to its end.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detour {
+    /// The smoothed waypoints, map frame, metres: the start first, the end last.
+    pub waypoints_m: Vec<[f64; 3]>,
+    /// The lattice path before smoothing, start and end included.
+    pub lattice_path_m: Vec<[f64; 3]>,
+    /// Length of `waypoints_m`, metres.
+    pub length_m: f64,
+    /// What the search touched.
+    pub stats: SearchStats,
+}
+
+/// Why there is no detour.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum NoDetourReason {
+    /// The start lies outside the window or the search bounds.
+    StartOutsideBounds,
+    /// The end lies outside the window or the search bounds.
+    GoalOutsideBounds,
+    /// The robot at the start already touches an occupied voxel.
+    StartBlocked,
+    /// No free lattice node next to the end reaches it.
+    GoalBlocked,
+    /// Every node reachable within the bounds was expanded: the end is sealed off.
+    Sealed,
+    /// The expansion budget ran out first.
+    BudgetExhausted {
+        /// The budget, [`SearchOptions::max_expansions`].
+        max_expansions: u64,
+    },
+    /// A segment of the path failed the collision check (a rounding disagreement between the
+    /// search and the check; the path is withheld rather than returned unsafe).
+    Unverified {
+        /// The failing segment of the smoothed path.
+        segment_index: usize,
+    },
+}
+
+impl fmt::Display for NoDetourReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NoDetourReason::StartOutsideBounds => f.write_str("the start is outside the bounds"),
+            NoDetourReason::GoalOutsideBounds => f.write_str("the end is outside the bounds"),
+            NoDetourReason::StartBlocked => f.write_str("the robot is blocked at the start"),
+            NoDetourReason::GoalBlocked => f.write_str("the robot cannot stand at the end"),
+            NoDetourReason::Sealed => f.write_str("no way around within the bounds"),
+            NoDetourReason::BudgetExhausted { max_expansions } => {
+                write!(f, "no way around within {max_expansions} expansions")
+            }
+            NoDetourReason::Unverified { segment_index } => {
+                write!(
+                    f,
+                    "segment {segment_index} of the found path failed the check"
+                )
+            }
+        }
+    }
+}
+
+/// No detour, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NoDetour {
+    /// Why.
+    pub reason: NoDetourReason,
+    /// What the search touched.
+    pub stats: SearchStats,
+}
+
+/// The result of [`OccupancyMap::find_detour`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum DetourOutcome {
+    /// A way around.
+    Found(Detour),
+    /// None within the bounds and budget.
+    NotFound(NoDetour),
+}
+
+impl DetourOutcome {
+    /// The detour, if one was found.
+    pub fn found(&self) -> Option<&Detour> {
+        match self {
+            DetourOutcome::Found(detour) => Some(detour),
+            DetourOutcome::NotFound(_) => None,
+        }
+    }
+
+    /// Why none was found, if none was.
+    pub fn reason(&self) -> Option<NoDetourReason> {
+        match self {
+            DetourOutcome::Found(_) => None,
+            DetourOutcome::NotFound(none) => Some(none.reason),
+        }
+    }
+
+    /// What the search touched.
+    pub fn stats(&self) -> &SearchStats {
+        match self {
+            DetourOutcome::Found(detour) => &detour.stats,
+            DetourOutcome::NotFound(none) => &none.stats,
+        }
+    }
+}
+
+/// One lattice step: its offset, length and the voxels its sweep touches beyond its two nodes'.
+struct Step {
+    offset: [i32; 3],
+    length_m: f64,
+    extra: Vec<[i32; 3]>,
+}
+
+/// An open node of the search.
+#[derive(Copy, Clone, Debug)]
+struct Open {
+    f: f64,
+    g: f64,
+    node: VoxelKey,
+}
+
+impl PartialEq for Open {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+
+impl Eq for Open {}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Open {
+    /// The heap pops the lowest `f`, then the deepest `g`, then the lowest node: deterministic.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .f
+            .total_cmp(&self.f)
+            .then(self.g.total_cmp(&other.g))
+            .then(other.node.cmp(&self.node))
+    }
+}
+
+#[derive(Copy, Clone)]
+struct NodeState {
+    g: f64,
+    parent: Option<VoxelKey>,
+    closed: bool,
+}
+
+/// The search's lattice: nodes at `from + resolution * k`, so every node sits at the same
+/// offset within its voxel and one stencil serves them all.
+struct Lattice<'a> {
+    map: &'a OccupancyMap,
+    from: [f64; 3],
+    resolution_m: f64,
+    origin_voxel: VoxelKey,
+    lo: [i32; 3],
+    hi: [i32; 3],
+    stencil: Vec<[i32; 3]>,
+    free: KeyMap<VoxelKey, bool>,
+    cache: Option<(VoxelKey, Option<[u64; 8]>)>,
+}
+
+impl Lattice<'_> {
+    fn point(&self, node: VoxelKey) -> [f64; 3] {
+        let k = node.to_array();
+        [0, 1, 2].map(|a| self.from[a] + f64::from(k[a]) * self.resolution_m)
+    }
+
+    fn in_bounds(&self, node: VoxelKey) -> bool {
+        let k = node.to_array();
+        (0..3).all(|a| k[a] >= self.lo[a] && k[a] <= self.hi[a])
+    }
+
+    fn occupied(&mut self, node: VoxelKey, offset: [i32; 3]) -> bool {
+        let voxel = self.origin_voxel.offset(node.to_array()).offset(offset);
+        self.map.is_occupied_cached(voxel, &mut self.cache)
+    }
+
+    /// Whether the robot standing on `node` keeps clear of every occupied voxel.
+    fn is_free(&mut self, node: VoxelKey, stats: &mut SearchStats) -> bool {
+        if let Some(free) = self.free.get(&node) {
+            return *free;
+        }
+        stats.nodes_tested += 1;
+        let mut free = true;
+        for index in 0..self.stencil.len() {
+            let Some(offset) = self.stencil.get(index).copied() else {
+                break;
+            };
+            if self.occupied(node, offset) {
+                free = false;
+                break;
+            }
+        }
+        self.free.insert(node, free);
+        free
+    }
+
+    /// Whether the step from the free `node` to the free `node + step` keeps clear.
+    fn step_is_free(&mut self, node: VoxelKey, step: &Step) -> bool {
+        !step.extra.iter().any(|offset| self.occupied(node, *offset))
+    }
+}
+
+impl OccupancyMap {
+    /// A way for the robot from `from_m` to `to_m` (map frame, metres), around the occupied
+    /// voxels, inside the window and `options.bounds_m`.
+    ///
+    /// The direct segment is tried first. Otherwise A* runs on a lattice of the map's
+    /// resolution anchored at `from_m`, with a Euclidean heuristic. Clearance is exact for the
+    /// robot's shape: a node is free if the shape standing on it keeps its margin from every
+    /// occupied voxel, and a step if the shape swept along it does, both tested through a
+    /// stencil of voxel offsets computed once per search with parry (all nodes sit at the same
+    /// offset within their voxels, so one stencil fits all). The path is then shortened by
+    /// line-of-sight shortcuts, each one verified by the collision check, so every segment of
+    /// a returned detour passes [`check_route`](Self::check_route).
+    ///
+    /// # Errors
+    ///
+    /// [`GeometryError::NotFinite`] for a bad coordinate of `from_m`, `to_m` or the bounds,
+    /// [`GeometryError::InvertedBox`] for inverted bounds, [`GeometryError::TooManyVoxels`] for
+    /// a robot that covers more than [`MAX_STENCIL_VOXELS`] voxels. No way around is not an
+    /// error: it is [`DetourOutcome::NotFound`] with its reason.
+    pub fn find_detour(
+        &self,
+        robot: &Robot,
+        from_m: [f64; 3],
+        to_m: [f64; 3],
+        options: &SearchOptions,
+    ) -> Result<DetourOutcome> {
+        finite_point(from_m, || "from_m".to_owned())?;
+        finite_point(to_m, || "to_m".to_owned())?;
+        if let Some(bounds) = &options.bounds_m {
+            finite_box(bounds.min_m, bounds.max_m, "options.bounds_m.")?;
+        }
+        let mut stats = SearchStats::default();
+        let not_found = |reason, stats| Ok(DetourOutcome::NotFound(NoDetour { reason, stats }));
+        let window = self.window();
+        let bounds = match &options.bounds_m {
+            Some(bounds) => window.intersection(bounds),
+            None => Some(window),
+        };
+        let Some(bounds) = bounds.filter(|b| b.contains(from_m, BOUNDS_TOLERANCE_M)) else {
+            return not_found(NoDetourReason::StartOutsideBounds, stats);
+        };
+        if !bounds.contains(to_m, BOUNDS_TOLERANCE_M) {
+            return not_found(NoDetourReason::GoalOutsideBounds, stats);
+        }
+
+        let r = self.resolution_m();
+        // Refuse a robot too large for the resolution before any work.
+        let reach = robot.reach_m().map(|m| m + STENCIL_SLACK_M + r);
+        offsets_overlapping(reach.map(|m| -m), reach, r, false)?;
+
+        let shape = robot.parry();
+        let mut scratch = Scratch::default();
+        let mut check = |a: [f64; 3], b: [f64; 3], stats: &mut SearchStats| {
+            self.check_segment(robot, &shape, a, b, &mut scratch, &mut stats.checks)
+                .is_none()
+        };
+        if check(from_m, to_m, &mut stats) {
+            return Ok(DetourOutcome::Found(Detour {
+                waypoints_m: vec![from_m, to_m],
+                lattice_path_m: vec![from_m, to_m],
+                length_m: distance(from_m, to_m),
+                stats,
+            }));
+        }
+
+        let origin_voxel = self.voxel_at(from_m)?;
+        let origin_centre = self.voxel_centre_m(origin_voxel);
+        let within = sub(from_m, origin_centre);
+        let stencil = stencil(robot, &shape, r, within)?;
+        stats.stencil_voxels = stencil.len() as u64;
+        let steps = steps(robot, &shape, r, within, &stencil, options.connectivity)?;
+        let mut lo = [0_i32; 3];
+        let mut hi = [0_i32; 3];
+        for axis in 0..3 {
+            // Bounded by the window's width, at most 4096 voxels.
+            let below = ((bounds.min_m[axis] - from_m[axis]) / r - BOUNDS_TOLERANCE_M).ceil();
+            let above = ((bounds.max_m[axis] - from_m[axis]) / r + BOUNDS_TOLERANCE_M).floor();
+            lo[axis] = (below as i32).min(0);
+            hi[axis] = (above as i32).max(0);
+        }
+        let mut lattice = Lattice {
+            map: self,
+            from: from_m,
+            resolution_m: r,
+            origin_voxel,
+            lo,
+            hi,
+            stencil,
+            free: KeyMap::default(),
+            cache: None,
+        };
+        let start = VoxelKey::new(0, 0, 0);
+        if !lattice.is_free(start, &mut stats) {
+            return not_found(NoDetourReason::StartBlocked, stats);
+        }
+
+        // The goal: the free nodes at the corners of the lattice cell holding the end, each
+        // with a free link to the end.
+        let cell = sub(to_m, from_m).map(|d| (d / r).floor() as i32);
+        let mut goals = KeySet::default();
+        for corner in 0..8 {
+            let node = VoxelKey::new(cell[0] + (corner & 1), cell[1] + ((corner >> 1) & 1), {
+                cell[2] + ((corner >> 2) & 1)
+            });
+            if goals.contains(&node) || !lattice.in_bounds(node) {
+                continue;
+            }
+            if lattice.is_free(node, &mut stats) && check(lattice.point(node), to_m, &mut stats) {
+                goals.insert(node);
+            }
+        }
+        if goals.is_empty() {
+            return not_found(NoDetourReason::GoalBlocked, stats);
+        }
+
+        let nodes = match a_star(&mut lattice, &steps, &goals, to_m, options, &mut stats) {
+            Ok(nodes) => nodes,
+            Err(reason) => return not_found(reason, stats),
+        };
+
+        stats.lattice_waypoints = nodes.len() as u64;
+        let mut lattice_path: Vec<[f64; 3]> = nodes.iter().map(|n| lattice.point(*n)).collect();
+        // Keep the nodes where the direction turns: a straight run is one sweep.
+        let mut turns: Vec<[f64; 3]> = Vec::new();
+        for (index, node) in nodes.iter().enumerate() {
+            let turn = match (
+                index.checked_sub(1).and_then(|i| nodes.get(i)),
+                nodes.get(index + 1),
+            ) {
+                (Some(before), Some(after)) => {
+                    direction(*before, *node) != direction(*node, *after)
+                }
+                (None, Some(_)) | (Some(_), None) | (None, None) => true,
+            };
+            if turn {
+                turns.push(lattice.point(*node));
+            }
+        }
+        // The end itself, exactly: appended, or in place of a goal node within rounding of it.
+        if lattice_path
+            .last()
+            .is_some_and(|last| distance(*last, to_m) > 1e-12)
+        {
+            lattice_path.push(to_m);
+            turns.push(to_m);
+        } else {
+            for path in [&mut lattice_path, &mut turns] {
+                if let Some(last) = path.last_mut() {
+                    *last = to_m;
+                }
+            }
+        }
+
+        // Line-of-sight shortcuts: from each kept point, as far along as the check allows.
+        let Some(first) = turns.first().copied() else {
+            return not_found(NoDetourReason::Sealed, stats);
+        };
+        let mut waypoints = vec![first];
+        let mut at = 0_usize;
+        while at + 1 < turns.len() {
+            let (Some(here), Some(next)) = (turns.get(at).copied(), turns.get(at + 1).copied())
+            else {
+                break;
+            };
+            if !check(here, next, &mut stats) {
+                return not_found(
+                    NoDetourReason::Unverified {
+                        segment_index: waypoints.len() - 1,
+                    },
+                    stats,
+                );
+            }
+            let mut reach = at + 1;
+            while let Some(further) = turns.get(reach + 1).copied() {
+                if !check(here, further, &mut stats) {
+                    break;
+                }
+                reach += 1;
+            }
+            if let Some(point) = turns.get(reach).copied() {
+                waypoints.push(point);
+            }
+            at = reach;
+        }
+        let length_m = waypoints
+            .windows(2)
+            .filter_map(|w| Some(distance(*w.first()?, *w.get(1)?)))
+            .sum();
+        Ok(DetourOutcome::Found(Detour {
+            waypoints_m: waypoints,
+            lattice_path_m: lattice_path,
+            length_m,
+            stats,
+        }))
+    }
+}
+
+/// A* from node 0 to any of `goals`; the path's nodes, start first, or why there is none.
+fn a_star(
+    lattice: &mut Lattice<'_>,
+    steps: &[Step],
+    goals: &KeySet<VoxelKey>,
+    to_m: [f64; 3],
+    options: &SearchOptions,
+    stats: &mut SearchStats,
+) -> std::result::Result<Vec<VoxelKey>, NoDetourReason> {
+    let start = VoxelKey::new(0, 0, 0);
+    let mut nodes: KeyMap<VoxelKey, NodeState> = KeyMap::default();
+    let mut open = BinaryHeap::new();
+    nodes.insert(
+        start,
+        NodeState {
+            g: 0.0,
+            parent: None,
+            closed: false,
+        },
+    );
+    open.push(Open {
+        f: distance(lattice.point(start), to_m),
+        g: 0.0,
+        node: start,
+    });
+    while let Some(Open { g, node, .. }) = open.pop() {
+        let Some(state) = nodes.get_mut(&node) else {
+            continue;
+        };
+        if state.closed || g > state.g {
+            continue;
+        }
+        state.closed = true;
+        if goals.contains(&node) {
+            let mut path = vec![node];
+            let mut at = node;
+            while let Some(parent) = nodes.get(&at).and_then(|s| s.parent) {
+                path.push(parent);
+                at = parent;
+            }
+            path.reverse();
+            return Ok(path);
+        }
+        if stats.expansions >= options.max_expansions {
+            return Err(NoDetourReason::BudgetExhausted {
+                max_expansions: options.max_expansions,
+            });
+        }
+        stats.expansions += 1;
+        for step in steps {
+            let next = node.offset(step.offset);
+            if !lattice.in_bounds(next) {
+                continue;
+            }
+            let known = nodes.get(&next).copied();
+            if known.is_some_and(|s| s.closed) {
+                continue;
+            }
+            let tentative = g + step.length_m;
+            if known.is_some_and(|s| s.g <= tentative) {
+                continue;
+            }
+            if !lattice.is_free(next, stats) || !lattice.step_is_free(node, step) {
+                continue;
+            }
+            nodes.insert(
+                next,
+                NodeState {
+                    g: tentative,
+                    parent: Some(node),
+                    closed: false,
+                },
+            );
+            open.push(Open {
+                f: tentative + distance(lattice.point(next), to_m),
+                g: tentative,
+                node: next,
+            });
+        }
+    }
+    Err(NoDetourReason::Sealed)
+}
+
+fn direction(from: VoxelKey, to: VoxelKey) -> [i32; 3] {
+    let (a, b) = (from.to_array(), to.to_array());
+    [b[0] - a[0], b[1] - a[1], b[2] - a[2]]
+}
+
+/// The voxel offsets in `[lo, hi]` (inclusive) that a box from `min_m` to `max_m` relative to
+/// the origin voxel's centre overlaps; refused beyond [`MAX_STENCIL_VOXELS`].
+/// With `collect` false, only the count is checked and nothing is returned.
+fn offsets_overlapping(
+    min_m: [f64; 3],
+    max_m: [f64; 3],
+    r: f64,
+    collect: bool,
+) -> Result<Vec<[i32; 3]>> {
+    let lo = min_m.map(|m| (m / r - 0.5).ceil() as i32);
+    let hi = max_m.map(|m| (m / r + 0.5).floor() as i32);
+    let count: u64 = (0..3)
+        .map(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1).max(0) as u64)
+        .product();
+    if count > MAX_STENCIL_VOXELS {
+        return Err(GeometryError::TooManyVoxels {
+            field: "robot".to_owned(),
+            voxels: count,
+            limit: MAX_STENCIL_VOXELS,
+        });
+    }
+    if !collect {
+        return Ok(Vec::new());
+    }
+    let mut out = Vec::with_capacity(count as usize);
+    for z in lo[2]..=hi[2] {
+        for y in lo[1]..=hi[1] {
+            for x in lo[0]..=hi[0] {
+                out.push([x, y, z]);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The voxel offsets the robot standing at `within` (relative to its voxel's centre) comes
+/// within its margin (plus the slack) of.
+fn stencil(robot: &Robot, shape: &ParryShape, r: f64, within: [f64; 3]) -> Result<Vec<[i32; 3]>> {
+    let reach = robot.reach_m().map(|m| m + STENCIL_SLACK_M);
+    let min_m = [0, 1, 2].map(|a| within[a] - reach[a]);
+    let max_m = [0, 1, 2].map(|a| within[a] + reach[a]);
+    let margin = robot.margin_m() + STENCIL_SLACK_M;
+    let candidates = offsets_overlapping(min_m, max_m, r, true)?;
+    Ok(candidates
+        .into_iter()
+        .filter(|d| {
+            let voxel_m = [0, 1, 2].map(|a| f64::from(d[a]) * r - within[a]);
+            shape.sweep([0.0; 3], voxel_m, r / 2.0, margin).is_some()
+        })
+        .collect())
+}
+
+/// The lattice steps with, for each, the voxels its sweep touches beyond its two nodes'.
+fn steps(
+    robot: &Robot,
+    shape: &ParryShape,
+    r: f64,
+    within: [f64; 3],
+    stencil: &[[i32; 3]],
+    connectivity: Connectivity,
+) -> Result<Vec<Step>> {
+    let in_stencil: KeySet<VoxelKey> = stencil.iter().map(|d| VoxelKey::from_array(*d)).collect();
+    let reach = robot.reach_m().map(|m| m + STENCIL_SLACK_M);
+    let margin = robot.margin_m() + STENCIL_SLACK_M;
+    let mut out = Vec::new();
+    for z in -1..=1_i32 {
+        for y in -1..=1_i32 {
+            for x in -1..=1_i32 {
+                let offset = [x, y, z];
+                let moves = x.abs() + y.abs() + z.abs();
+                let allowed = match connectivity {
+                    Connectivity::Six => moves == 1,
+                    Connectivity::TwentySix => moves >= 1,
+                };
+                if !allowed {
+                    continue;
+                }
+                let motion = offset.map(|o| f64::from(o) * r);
+                let min_m = [0, 1, 2].map(|a| within[a] + motion[a].min(0.0) - reach[a]);
+                let max_m = [0, 1, 2].map(|a| within[a] + motion[a].max(0.0) + reach[a]);
+                let extra = offsets_overlapping(min_m, max_m, r, true)?
+                    .into_iter()
+                    .filter(|d| {
+                        let back = VoxelKey::new(d[0] - x, d[1] - y, d[2] - z);
+                        if in_stencil.contains(&VoxelKey::from_array(*d))
+                            || in_stencil.contains(&back)
+                        {
+                            return false;
+                        }
+                        let voxel_m = [0, 1, 2].map(|a| f64::from(d[a]) * r - within[a]);
+                        shape.sweep(motion, voxel_m, r / 2.0, margin).is_some()
+                    })
+                    .collect();
+                out.push(Step {
+                    offset,
+                    length_m: norm(motion),
+                    extra,
+                });
+            }
+        }
+    }
+    Ok(out)
+}

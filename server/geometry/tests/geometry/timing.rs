@@ -1,0 +1,66 @@
+//! Timings on the scale: a 0.2 m grid in a 40 m window. Run with
+//! `cargo test --release -p spade-geometry -- --ignored --nocapture timing`.
+
+use std::time::Instant;
+
+use spade_geometry::{Robot, SearchOptions};
+
+use crate::support::{map, planar, wall};
+
+#[test]
+#[ignore = "a timing, not a test: run it in release"]
+fn timing_of_a_check_and_a_detour_on_a_40_m_window() -> Result<(), Box<dyn std::error::Error>> {
+    let mut map = map(0.2, 20.0, [0.0, 0.0, 1.0]);
+    // A street-wide wall with a gap 6 m off the route, and 100,000 voxels of clutter elsewhere.
+    wall(&mut map, 0.0, Some((6.0, 7.4)));
+    map.insert_box([8.0, -18.0, 0.0], [18.0, -8.0, 8.0])?;
+    let robot = Robot::capsule(0.3, 1.2)?;
+    let (from, to) = ([-15.0, 0.0, 1.0], [15.0, 0.0, 1.0]);
+    println!("map: {} voxels", map.len());
+
+    let runs = 100;
+    let started = Instant::now();
+    let mut check = map.check_route(&robot, &[from, to])?;
+    for _ in 1..runs {
+        check = map.check_route(&robot, &[from, to])?;
+    }
+    println!(
+        "check of a 30 m segment, blocked: {:?} us, {:?}",
+        started.elapsed().as_micros() / runs,
+        check.stats
+    );
+    let free_route = [
+        [-15.0, -5.0, 1.0],
+        [-1.0, -5.0, 1.0],
+        [-1.0, 5.0, 1.0],
+        [-15.0, 5.0, 1.0],
+    ];
+    let started = Instant::now();
+    for _ in 0..runs {
+        check = map.check_route(&robot, &free_route)?;
+    }
+    println!(
+        "check of a free 38 m route along the wall: {} us, {:?}",
+        started.elapsed().as_micros() / runs,
+        check.stats
+    );
+
+    for (name, options) in [
+        ("planar (z = 1 m)", planar(&map, 1.0)),
+        ("3D (whole window)", SearchOptions::default()),
+    ] {
+        let started = Instant::now();
+        let outcome = map.find_detour(&robot, from, to, &options)?;
+        let micros = started.elapsed().as_micros();
+        let detour = outcome.found().ok_or("a detour")?;
+        println!(
+            "detour {name}: {micros} us, {} waypoints ({} on the lattice), {:.1} m, {:?}",
+            detour.waypoints_m.len(),
+            detour.lattice_path_m.len(),
+            detour.length_m,
+            detour.stats
+        );
+        assert!(map.check_route(&robot, &detour.waypoints_m)?.is_free());
+    }
+    Ok(())
+}
