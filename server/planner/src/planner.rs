@@ -348,18 +348,7 @@ impl Planner {
             })?;
         let mut poses = Vec::with_capacity(path.poses.len());
         for (pose, via) in path.poses {
-            let entry = self.index.pose(pose).ok_or(PlanError::Inconsistent {
-                node_id: pose,
-                reason: "a pose missing from the planner's index".to_owned(),
-            })?;
-            poses.push(RoutePose {
-                pose,
-                level: entry.level,
-                target: entry.target,
-                position: entry.position,
-                via_edge: via.map(|(edge, _)| edge),
-                edge_cost_m: via.map_or(0.0, |(_, cost)| cost),
-            });
+            poses.push(crate::spade::route_pose(&self.index, pose, via)?);
         }
         let final_pose = poses.last().map_or(start.pose, |pose| pose.pose);
         let cost_m = poses.iter().map(|pose| pose.edge_cost_m).sum();

@@ -319,16 +319,7 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         let Some((mut hops, exit)) = walked else {
             return Ok(None);
         };
-        let Some(crossing) = crossings
-            .iter()
-            .filter(|crossing| crossing.exit == exit)
-            .min_by(|a, b| {
-                a.cost_m
-                    .total_cmp(&b.cost_m)
-                    .then(a.entry.cmp(&b.entry))
-                    .then(a.edge.cmp(&b.edge))
-            })
-        else {
+        let Some(crossing) = cheapest_from(&crossings, exit) else {
             return Ok(None);
         };
         hops.push(Hop {
@@ -498,16 +489,7 @@ impl<'a, S: SceneRead> Walk<'a, S> {
                 continue;
             };
             hops.extend(more);
-            let Some(crossing) = crossings
-                .iter()
-                .filter(|crossing| crossing.exit == exit)
-                .min_by(|a, b| {
-                    a.cost_m
-                        .total_cmp(&b.cost_m)
-                        .then(a.entry.cmp(&b.entry))
-                        .then(a.edge.cmp(&b.edge))
-                })
-            else {
+            let Some(crossing) = cheapest_from(&crossings, exit) else {
                 continue;
             };
             hops.push(Hop {
@@ -683,15 +665,7 @@ impl<'a, S: SceneRead> Walk<'a, S> {
     }
 
     fn route_pose(&self, pose: NodeId, via: Option<(EdgeId, f64)>) -> Result<RoutePose> {
-        let entry = self.index.pose(pose).ok_or_else(|| missing_pose(pose))?;
-        Ok(RoutePose {
-            pose,
-            level: entry.level,
-            target: entry.target,
-            position: entry.position,
-            via_edge: via.map(|(edge, _)| edge),
-            edge_cost_m: via.map_or(0.0, |(_, cost)| cost),
-        })
+        route_pose(self.index, pose, via)
     }
 
     fn make_segment(
@@ -894,7 +868,37 @@ impl<'a, S: SceneRead> Walk<'a, S> {
     }
 }
 
-fn missing_pose(pose: NodeId) -> PlanError {
+/// A pose of the route, with where it is and the edge that reached it.
+pub(crate) fn route_pose(
+    index: &PoseIndex,
+    pose: NodeId,
+    via: Option<(EdgeId, f64)>,
+) -> Result<RoutePose> {
+    let entry = index.pose(pose).ok_or_else(|| missing_pose(pose))?;
+    Ok(RoutePose {
+        pose,
+        level: entry.level,
+        target: entry.target,
+        position: entry.position,
+        via_edge: via.map(|(edge, _)| edge),
+        edge_cost_m: via.map_or(0.0, |(_, cost)| cost),
+    })
+}
+
+/// The cheapest crossing leaving from `exit` (ties: lower entry id, then lower edge id).
+fn cheapest_from(crossings: &[Crossing], exit: NodeId) -> Option<&Crossing> {
+    crossings
+        .iter()
+        .filter(|crossing| crossing.exit == exit)
+        .min_by(|a, b| {
+            a.cost_m
+                .total_cmp(&b.cost_m)
+                .then(a.entry.cmp(&b.entry))
+                .then(a.edge.cmp(&b.edge))
+        })
+}
+
+pub(crate) fn missing_pose(pose: NodeId) -> PlanError {
     PlanError::Inconsistent {
         node_id: pose,
         reason: "a pose missing from the planner's index (rebuild it for this revision)".to_owned(),
