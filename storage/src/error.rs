@@ -281,6 +281,14 @@ pub enum Error {
         /// The edge.
         edge_id: EdgeId,
     },
+    /// A traversal status set on an edge of another relation.
+    #[error("edge {edge_id}: is a {relation} edge, only traversable edges have a status")]
+    NotTraversable {
+        /// The edge.
+        edge_id: EdgeId,
+        /// Its relation.
+        relation: RelationKind,
+    },
 }
 
 impl Error {

@@ -54,12 +54,14 @@ pub mod codec;
 mod error;
 pub mod keys;
 pub mod raw;
+mod scene;
 mod snapshot;
 
 pub use batch::{ChangeRecord, EdgeChange, MAX_TEXT_BYTES, NodeChange, Op, WriteBatch};
 pub use check::{ConsistencyReport, IndexMismatch};
 pub use error::{Entity, Error, Result};
 pub use raw::{RawStore, RawTree};
+pub use scene::STATUS_SESSION;
 pub use snapshot::LayerSnapshot;
 pub use spade_model::{ArchivedCsrGraph, CsrGraph};
 

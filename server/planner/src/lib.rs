@@ -115,7 +115,7 @@ pub use index::{
     DEFAULT_TRANSITION_POSE_NAME, FeatureEntry, LevelEntry, Localized, PoseEntry, PoseIndex,
     TRANSITION_POSE_ATTRIBUTE, TargetEntry,
 };
-pub use memory::{MemoryScene, MemorySceneError};
+pub use memory::{MemoryScene, MemorySceneError, StatusChange};
 pub use planner::{MAX_ALTERNATIVES, PlanOptions, Planner, PlannerKind, UnknownPlanner};
 pub use resolve::{NameKind, Terminal, resolve};
 pub use route::{GlobalRoute, Route, RoutePose, Segment, Step, StepStats, Touched};

@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::convert::Infallible;
 use std::sync::{Arc, PoisonError, RwLock};
 
-use spade_model::read::SceneRead;
+use spade_model::read::{SceneRead, SceneWrite};
 use spade_model::{
     CsrGraph, Edge, EdgeId, Layer, Node, NodeId, Relation, Scope, TaskMode, TraversalStatus,
 };
@@ -68,7 +68,7 @@ pub enum MemorySceneError {
 /// store does. Reads never fail (`Error = Infallible`).
 ///
 /// ```
-/// use spade_model::read::SceneRead;
+/// use spade_model::read::{SceneRead, SceneWrite};
 /// use spade_model::{Edge, EdgeId, Node, NodeId, Relation, Scope, TaskMode};
 /// use spade_planner::MemoryScene;
 ///
@@ -84,6 +84,22 @@ pub enum MemorySceneError {
 /// assert_eq!(graph.arc_count(), 2);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
+/// One status write of a [`MemoryScene`] through [`SceneWrite`]: what the store keeps in its
+/// change record, kept in memory so that tests can check what was blocked and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct StatusChange {
+    /// The revision the write created.
+    pub revision: u64,
+    /// The edge.
+    pub edge_id: EdgeId,
+    /// Its status before.
+    pub before: TraversalStatus,
+    /// Its status after.
+    pub after: TraversalStatus,
+    /// Why.
+    pub reason: String,
+}
+
 #[derive(Debug)]
 pub struct MemoryScene {
     nodes: BTreeMap<NodeId, Node>,
@@ -96,6 +112,7 @@ pub struct MemoryScene {
     revision: u64,
     cache: RwLock<HashMap<(Scope, TaskMode), Arc<CsrGraph>>>,
     loads: RwLock<Vec<(Scope, TaskMode)>>,
+    status_log: Vec<StatusChange>,
 }
 
 impl MemoryScene {
@@ -168,11 +185,13 @@ impl MemoryScene {
             revision: 1,
             cache: RwLock::new(HashMap::new()),
             loads: RwLock::new(Vec::new()),
+            status_log: Vec::new(),
         })
     }
 
-    /// The scene's revision: 1 when built, one more per change ([`MemoryScene::set_status`], the
-    /// only mutation); [`SceneRead::revision`] answers the same.
+    /// The scene's revision: 1 when built, one more per change ([`MemoryScene::set_status`] and
+    /// [`SceneWrite::set_edge_status`], the only mutations); [`SceneRead::revision`] answers
+    /// the same.
     pub fn revision(&self) -> u64 {
         self.revision
     }
@@ -219,6 +238,20 @@ impl MemoryScene {
                 .retain(|(cached, _), _| *cached != scope);
         }
         Ok(())
+    }
+
+    /// The status writes made through [`SceneWrite::set_edge_status`], oldest first (writes
+    /// that changed nothing are not logged; [`MemoryScene::set_status`] writes are not either).
+    pub fn status_log(&self) -> &[StatusChange] {
+        &self.status_log
+    }
+
+    /// The status of a traversable edge; `None` for an unknown edge or another relation.
+    pub fn status_of(&self, edge_id: EdgeId) -> Option<TraversalStatus> {
+        match self.edges.get(&edge_id)?.relation {
+            Relation::Traversable { status, .. } => Some(status),
+            Relation::Symbolic { .. } | Relation::Observational { .. } => None,
+        }
     }
 
     /// Every `local_graph` call so far, in call order (tests check what a planner loaded).
@@ -307,6 +340,43 @@ impl SceneRead for MemoryScene {
     }
 
     fn revision(&self) -> Result<u64, Infallible> {
+        Ok(self.revision)
+    }
+}
+
+impl SceneWrite for MemoryScene {
+    type WriteError = MemorySceneError;
+
+    /// [`MemoryScene::set_status`], logged with its reason ([`MemoryScene::status_log`]); an
+    /// edge that already has the status changes nothing and answers the current revision, as
+    /// the store does.
+    ///
+    /// # Errors
+    /// [`MemorySceneError::UnknownEdge`] or [`MemorySceneError::NotTraversable`].
+    fn set_edge_status(
+        &mut self,
+        edge_id: EdgeId,
+        status: TraversalStatus,
+        reason: &str,
+    ) -> Result<u64, MemorySceneError> {
+        let edge = self
+            .edges
+            .get(&edge_id)
+            .ok_or(MemorySceneError::UnknownEdge { edge_id })?;
+        let Relation::Traversable { status: before, .. } = edge.relation else {
+            return Err(MemorySceneError::NotTraversable { edge_id });
+        };
+        if before == status {
+            return Ok(self.revision);
+        }
+        self.set_status(edge_id, status)?;
+        self.status_log.push(StatusChange {
+            revision: self.revision,
+            edge_id,
+            before,
+            after: status,
+            reason: reason.to_owned(),
+        });
         Ok(self.revision)
     }
 }

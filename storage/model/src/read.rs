@@ -1,9 +1,10 @@
-//! The read interface planners work over. The store implements it on disk; planners' tests
-//! implement it in memory. It is synchronous and pure of any storage engine type.
+//! The read interface planners work over, and the status write that navigation makes. The store
+//! implements them on disk; planners' tests implement them in memory. They are synchronous and
+//! pure of any storage engine type.
 
 use std::sync::Arc;
 
-use crate::{CsrGraph, Edge, Node, NodeId, Scope, TaskMode};
+use crate::{CsrGraph, Edge, EdgeId, Node, NodeId, Scope, TaskMode, TraversalStatus};
 
 /// Read access to a 3DLSG.
 ///
@@ -64,4 +65,29 @@ pub trait SceneRead {
     /// # Errors
     /// If the graph cannot be read.
     fn revision(&self) -> Result<u64, Self::Error>;
+}
+
+/// Durable writes of traversal status: how an obstruction report reaches the graph.
+///
+/// Each call is one versioned write that keeps its reason (the store's change record, a memory
+/// scene's log), so that a Blocked edge can be attributed to what blocked it. Setting
+/// [`TraversalStatus::Traversable`] again clears an obstruction; the edge is planned over again.
+///
+/// Writes have their own error type: a scene whose reads cannot fail (in memory) can still
+/// refuse a write to an edge it does not hold.
+pub trait SceneWrite: SceneRead {
+    /// What a write can fail with.
+    type WriteError: std::error::Error + Send + Sync + 'static;
+
+    /// Sets the status of the traversable edge `edge_id`, saying why, and returns the revision
+    /// the write created (the current one if the edge already had that status).
+    ///
+    /// # Errors
+    /// If the edge does not exist, is not a traversable edge, or the write fails.
+    fn set_edge_status(
+        &mut self,
+        edge_id: EdgeId,
+        status: TraversalStatus,
+        reason: &str,
+    ) -> Result<u64, Self::WriteError>;
 }

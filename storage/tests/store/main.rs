@@ -6,6 +6,7 @@ mod fixtures;
 mod model_based;
 mod projection;
 mod snapshots;
+mod status;
 mod validation;
 
 use fixtures::{open_temp, small_city};

@@ -188,3 +188,59 @@ fn the_memory_scene_rebuilds_a_local_graph_after_a_status_change() {
         Err(MemorySceneError::NotTraversable { edge_id: symbolic })
     );
 }
+
+#[test]
+fn the_memory_scene_logs_status_writes_with_their_reason_and_clears_them() {
+    use spade_model::read::SceneWrite;
+
+    let mut b = SceneBuilder::default();
+    let target = b.target("kiosk-1", "kiosk", [0.0; 3]);
+    let level = b.level(target, "level-0", 0);
+    let a = b.pose(level, "pose-0", [0.0, 0.0, 1.5]);
+    let c = b.pose(level, "pose-1", [1.0, 0.0, 1.5]);
+    let edge = b.walk(a, c, 0.0);
+    let mut scene = b.build();
+    let built = scene.revision();
+
+    let blocked = scene
+        .set_edge_status(edge, TraversalStatus::Blocked, "a pallet across the aisle")
+        .expect("traversable");
+    assert_eq!(blocked, built + 1);
+    assert_eq!(scene.status_of(edge), Some(TraversalStatus::Blocked));
+    // The same status again changes nothing and logs nothing.
+    let again = scene
+        .set_edge_status(edge, TraversalStatus::Blocked, "still there")
+        .expect("traversable");
+    assert_eq!(again, blocked);
+    let cleared = scene
+        .set_edge_status(edge, TraversalStatus::Traversable, "pallet moved")
+        .expect("traversable");
+    assert_eq!(cleared, blocked + 1);
+    let graph = scene
+        .local_graph(Scope::Within(level), TaskMode::PathFinding)
+        .expect("graph");
+    assert!(graph.is_passable(0));
+
+    let log: Vec<_> = scene
+        .status_log()
+        .iter()
+        .map(|change| (change.revision, change.after, change.reason.as_str()))
+        .collect();
+    assert_eq!(
+        log,
+        [
+            (
+                blocked,
+                TraversalStatus::Blocked,
+                "a pallet across the aisle"
+            ),
+            (cleared, TraversalStatus::Traversable, "pallet moved"),
+        ]
+    );
+    assert_eq!(
+        scene.set_edge_status(EdgeId(999), TraversalStatus::Blocked, "wall"),
+        Err(MemorySceneError::UnknownEdge {
+            edge_id: EdgeId(999)
+        })
+    );
+}

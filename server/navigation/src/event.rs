@@ -1,0 +1,101 @@
+//! What a navigation session reports: one event per planning or repair decision.
+
+use std::fmt;
+
+use spade_model::{EdgeId, NodeId};
+
+/// What happened.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EventKind {
+    /// A route for a segment was planned: at the start, when the robot entered the next
+    /// target, or when it was localised off its route.
+    Plan {
+        /// The target the segment leaves.
+        from_target: NodeId,
+        /// The target it enters (equal for the terminal segment).
+        to_target: NodeId,
+    },
+    /// The geometric layer found a way around an obstruction on a pose edge; the graph is
+    /// unchanged.
+    GeometricDetour {
+        /// The pose edge whose stretch is detoured.
+        edge_id: EdgeId,
+        /// Length of the detour's waypoints, metres.
+        length_m: f64,
+    },
+    /// A pose edge was marked Blocked and the segment replanned inside the local layer graphs,
+    /// into the same next target.
+    LocalReplan {
+        /// The pose edge marked Blocked.
+        blocked_edge: EdgeId,
+    },
+    /// The local layers had no way around: the segment's Target-Target edge was marked Blocked
+    /// and the route replanned on the global layer from the current target.
+    GlobalReplan {
+        /// The pose edge marked Blocked first, if the repair started from one.
+        blocked_pose_edge: Option<EdgeId>,
+        /// The Target-Target edge marked Blocked (none for the terminal segment, which has no
+        /// Target-Target edge).
+        blocked_target_edge: Option<EdgeId>,
+    },
+    /// The robot was localised at the goal's terminal pose.
+    Reached {
+        /// The terminal pose.
+        pose: NodeId,
+    },
+    /// No route to the goal is left.
+    Unreachable {
+        /// Every edge this session found blocked and marked so, by id.
+        blocked_edges: Vec<EdgeId>,
+        /// Why, as the planner said it.
+        reason: String,
+    },
+}
+
+impl EventKind {
+    /// The kind's name as `spade simulate --json` spells it: `plan`, `geometric-detour`,
+    /// `local-replan`, `global-replan`, `reached`, `unreachable`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            EventKind::Plan { .. } => "plan",
+            EventKind::GeometricDetour { .. } => "geometric-detour",
+            EventKind::LocalReplan { .. } => "local-replan",
+            EventKind::GlobalReplan { .. } => "global-replan",
+            EventKind::Reached { .. } => "reached",
+            EventKind::Unreachable { .. } => "unreachable",
+        }
+    }
+
+    /// Whether the event repaired a route (a detour or a replan).
+    pub fn is_repair(&self) -> bool {
+        match self {
+            EventKind::GeometricDetour { .. }
+            | EventKind::LocalReplan { .. }
+            | EventKind::GlobalReplan { .. } => true,
+            EventKind::Plan { .. } | EventKind::Reached { .. } | EventKind::Unreachable { .. } => {
+                false
+            }
+        }
+    }
+}
+
+impl fmt::Display for EventKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One event of a session's log.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    /// Its position in the log, from 0.
+    pub step: u64,
+    /// What happened.
+    pub kind: EventKind,
+    /// Edges of the local graphs the plans of this event loaded (the planner's
+    /// `Touched::edges_exposed`, summed over its successful plans; 0 for a geometric detour).
+    pub edges_exposed: u64,
+    /// Wall time of the decision, microseconds (the only part of the log that is not
+    /// deterministic).
+    pub micros: u64,
+}

@@ -1,0 +1,827 @@
+//! The navigation session: one goal, its current segment, obstruction reports and the cascade.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use spade_geometry::{Bounds, DetourOutcome, MapConfig, OccupancyMap, Robot, SearchOptions};
+use spade_model::read::SceneWrite;
+use spade_model::{EdgeId, NodeId, Scope, TaskMode, TraversalStatus};
+use spade_planner::{
+    Localized, PlanError, PlanOptions, Planner, Route, RoutePose, Segment, Terminal, parse_goal,
+    resolve,
+};
+
+use crate::error::{NavigationError, Result};
+use crate::event::{Event, EventKind};
+
+/// How a session plans and repairs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NavigationConfig {
+    /// The robot's shape, for collision checks and detours.
+    pub robot: Robot,
+    /// The options of every plan.
+    pub plan: PlanOptions,
+    /// The occupancy map around the robot (its window follows the robot's localisations).
+    pub map: MapConfig,
+    /// The detour search. Its `bounds_m`, if set, are intersected with each stretch's own:
+    /// the window, and z between the stretch's two ends (a robot on the ground stays there).
+    pub search: SearchOptions,
+    /// The most repairs (detours and replans) one report may cause before the session gives
+    /// up as Unreachable; bounds the cascade when every new route meets the obstruction again.
+    pub max_repairs_per_report: usize,
+}
+
+impl NavigationConfig {
+    /// Default options for this robot.
+    pub fn for_robot(robot: Robot) -> NavigationConfig {
+        NavigationConfig {
+            robot,
+            plan: PlanOptions::default(),
+            map: MapConfig::default(),
+            search: SearchOptions::default(),
+            max_repairs_per_report: 32,
+        }
+    }
+}
+
+/// What the robot perceived in the way.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Obstruction {
+    /// An axis-aligned box, metres, map frame.
+    Box {
+        /// Minimum corner.
+        min_m: [f64; 3],
+        /// Maximum corner.
+        max_m: [f64; 3],
+    },
+    /// Occupied points, metres, map frame.
+    Points(Vec<[f64; 3]>),
+    /// A traversable edge known to be blocked (a closed door reported by the autonomy stack):
+    /// marked Blocked as it is, without a geometric check.
+    Edge(EdgeId),
+}
+
+/// How a session ended.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// The robot was localised at the terminal pose.
+    Reached {
+        /// The terminal pose.
+        pose: NodeId,
+    },
+    /// No route is left.
+    Unreachable {
+        /// The edges the session found blocked, by id.
+        blocked_edges: Vec<EdgeId>,
+        /// The planner's reason.
+        reason: String,
+    },
+}
+
+impl Outcome {
+    fn name(&self) -> &'static str {
+        match self {
+            Outcome::Reached { .. } => "reached",
+            Outcome::Unreachable { .. } => "unreachable",
+        }
+    }
+}
+
+/// An edge this session marked Blocked, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockedEdge {
+    /// The edge.
+    pub edge_id: EdgeId,
+    /// The reason written with the status.
+    pub reason: String,
+    /// For a pose edge blocked by the occupancy map: its two ends, metres, so that a clear can
+    /// tell when the way is free again.
+    pub stretch_m: Option<([f64; 3], [f64; 3])>,
+    /// For a Target-Target edge: the pose edge whose blocking caused it.
+    pub caused_by: Option<EdgeId>,
+}
+
+/// A detour of one pose edge: waypoints from `from` to `to`.
+#[derive(Clone, Debug, PartialEq)]
+struct StoredDetour {
+    from: NodeId,
+    to: NodeId,
+    waypoints_m: Vec<[f64; 3]>,
+}
+
+/// One navigation: a goal, the current segment's route, obstruction reports, and the event log.
+///
+/// The session owns a [`Planner`] and the local [`OccupancyMap`]; the scene is passed to every
+/// call, so that the caller keeps it (a store, a [`spade_planner::MemoryScene`]) and every
+/// status change goes through [`SceneWrite`]. Deterministic: the same scene, calls and reports
+/// give the same log (but for `micros`).
+#[derive(Debug)]
+pub struct Navigation {
+    planner: Planner,
+    config: NavigationConfig,
+    terminal: Terminal,
+    map: OccupancyMap,
+    segment: Segment,
+    progress: usize,
+    at: Localized,
+    detours: BTreeMap<EdgeId, StoredDetour>,
+    blocked: BTreeMap<EdgeId, BlockedEdge>,
+    events: Vec<Event>,
+    outcome: Option<Outcome>,
+}
+
+fn micros_since(started: Instant) -> u64 {
+    u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX)
+}
+
+fn exposed(route: &Route) -> u64 {
+    route.touched().edges_exposed
+}
+
+fn write_error<E: std::error::Error + Send + Sync + 'static>(
+    edge_id: EdgeId,
+) -> impl FnOnce(E) -> NavigationError {
+    move |error| NavigationError::Write {
+        edge_id,
+        source: Box::new(error),
+    }
+}
+
+impl Navigation {
+    /// Starts navigating from the robot at `start` (`[x, y, z, yaw]`: metres, map frame, z up,
+    /// yaw in radians) to `goal` (the planner's goal grammar): plans the first segment (a
+    /// [`EventKind::Plan`] event) and checks it against the empty occupancy map. When no route
+    /// exists the session has ended at once, [`Outcome::Unreachable`].
+    ///
+    /// # Errors
+    /// [`NavigationError::Plan`] for a goal that does not parse or resolve, a robot too far from
+    /// the map, bad options or a failed read; [`NavigationError::Geometry`] for a bad map
+    /// configuration.
+    pub fn start<S: SceneWrite>(
+        scene: &mut S,
+        mut planner: Planner,
+        config: NavigationConfig,
+        goal: &str,
+        start: [f64; 4],
+    ) -> Result<Navigation> {
+        let started = Instant::now();
+        config.plan.validate()?;
+        let goal = parse_goal(goal).map_err(PlanError::from)?;
+        let at = planner
+            .index()
+            .localize(start, config.plan.max_distance_m)?;
+        let terminal = resolve(&*scene, planner.index(), &goal, at.position)?;
+        let map = OccupancyMap::new(config.map, at.position)?;
+        let planned = planner.plan_from(&*scene, &at, &terminal, &config.plan);
+        let first_pose = RoutePose {
+            pose: at.pose,
+            level: at.level,
+            target: at.target,
+            position: at.position,
+            via_edge: None,
+            edge_cost_m: 0.0,
+        };
+        let mut navigation = Navigation {
+            planner,
+            config,
+            terminal,
+            map,
+            segment: Segment {
+                from_target: at.target,
+                to_target: at.target,
+                levels: vec![at.level],
+                poses: vec![first_pose],
+            },
+            progress: 0,
+            at,
+            detours: BTreeMap::new(),
+            blocked: BTreeMap::new(),
+            events: Vec::new(),
+            outcome: None,
+        };
+        match planned {
+            Ok(route) => {
+                navigation.take_route(&route)?;
+                navigation.push_plan(exposed(&route), started);
+                navigation.after_plan(scene)?;
+            }
+            Err(error @ PlanError::NoPath { .. }) => {
+                navigation.unreachable(error.to_string(), started);
+            }
+            Err(error) => return Err(error.into()),
+        }
+        Ok(navigation)
+    }
+
+    /// The current segment's route: its poses from where the robot was last localised on.
+    pub fn segment(&self) -> &Segment {
+        &self.segment
+    }
+
+    /// The poses of the current segment still ahead, the robot's first.
+    pub fn remaining_poses(&self) -> &[RoutePose] {
+        self.segment.poses.get(self.progress..).unwrap_or(&[])
+    }
+
+    /// The current segment's waypoints from the robot on, metres: its poses, with the
+    /// geometric detours in place of the stretches they go around.
+    pub fn waypoints_m(&self) -> Vec<[f64; 3]> {
+        self.polyline().0
+    }
+
+    /// The log, oldest first.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// How the session ended; `None` while it navigates.
+    pub fn outcome(&self) -> Option<&Outcome> {
+        self.outcome.as_ref()
+    }
+
+    /// The goal's terminal nodes as resolved at the start (for `GoTo <target>` the pose is
+    /// `None`: each plan ends at the first pose of the target it reaches).
+    pub fn terminal(&self) -> &Terminal {
+        &self.terminal
+    }
+
+    /// The local occupancy map.
+    pub fn map(&self) -> &OccupancyMap {
+        &self.map
+    }
+
+    /// The edges this session has marked Blocked and not cleared, by id.
+    pub fn blocked_edges(&self) -> Vec<EdgeId> {
+        self.blocked.keys().copied().collect()
+    }
+
+    /// What the session wrote about each edge it has marked Blocked and not cleared, by id.
+    pub fn blocked(&self) -> impl Iterator<Item = &BlockedEdge> {
+        self.blocked.values()
+    }
+
+    /// The planner, for the next session.
+    pub fn into_planner(self) -> Planner {
+        self.planner
+    }
+
+    /// The robot reports where it is (`[x, y, z, yaw]`). On its route, the session advances:
+    /// into the next target it plans the next segment ([`EventKind::Plan`]); at the terminal
+    /// pose it has [`Outcome::Reached`]. Off its route it replans from where it is. The map's
+    /// window is recentred on the robot.
+    ///
+    /// # Errors
+    /// [`NavigationError::Ended`] after the session ended; [`NavigationError::Plan`] for a pose
+    /// too far from the map or a failed read; [`NavigationError::Geometry`] for a pose the map
+    /// cannot centre on; [`NavigationError::Write`] if a repair's status write fails.
+    pub fn robot_localised<S: SceneWrite>(&mut self, scene: &mut S, pose: [f64; 4]) -> Result<()> {
+        self.ensure_navigating()?;
+        let started = Instant::now();
+        let at = self
+            .planner
+            .index()
+            .localize(pose, self.config.plan.max_distance_m)?;
+        self.map.recentre(at.position)?;
+        let on_route = self
+            .segment
+            .poses
+            .iter()
+            .position(|route_pose| route_pose.pose == at.pose);
+        let entered_next = self.segment.from_target != self.segment.to_target
+            && at.target == self.segment.to_target;
+        self.at = at;
+        if !entered_next {
+            if let Some(index) = on_route {
+                self.progress = index;
+                self.check_reached(started);
+                return Ok(());
+            }
+        }
+        // Into the next target (the paper's "localised within the local layers of T_i+1"),
+        // or off the route: plan on from here.
+        self.replan_from_here(scene, started)
+    }
+
+    /// The robot perceived an obstruction: the map is updated (or the edge marked Blocked) and
+    /// the current segment repaired by the cascade of DESIGN.md step 7. Returns the events it
+    /// logged (none when the route is not in the way).
+    ///
+    /// # Errors
+    /// [`NavigationError::Ended`] after the session ended; [`NavigationError::Geometry`] for a
+    /// box or point the map refuses; [`NavigationError::Write`] when a status write fails
+    /// (an explicit edge that is not traversable included); [`NavigationError::Plan`] when a
+    /// replan fails for another reason than no path.
+    pub fn report_obstruction<S: SceneWrite>(
+        &mut self,
+        scene: &mut S,
+        obstruction: &Obstruction,
+    ) -> Result<&[Event]> {
+        self.ensure_navigating()?;
+        let first_new = self.events.len();
+        match obstruction {
+            Obstruction::Box { min_m, max_m } => {
+                self.map.insert_box(*min_m, *max_m)?;
+            }
+            Obstruction::Points(points_m) => {
+                self.map.insert_points(points_m)?;
+            }
+            Obstruction::Edge(edge_id) => self.report_edge(scene, *edge_id)?,
+        }
+        if self.outcome.is_none() {
+            self.repair(scene)?;
+        }
+        Ok(self.events.get(first_new..).unwrap_or(&[]))
+    }
+
+    /// The robot sees a box free again: its voxels are cleared, and every edge this session
+    /// blocked because of the map whose stretch is now free is set Traversable again (with the
+    /// Target-Target edges its blocking caused). Returns the cleared edges, by id. The route is
+    /// not replanned: the next plan (the next segment) may use them.
+    ///
+    /// # Errors
+    /// [`NavigationError::Geometry`] for a bad box; [`NavigationError::Write`] when a status
+    /// write fails.
+    pub fn report_clear<S: SceneWrite>(
+        &mut self,
+        scene: &mut S,
+        min_m: [f64; 3],
+        max_m: [f64; 3],
+    ) -> Result<Vec<EdgeId>> {
+        self.map.clear_box(min_m, max_m)?;
+        let mut free = Vec::new();
+        for blocked in self.blocked.values() {
+            if let Some((from_m, to_m)) = blocked.stretch_m {
+                if self
+                    .map
+                    .check_route(&self.config.robot, &[from_m, to_m])?
+                    .is_free()
+                {
+                    free.push(blocked.edge_id);
+                }
+            }
+        }
+        let caused: Vec<EdgeId> = self
+            .blocked
+            .values()
+            .filter(|blocked| blocked.caused_by.is_some_and(|cause| free.contains(&cause)))
+            .map(|blocked| blocked.edge_id)
+            .collect();
+        free.extend(caused);
+        free.sort_unstable();
+        free.dedup();
+        for edge_id in &free {
+            self.clear_edge(scene, *edge_id, "obstruction gone: the way is free again")?;
+        }
+        Ok(free)
+    }
+
+    /// Sets an edge Traversable again (the autonomy stack saw a door open), with `reason`.
+    ///
+    /// # Errors
+    /// [`NavigationError::Write`] when the status write fails.
+    pub fn clear_edge<S: SceneWrite>(
+        &mut self,
+        scene: &mut S,
+        edge_id: EdgeId,
+        reason: &str,
+    ) -> Result<()> {
+        scene
+            .set_edge_status(edge_id, TraversalStatus::Traversable, reason)
+            .map_err(write_error(edge_id))?;
+        self.blocked.remove(&edge_id);
+        Ok(())
+    }
+
+    fn ensure_navigating(&self) -> Result<()> {
+        match &self.outcome {
+            None => Ok(()),
+            Some(outcome) => Err(NavigationError::Ended {
+                outcome: outcome.name(),
+            }),
+        }
+    }
+
+    fn push(&mut self, kind: EventKind, edges_exposed: u64, started: Instant) {
+        let step = self.events.len() as u64;
+        self.events.push(Event {
+            step,
+            kind,
+            edges_exposed,
+            micros: micros_since(started),
+        });
+    }
+
+    fn push_plan(&mut self, edges_exposed: u64, started: Instant) {
+        let kind = EventKind::Plan {
+            from_target: self.segment.from_target,
+            to_target: self.segment.to_target,
+        };
+        self.push(kind, edges_exposed, started);
+    }
+
+    /// Ends the session: the robot stays where it is, so its segment is that pose alone.
+    fn unreachable(&mut self, reason: String, started: Instant) {
+        self.segment = Segment {
+            from_target: self.at.target,
+            to_target: self.at.target,
+            levels: vec![self.at.level],
+            poses: vec![RoutePose {
+                pose: self.at.pose,
+                level: self.at.level,
+                target: self.at.target,
+                position: self.at.position,
+                via_edge: None,
+                edge_cost_m: 0.0,
+            }],
+        };
+        self.progress = 0;
+        let blocked_edges = self.blocked_edges();
+        self.outcome = Some(Outcome::Unreachable {
+            blocked_edges: blocked_edges.clone(),
+            reason: reason.clone(),
+        });
+        self.push(
+            EventKind::Unreachable {
+                blocked_edges,
+                reason,
+            },
+            0,
+            started,
+        );
+    }
+
+    fn is_terminal_segment(&self) -> bool {
+        self.segment.from_target == self.segment.to_target
+    }
+
+    /// Reached when the robot stands at the terminal segment's last pose.
+    fn check_reached(&mut self, started: Instant) {
+        if !self.is_terminal_segment() || self.progress + 1 < self.segment.poses.len() {
+            return;
+        }
+        let Some(last) = self.segment.poses.last() else {
+            return;
+        };
+        let pose = last.pose;
+        self.outcome = Some(Outcome::Reached { pose });
+        self.push(EventKind::Reached { pose }, 0, started);
+    }
+
+    /// Makes the route's first segment the current one, from the robot's pose.
+    fn take_route(&mut self, route: &Route) -> Result<()> {
+        let Some(segment) = route.segments.first() else {
+            return Err(NavigationError::Inconsistent {
+                reason: "a route without segments".to_owned(),
+            });
+        };
+        self.segment = segment.clone();
+        self.progress = 0;
+        Ok(())
+    }
+
+    /// After a plan: reached already (a goal where the robot stands), else repair the new
+    /// segment against what the map already knows.
+    fn after_plan<S: SceneWrite>(&mut self, scene: &mut S) -> Result<()> {
+        self.check_reached(Instant::now());
+        if self.outcome.is_none() {
+            self.repair(scene)?;
+        }
+        Ok(())
+    }
+
+    fn replan_from_here<S: SceneWrite>(&mut self, scene: &mut S, started: Instant) -> Result<()> {
+        match self
+            .planner
+            .plan_from(&*scene, &self.at, &self.terminal, &self.config.plan)
+        {
+            Ok(route) => {
+                self.take_route(&route)?;
+                self.push_plan(exposed(&route), started);
+                self.after_plan(scene)
+            }
+            Err(error @ PlanError::NoPath { .. }) => {
+                self.unreachable(error.to_string(), started);
+                Ok(())
+            }
+            Err(error) => Err(error.into()),
+        }
+    }
+
+    /// The polyline of the remaining segment, and for each of its stretches the index in
+    /// `segment.poses` of the pose that stretch leads to.
+    fn polyline(&self) -> (Vec<[f64; 3]>, Vec<usize>) {
+        let mut points = Vec::new();
+        let mut owners = Vec::new();
+        let remaining = self.remaining_poses();
+        let Some(first) = remaining.first() else {
+            return (points, owners);
+        };
+        points.push(first.position);
+        for (offset, pair) in remaining.windows(2).enumerate() {
+            let [from, to] = pair else { continue };
+            let owner = self.progress + offset + 1;
+            let detour = to
+                .via_edge
+                .and_then(|edge_id| self.detours.get(&edge_id))
+                .and_then(|detour| {
+                    if detour.from == from.pose && detour.to == to.pose {
+                        Some(detour.waypoints_m.clone())
+                    } else if detour.from == to.pose && detour.to == from.pose {
+                        Some(detour.waypoints_m.iter().rev().copied().collect())
+                    } else {
+                        None
+                    }
+                });
+            match detour {
+                Some(waypoints) => {
+                    for point in waypoints.into_iter().skip(1) {
+                        points.push(point);
+                        owners.push(owner);
+                    }
+                }
+                None => {
+                    points.push(to.position);
+                    owners.push(owner);
+                }
+            }
+        }
+        (points, owners)
+    }
+
+    fn search_options(&self, from_m: [f64; 3], to_m: [f64; 3]) -> SearchOptions {
+        let mut options = self.config.search;
+        let mut bounds = self.map.window();
+        bounds.min_m[2] = from_m[2].min(to_m[2]);
+        bounds.max_m[2] = from_m[2].max(to_m[2]);
+        let bounds = match &options.bounds_m {
+            Some(given) => given.intersection(&bounds),
+            None => Some(bounds),
+        };
+        // Disjoint bounds: an empty box at the start, where the search finds nothing.
+        options.bounds_m = Some(bounds.unwrap_or(Bounds {
+            min_m: from_m,
+            max_m: from_m,
+        }));
+        options
+    }
+
+    /// The cascade of DESIGN.md step 7 on the current segment, until it is free, the session
+    /// ends, or the repair budget is spent.
+    fn repair<S: SceneWrite>(&mut self, scene: &mut S) -> Result<()> {
+        for _ in 0..self.config.max_repairs_per_report {
+            if self.outcome.is_some() {
+                return Ok(());
+            }
+            let started = Instant::now();
+            let (points, owners) = self.polyline();
+            if points.len() < 2 {
+                return Ok(());
+            }
+            let check = self.map.check_route(&self.config.robot, &points)?;
+            let Some(blocked) = check.blocked else {
+                return Ok(());
+            };
+            let (from, to) = owners
+                .get(blocked.segment_index)
+                .and_then(|owner| {
+                    let to = self.segment.poses.get(*owner)?;
+                    let from = self.segment.poses.get(owner.checked_sub(1)?)?;
+                    Some((*from, *to))
+                })
+                .ok_or_else(|| NavigationError::Inconsistent {
+                    reason: format!(
+                        "stretch {} of the segment's polyline has no pose edge",
+                        blocked.segment_index
+                    ),
+                })?;
+            let Some(edge_id) = to.via_edge else {
+                return Err(NavigationError::Inconsistent {
+                    reason: format!("pose #{} is reached without an edge", to.pose),
+                });
+            };
+            // 1. Around it in the local voxel map.
+            let options = self.search_options(from.position, to.position);
+            let outcome =
+                self.map
+                    .find_detour(&self.config.robot, from.position, to.position, &options)?;
+            let no_detour = match outcome {
+                DetourOutcome::Found(detour) => {
+                    let length_m = detour.length_m;
+                    self.detours.insert(
+                        edge_id,
+                        StoredDetour {
+                            from: from.pose,
+                            to: to.pose,
+                            waypoints_m: detour.waypoints_m,
+                        },
+                    );
+                    self.push(EventKind::GeometricDetour { edge_id, length_m }, 0, started);
+                    continue;
+                }
+                DetourOutcome::NotFound(none) => none.reason,
+            };
+            // 2. Mark the pose edge Blocked and replan in the local layer graphs.
+            let [vx, vy, vz] = blocked.contact_m;
+            let reason = format!(
+                "obstruction at ({vx:.2}, {vy:.2}, {vz:.2}) m blocks pose edge {edge_id} \
+                 (#{} -> #{}); no geometric detour: {no_detour}",
+                from.pose, to.pose
+            );
+            self.detours.remove(&edge_id);
+            self.block(
+                scene,
+                BlockedEdge {
+                    edge_id,
+                    reason,
+                    stretch_m: Some((from.position, to.position)),
+                    caused_by: None,
+                },
+            )?;
+            self.replan_local_then_global(scene, Some(edge_id), started)?;
+        }
+        if self.outcome.is_none() {
+            let reason = format!(
+                "gave up after {} repairs for one report",
+                self.config.max_repairs_per_report
+            );
+            self.unreachable(reason, Instant::now());
+        }
+        Ok(())
+    }
+
+    fn block<S: SceneWrite>(&mut self, scene: &mut S, blocked: BlockedEdge) -> Result<()> {
+        scene
+            .set_edge_status(blocked.edge_id, TraversalStatus::Blocked, &blocked.reason)
+            .map_err(write_error(blocked.edge_id))?;
+        self.blocked.insert(blocked.edge_id, blocked);
+        Ok(())
+    }
+
+    /// An explicit blocked edge: marked, and if the current segment uses it ahead, replanned
+    /// (locally for a pose edge, globally for the segment's Target-Target edge).
+    fn report_edge<S: SceneWrite>(&mut self, scene: &mut S, edge_id: EdgeId) -> Result<()> {
+        let started = Instant::now();
+        let target_edge = self.target_edge(scene)?;
+        self.detours.remove(&edge_id);
+        self.block(
+            scene,
+            BlockedEdge {
+                edge_id,
+                reason: format!("edge {edge_id} reported blocked"),
+                stretch_m: None,
+                caused_by: None,
+            },
+        )?;
+        let ahead = self
+            .remaining_poses()
+            .iter()
+            .skip(1)
+            .any(|pose| pose.via_edge == Some(edge_id));
+        if ahead {
+            self.replan_local_then_global(scene, Some(edge_id), started)
+        } else if target_edge == Some(edge_id) {
+            self.replan_global(scene, None, Some(edge_id), 0, started)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// The passable Target-Target edge of the current segment (the lowest id of several).
+    fn target_edge<S: SceneWrite>(&self, scene: &S) -> Result<Option<EdgeId>> {
+        if self.is_terminal_segment() {
+            return Ok(None);
+        }
+        let graph = scene
+            .local_graph(Scope::Global, TaskMode::PathFinding)
+            .map_err(|error| PlanError::Scene {
+                source: Box::new(error),
+            })?;
+        let Some(from) = graph.index_of(self.segment.from_target) else {
+            return Ok(None);
+        };
+        let to = self.segment.to_target;
+        Ok(graph
+            .arcs(from)
+            .filter(|arc| graph.is_passable(*arc))
+            .filter(|arc| {
+                graph
+                    .targets
+                    .get(*arc)
+                    .and_then(|index| graph.node_at(*index as usize))
+                    == Some(to)
+            })
+            .filter_map(|arc| graph.edge_at(arc))
+            .min())
+    }
+
+    /// Replans the current segment into the same next target (the local layer graphs); when
+    /// they have no way around, marks the Target-Target edge Blocked and replans globally.
+    fn replan_local_then_global<S: SceneWrite>(
+        &mut self,
+        scene: &mut S,
+        pose_edge: Option<EdgeId>,
+        started: Instant,
+    ) -> Result<()> {
+        let (from_target, to_target) = (self.segment.from_target, self.segment.to_target);
+        let local_goal = if self.is_terminal_segment() {
+            self.terminal
+        } else {
+            let level = self
+                .planner
+                .index()
+                .target(to_target)
+                .and_then(|entry| entry.transition_level)
+                .ok_or_else(|| NavigationError::Inconsistent {
+                    reason: format!("target #{to_target} has no transition level"),
+                })?;
+            Terminal {
+                target: to_target,
+                level,
+                pose: None,
+                feature: None,
+            }
+        };
+        let mut edges_exposed = 0;
+        match self
+            .planner
+            .plan_from(&*scene, &self.at, &local_goal, &self.config.plan)
+        {
+            Ok(route) => {
+                edges_exposed += exposed(&route);
+                let same_way = if from_target == to_target {
+                    route.targets == [from_target]
+                } else {
+                    route.targets == [from_target, to_target]
+                };
+                if same_way {
+                    self.take_route(&route)?;
+                    if let Some(blocked_edge) = pose_edge {
+                        self.push(
+                            EventKind::LocalReplan { blocked_edge },
+                            edges_exposed,
+                            started,
+                        );
+                    }
+                    self.check_reached(started);
+                    return Ok(());
+                }
+            }
+            Err(PlanError::NoPath { .. }) => {}
+            Err(error) => return Err(error.into()),
+        }
+        // 3. The local layers have no way around.
+        let target_edge = self.target_edge(scene)?;
+        if let Some(target_edge) = target_edge {
+            let reason = match pose_edge {
+                Some(pose_edge) => format!(
+                    "pose edge {pose_edge} of segment #{from_target} -> #{to_target} is \
+                     blocked and the local layers have no way around"
+                ),
+                None => format!("segment #{from_target} -> #{to_target} has no way through"),
+            };
+            self.block(
+                scene,
+                BlockedEdge {
+                    edge_id: target_edge,
+                    reason,
+                    stretch_m: None,
+                    caused_by: pose_edge,
+                },
+            )?;
+        }
+        self.replan_global(scene, pose_edge, target_edge, edges_exposed, started)
+    }
+
+    fn replan_global<S: SceneWrite>(
+        &mut self,
+        scene: &mut S,
+        pose_edge: Option<EdgeId>,
+        target_edge: Option<EdgeId>,
+        edges_exposed: u64,
+        started: Instant,
+    ) -> Result<()> {
+        match self
+            .planner
+            .plan_from(&*scene, &self.at, &self.terminal, &self.config.plan)
+        {
+            Ok(route) => {
+                self.take_route(&route)?;
+                self.push(
+                    EventKind::GlobalReplan {
+                        blocked_pose_edge: pose_edge,
+                        blocked_target_edge: target_edge,
+                    },
+                    edges_exposed + exposed(&route),
+                    started,
+                );
+                self.check_reached(started);
+                Ok(())
+            }
+            Err(error @ PlanError::NoPath { .. }) => {
+                self.unreachable(error.to_string(), started);
+                Ok(())
+            }
+            Err(error) => Err(error.into()),
+        }
+    }
+}

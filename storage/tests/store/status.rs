@@ -1,0 +1,100 @@
+//! Status writes through `SceneWrite`: durable, versioned, with their reason.
+
+use spade_model::read::SceneWrite;
+use spade_model::{EdgeId, Relation, Scope, TaskMode, TraversalStatus};
+use spade_storage::{Error, STATUS_SESSION};
+
+use crate::fixtures::{open_temp, small_city};
+
+fn status_of(store: &spade_storage::Store, edge_id: EdgeId) -> Option<TraversalStatus> {
+    match store.edge(edge_id).expect("read edge")?.relation {
+        Relation::Traversable { status, .. } => Some(status),
+        Relation::Symbolic { .. } | Relation::Observational { .. } => None,
+    }
+}
+
+#[test]
+fn a_blocked_status_lands_in_the_change_record_with_its_reason_and_clearing_restores_it() {
+    let (dir, mut store) = open_temp();
+    let base = store.apply(&small_city()).expect("valid batch").revision;
+    let crossing = EdgeId(5);
+    let reason = "box [10.0, -1.0, 0.0]..[11.0, 1.0, 2.0] across the crossing, no detour";
+
+    let blocked_at = store
+        .set_edge_status(crossing, TraversalStatus::Blocked, reason)
+        .expect("block");
+    assert_eq!(blocked_at, base + 1);
+    assert_eq!(status_of(&store, crossing), Some(TraversalStatus::Blocked));
+    let record = store.change(blocked_at).expect("read").expect("a record");
+    assert_eq!(record.session, STATUS_SESSION);
+    assert_eq!(record.reason.as_deref(), Some(reason));
+    assert_eq!(record.edges.len(), 1);
+    assert_eq!(record.edges[0].edge_id, crossing);
+    // The planner's view follows the write: the CSR of the crossing's scope is rebuilt.
+    let scope = Scope::between(spade_model::NodeId(1), spade_model::NodeId(6));
+    let graph = store
+        .local_graph(scope, TaskMode::PathFinding)
+        .expect("graph");
+    assert_eq!(graph.revision, blocked_at);
+
+    // Setting the same status again writes nothing.
+    let again = store
+        .set_edge_status(crossing, TraversalStatus::Blocked, "seen again")
+        .expect("block again");
+    assert_eq!(again, blocked_at);
+
+    let cleared_at = store
+        .set_edge_status(crossing, TraversalStatus::Traversable, "obstacle gone")
+        .expect("clear");
+    assert_eq!(cleared_at, blocked_at + 1);
+    assert_eq!(
+        status_of(&store, crossing),
+        Some(TraversalStatus::Traversable)
+    );
+    let record = store.change(cleared_at).expect("read").expect("a record");
+    assert_eq!(record.reason.as_deref(), Some("obstacle gone"));
+
+    // Durable: a reopened store holds both the status and the reasons.
+    drop(store);
+    let store = spade_migrations::open(dir.path()).expect("reopen");
+    assert_eq!(
+        status_of(&store, crossing),
+        Some(TraversalStatus::Traversable)
+    );
+    let record = store.change(blocked_at).expect("read").expect("a record");
+    assert_eq!(record.reason.as_deref(), Some(reason));
+}
+
+#[test]
+fn a_status_write_names_a_missing_or_non_traversable_edge() {
+    let (_dir, mut store) = open_temp();
+    let base = store.apply(&small_city()).expect("valid batch").revision;
+    let error = store
+        .set_edge_status(EdgeId(1234), TraversalStatus::Blocked, "wall")
+        .expect_err("no such edge");
+    assert!(
+        matches!(
+            error,
+            Error::EdgeNotFound {
+                edge_id: EdgeId(1234)
+            }
+        ),
+        "{error}"
+    );
+    // Edge 2 is the observational Target-Target edge.
+    let error = store
+        .set_edge_status(EdgeId(2), TraversalStatus::Blocked, "wall")
+        .expect_err("not traversable");
+    assert!(
+        matches!(
+            error,
+            Error::NotTraversable {
+                edge_id: EdgeId(2),
+                ..
+            }
+        ),
+        "{error}"
+    );
+    assert!(error.to_string().contains("edge 2"), "{error}");
+    assert_eq!(store.revision().expect("revision"), base);
+}
