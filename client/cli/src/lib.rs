@@ -1,8 +1,9 @@
-//! The `spade` command line: generate a city into an embedded store, inspect a store, and
-//! benchmark the storage layer.
+//! The `spade` command line: generate a city into an embedded store, inspect a store, plan
+//! and simulate missions on it, and benchmark the storage layer.
 //!
 //! Every subcommand that reads a store needs one to exist: a missing folder is an error, never
-//! a new empty store. Output is human-readable by default and one JSON document with `--json`.
+//! a new empty store. Output is human-readable by default and one JSON document with `--json` (`simulate`: one
+//! JSON record per line).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -17,6 +18,7 @@ use spade_storage::{Stats, Store};
 pub mod bench;
 pub mod ingest;
 pub mod plan;
+pub mod simulate;
 
 /// SPADE: scene-graph storage and path planning for robots.
 #[derive(Debug, Parser)]
@@ -102,6 +104,32 @@ pub enum Command {
         #[arg(long, default_value_t = 10.0)]
         max_distance_m: f64,
         /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate a robot on a mission through the store's city with hidden obstructions: one
+    /// JSON record per planning event, then a summary.
+    ///
+    /// Status changes are durable writes to the store (the edges found Blocked stay so): run
+    /// it on a copy of a store you want to keep.
+    Simulate {
+        /// Folder of the store.
+        #[arg(long)]
+        db: PathBuf,
+        /// Goals: `GoTo` this many seeded targets in order.
+        #[arg(long, default_value_t = 5)]
+        goals: usize,
+        /// Hidden obstructions across streets and around targets.
+        #[arg(long, default_value_t = 10)]
+        obstructions: usize,
+        /// Seed of the start, the goals and the obstructions.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// spade (local-first cascade) or global (block the edge and replan the whole route
+        /// over the entire graph).
+        #[arg(long, default_value = "spade")]
+        strategy: spade_sim::Strategy,
+        /// One JSON record per event line, then the summary line.
         #[arg(long)]
         json: bool,
     },
@@ -192,6 +220,17 @@ pub fn run(cli: Cli) -> Result<()> {
                 ..spade_planner::PlanOptions::default()
             };
             plan::run(&store, from, &goal, planner, &options, json)
+        }
+        Command::Simulate {
+            db,
+            goals,
+            obstructions,
+            seed,
+            strategy,
+            json,
+        } => {
+            let mut store = open_existing(&db)?;
+            simulate::run(&mut store, goals, obstructions, seed, strategy, json)
         }
         Command::Check { db, json } => check(&open_existing(&db)?, json),
         Command::Bench {

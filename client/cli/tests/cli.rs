@@ -376,3 +376,101 @@ fn plan_prints_a_route_from_each_planner_and_names_what_is_wrong() {
         "astar",
     );
 }
+
+/// `spade simulate --json`: one JSON record per line, the summary last.
+fn simulate_json(db: &str, strategy: &str) -> (Vec<Value>, Value) {
+    let output = spade(&[
+        "simulate",
+        "--db",
+        db,
+        "--goals",
+        "3",
+        "--obstructions",
+        "4",
+        "--seed",
+        "2",
+        "--strategy",
+        strategy,
+        "--json",
+    ]);
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let mut lines: Vec<Value> = String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .map(|line| serde_json::from_str(line).expect("each line is one JSON record"))
+        .collect();
+    let summary = lines.pop().expect("a summary line");
+    (lines, summary)
+}
+
+#[test]
+fn simulate_prints_one_record_per_event_then_a_summary() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for strategy in ["spade", "global"] {
+        let db = dir.path().join(strategy);
+        generate(&db, 16, 2, 1);
+        let db = db.display().to_string();
+        let (events, summary) = simulate_json(&db, strategy);
+        assert_eq!(summary["strategy"], strategy);
+        assert_eq!(summary["goals"], 3);
+        let reached = summary["reached"].as_u64().expect("reached");
+        let unreachable = summary["unreachable"].as_u64().expect("unreachable");
+        assert_eq!(reached + unreachable, 3, "{summary}");
+        assert_eq!(summary["collisions"], 0);
+        assert_eq!(summary["blocked_traversals"], 0);
+        let counts = &summary["counts"];
+        let mut total = 0;
+        for kind in [
+            "plan",
+            "geometric-detour",
+            "local-replan",
+            "global-replan",
+            "reached",
+            "unreachable",
+        ] {
+            let count = counts[kind].as_u64().expect("every kind counted");
+            let logged = events.iter().filter(|event| event["kind"] == kind).count();
+            assert_eq!(count as usize, logged, "{kind}");
+            total += count;
+        }
+        assert_eq!(total as usize, events.len());
+        assert_eq!(counts["reached"].as_u64(), Some(reached));
+        let micros: u64 = events
+            .iter()
+            .map(|event| event["micros"].as_u64().expect("micros"))
+            .sum();
+        assert_eq!(summary["planning_micros"].as_u64(), Some(micros));
+        for event in &events {
+            assert!(
+                event["step"].is_u64() && event["edges_exposed"].is_u64(),
+                "{event}"
+            );
+        }
+        let steps: Vec<u64> = events
+            .iter()
+            .filter_map(|event| event["step"].as_u64())
+            .collect();
+        assert!(steps.windows(2).all(|pair| pair[0] <= pair[1]), "{steps:?}");
+    }
+}
+
+#[test]
+fn simulate_refuses_an_unknown_strategy_on_one_line() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("city");
+    generate(&db, 4, 1, 0);
+    let db = db.display().to_string();
+    assert_one_line_error(
+        &spade(&["simulate", "--db", &db, "--strategy", "teleport"]),
+        "unknown strategy `teleport`",
+    );
+    let missing = dir.path().join("nothing-here").display().to_string();
+    assert_one_line_error(
+        &spade(&["simulate", "--db", &missing, "--json"]),
+        "no SPADE store",
+    );
+}

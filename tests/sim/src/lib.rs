@@ -18,6 +18,12 @@
 //!   target graph, Symbolic (Adjacent or SameClass) everywhere else. They let a benchmark grow
 //!   the edges of other domains without touching the traversable ones.
 //!
+//! Missions ([`mission`], [`robot`]): a simulated robot follows its route at a set speed in
+//! fixed time steps through a city with hidden obstructions it perceives only within sensor
+//! range, to a sequence of goals, replanning with SPADE's local-first cascade
+//! ([`Strategy::Spade`]) or the decoupled global baseline ([`Strategy::Global`]); every
+//! planning event is logged with its time step ([`run_mission`]).
+//!
 //! The same config gives the same city, bit for bit. The extras draw from their own random
 //! stream, so the nodes and every non-extra edge do not depend on `K` (only edge ids shift):
 //! cities that differ only in `K` have the same geometry and the same routes.
@@ -38,6 +44,16 @@
 //! assert!(counts.edges_of(RelationKind::Traversable) > 0);
 //! assert_eq!(City::generate(&config), city);
 //! ```
+
+pub mod mission;
+pub mod robot;
+
+pub use mission::{
+    EVENT_KINDS, GoalOutcome, GoalReport, HiddenObstruction, MissionConfig, MissionEvent,
+    MissionReport, MissionSummary, Placement, SimError, Strategy, UnknownStrategy,
+    place_obstructions, run_mission,
+};
+pub use robot::SimRobot;
 
 use std::f64::consts::TAU;
 use std::fmt;
