@@ -210,11 +210,6 @@ fn storage_suite(plan: &Plan, work: &Path, report: &mut Report) -> Result<()> {
         );
         report.ingest.push(row);
         if targets == plan.ingest_targets.iter().copied().max().unwrap_or(targets) {
-            let config = CityConfig {
-                targets,
-                seed: SEED,
-                extra_edges: plan.ingest_extra_edges,
-            };
             report
                 .open_and_project
                 .push(open_and_project(&dir, &config, plan.reopens)?);
