@@ -795,6 +795,8 @@ impl Mission<'_> {
         let terminal = resolve(&*scene, &self.index, &parsed, at.position)?;
         let mut map = OccupancyMap::new(self.config.map, at.position)?;
         let mut run = GlobalRun {
+            goal_index,
+            terminal,
             poses: Vec::new(),
             progress: 0,
             blocked_here: Vec::new(),
@@ -803,18 +805,9 @@ impl Mission<'_> {
         let started = Instant::now();
         let kind = EventKind::Plan {
             from_target: at.target,
-            to_target: terminal.target,
+            to_target: run.terminal.target,
         };
-        if !self.global_plan(
-            scene,
-            &mut planner,
-            &mut run,
-            &at,
-            &terminal,
-            goal_index,
-            kind,
-            started,
-        )? {
+        if !self.global_plan(scene, &mut planner, &mut run, &at, kind, started)? {
             return Ok((GoalOutcome::Unreachable, planner));
         }
         if run.is_done() {
@@ -877,16 +870,7 @@ impl Mission<'_> {
                     blocked_pose_edge: Some(edge_id),
                     blocked_target_edge: None,
                 };
-                if !self.global_plan(
-                    scene,
-                    &mut planner,
-                    &mut run,
-                    &at,
-                    &terminal,
-                    goal_index,
-                    kind,
-                    started,
-                )? {
+                if !self.global_plan(scene, &mut planner, &mut run, &at, kind, started)? {
                     return Ok((GoalOutcome::Unreachable, planner));
                 }
             }
@@ -903,19 +887,17 @@ impl Mission<'_> {
     }
 
     /// Plans from `at` over the whole graph; logs `kind`, or Unreachable (returning false).
-    #[allow(clippy::too_many_arguments)]
     fn global_plan<S: SceneWrite>(
         &mut self,
         scene: &S,
         planner: &mut Planner,
         run: &mut GlobalRun,
         at: &Localized,
-        terminal: &Terminal,
-        goal_index: usize,
         kind: EventKind,
         started: Instant,
     ) -> Result<bool, SimError> {
-        match planner.plan_from(scene, at, terminal, &PlanOptions::default()) {
+        let goal_index = run.goal_index;
+        match planner.plan_from(scene, at, &run.terminal, &PlanOptions::default()) {
             Ok(route) => {
                 run.poses = route.poses();
                 run.poses.dedup_by_key(|pose| pose.pose);
@@ -950,6 +932,10 @@ impl Mission<'_> {
 
 /// The global strategy's route and where the robot is on it.
 struct GlobalRun {
+    /// Which goal of the mission this run serves.
+    goal_index: usize,
+    /// Where it ends.
+    terminal: Terminal,
     poses: Vec<RoutePose>,
     progress: usize,
     blocked_here: Vec<EdgeId>,
