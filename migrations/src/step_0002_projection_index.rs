@@ -32,16 +32,7 @@ pub fn apply(raw: &RawStore) -> Result<()> {
             parents.insert(NodeId(child), parent);
         }
     }
-    let ancestry = |node: NodeId| {
-        let mut chain = vec![node];
-        while let Some(parent) = chain.last().and_then(|last| parents.get(last)) {
-            if chain.len() > 4 {
-                break;
-            }
-            chain.push(*parent);
-        }
-        chain
-    };
+    let ancestry = |node: NodeId| Scope::ancestry(node, |child| parents.get(&child).copied());
 
     let revision = raw
         .tree(tree::META)?

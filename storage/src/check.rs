@@ -90,16 +90,8 @@ fn recompute(store: &Store) -> Result<Expected> {
             }
         }
     }
-    let ancestry = |node_id: NodeId| {
-        let mut chain = vec![node_id];
-        while let Some(Some(parent)) = chain.last().and_then(|last| parents.get(last)) {
-            if chain.len() > 4 {
-                break;
-            }
-            chain.push(*parent);
-        }
-        chain
-    };
+    let ancestry =
+        |node_id: NodeId| Scope::ancestry(node_id, |node| parents.get(&node).copied().flatten());
     let mut scopes = Vec::new();
     let mut edges = 0;
     for entry in store.trees().edges.iter() {

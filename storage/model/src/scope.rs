@@ -38,6 +38,19 @@ impl Scope {
         }
     }
 
+    /// A node's ancestry as [`Scope::of_edge`] takes it: the node first, then each parent as
+    /// `parent_of` gives it, at most one per layer above (a cycle in bad data stops there).
+    pub fn ancestry(node: NodeId, parent_of: impl Fn(NodeId) -> Option<NodeId>) -> Vec<NodeId> {
+        let mut chain = vec![node];
+        while let Some(parent) = chain.last().and_then(|&last| parent_of(last)) {
+            if chain.len() > crate::Layer::ALL.len() {
+                break;
+            }
+            chain.push(parent);
+        }
+        chain
+    }
+
     /// The scope of an edge joining `a` and `b`, given each end's ancestry, the node itself
     /// first and its Target last (`[pose, level, target]`).
     ///
