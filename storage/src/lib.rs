@@ -445,6 +445,20 @@ impl Store {
         })
     }
 
+    /// The nodes with an id greater than `after`, by id: a page of a listing starts here.
+    pub fn nodes_after(&self, after: NodeId) -> impl Iterator<Item = Result<Node>> + use<> {
+        let start = after.0.checked_add(1).map(keys::id);
+        let range = match start {
+            Some(start) => self.trees.nodes.range(start..),
+            // Nothing comes after u64::MAX: an empty range.
+            None => self.trees.nodes.range(keys::id(u64::MAX)..keys::id(u64::MAX)),
+        };
+        range.map(|entry| {
+            let (key, value) = entry?;
+            decode(&value, &|| format!("node key {key:?}"))
+        })
+    }
+
     /// Every edge, by id.
     pub fn edges(&self) -> impl Iterator<Item = Result<Edge>> + use<> {
         self.trees.edges.iter().map(|entry| {

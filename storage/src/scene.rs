@@ -10,9 +10,7 @@ use crate::{Error, Result, Store, WriteBatch};
 /// obstruction reports are told apart from mapping sessions by it.
 pub const STATUS_SESSION: &str = "navigation";
 
-impl SceneWrite for Store {
-    type WriteError = Error;
-
+impl Store {
     /// Writes the edge back with the new status in a batch of session [`STATUS_SESSION`] and
     /// reason `reason`; an edge that already has the status writes nothing and answers the
     /// current revision.
@@ -21,8 +19,8 @@ impl SceneWrite for Store {
     /// [`Error::EdgeNotFound`], [`Error::NotTraversable`] for an edge of another relation,
     /// [`Error::TooLong`] for a reason longer than [`crate::MAX_TEXT_BYTES`], and the errors of
     /// [`Store::apply`].
-    fn set_edge_status(
-        &mut self,
+    pub fn set_edge_status(
+        &self,
         edge_id: EdgeId,
         status: TraversalStatus,
         reason: &str,
@@ -41,5 +39,19 @@ impl SceneWrite for Store {
         let mut batch = WriteBatch::new(STATUS_SESSION).with_reason(reason);
         batch.upsert_edge(edge);
         Ok(self.apply(&batch)?.revision)
+    }
+}
+
+impl SceneWrite for Store {
+    type WriteError = Error;
+
+    /// As [`Store::set_edge_status`].
+    fn set_edge_status(
+        &mut self,
+        edge_id: EdgeId,
+        status: TraversalStatus,
+        reason: &str,
+    ) -> Result<u64> {
+        Store::set_edge_status(self, edge_id, status, reason)
     }
 }

@@ -17,7 +17,9 @@ use spade_storage::{Stats, Store};
 
 pub mod bench;
 pub mod ingest;
+pub mod demo;
 pub mod plan;
+pub mod remote;
 pub mod simulate;
 
 /// SPADE: scene-graph storage and path planning for robots.
@@ -26,7 +28,18 @@ pub mod simulate;
 pub struct Cli {
     /// What to do.
     #[command(subcommand)]
-    pub command: Command,
+    pub command: TopCommand,
+}
+
+/// Every subcommand: the store's and the service's.
+#[derive(Debug, Subcommand)]
+pub enum TopCommand {
+    /// A store's subcommands.
+    #[command(flatten)]
+    Store(Command),
+    /// The service's subcommands.
+    #[command(flatten)]
+    Service(ServiceCommand),
 }
 
 /// The subcommands.
@@ -53,11 +66,14 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Print a store's statistics.
+    /// Print a store's statistics (of a running server's store with --addr).
     Stats {
         /// Folder of the store.
+        #[arg(long, required_unless_present = "addr", conflicts_with = "addr")]
+        db: Option<PathBuf>,
+        /// Ask the server at this address instead (`127.0.0.1:50051`); prints JSON.
         #[arg(long)]
-        db: PathBuf,
+        addr: Option<String>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -86,8 +102,11 @@ pub enum Command {
     /// <level> of <target>`, `Inspect <class>` (nearest instance), and ids as `#123`.
     Plan {
         /// Folder of the store.
+        #[arg(long, required_unless_present = "addr", conflicts_with = "addr")]
+        db: Option<PathBuf>,
+        /// Ask the server at this address instead (`127.0.0.1:50051`).
         #[arg(long)]
-        db: PathBuf,
+        addr: Option<String>,
         /// The robot's position and heading: x,y,z[,yaw] in metres and radians, map frame.
         #[arg(long, value_parser = plan::parse_start, allow_hyphen_values = true)]
         from: [f64; 4],
@@ -159,6 +178,167 @@ pub enum Command {
     },
 }
 
+/// The subcommands of a running server (`spade serve`) and of the demo.
+#[derive(Debug, Subcommand)]
+pub enum ServiceCommand {
+    /// Serve a store over gRPC (loopback by default) until SIGINT or SIGTERM.
+    Serve {
+        /// Folder of the store (created empty if missing).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Address to listen on; the default is loopback only.
+        #[arg(long)]
+        addr: Option<String>,
+        /// A TOML config file (addr, db, [limits]).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// The demo: generate a city into an embedded store, serve it in-process, drive a robot's
+    /// inspection mission with hidden obstructions over gRPC, print the live event log and a
+    /// summary, and draw the city with the route travelled as SVG.
+    Demo {
+        /// Where to write the SVG.
+        #[arg(long, default_value = "spade-demo.svg")]
+        out: PathBuf,
+        /// Inspection targets of the city.
+        #[arg(long, default_value_t = 200)]
+        targets: usize,
+        /// Targets to inspect, in order.
+        #[arg(long, default_value_t = 4)]
+        goals: usize,
+        /// Hidden obstructions across streets and around targets.
+        #[arg(long, default_value_t = 60)]
+        obstructions: usize,
+        /// Seed of the city, the goals and the obstructions.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        /// Keep the store in this folder (default: a temporary folder, removed at the end).
+        #[arg(long)]
+        db: Option<PathBuf>,
+    },
+    /// Report an obstacle box (edges it meets become Blocked), or mark one edge Blocked.
+    Obstruct {
+        /// The server.
+        #[arg(long)]
+        addr: String,
+        /// min_x,min_y,min_z,max_x,max_y,max_z in metres, map frame.
+        #[arg(long = "box", value_parser = remote::parse_box, allow_hyphen_values = true)]
+        aabb: Option<spade_client::v1::Aabb>,
+        /// A traversable edge id.
+        #[arg(long)]
+        edge: Option<u64>,
+        /// The robot's radius the edges are swept with, metres.
+        #[arg(long, default_value_t = 0.3)]
+        radius_m: f64,
+        /// Why (recorded with the status change).
+        #[arg(long, default_value = "reported from the command line")]
+        reason: String,
+    },
+    /// Report a region free again (Blocked edges crossing it become Traversable), or clear one
+    /// edge.
+    Clear {
+        /// The server.
+        #[arg(long)]
+        addr: String,
+        /// min_x,min_y,min_z,max_x,max_y,max_z in metres, map frame.
+        #[arg(long = "box", value_parser = remote::parse_box, allow_hyphen_values = true)]
+        aabb: Option<spade_client::v1::Aabb>,
+        /// A traversable edge id.
+        #[arg(long)]
+        edge: Option<u64>,
+        /// The robot's radius the edges are swept with, metres.
+        #[arg(long, default_value_t = 0.3)]
+        radius_m: f64,
+        /// Why (recorded with the status change).
+        #[arg(long, default_value = "cleared from the command line")]
+        reason: String,
+    },
+    /// Print the subgraph one task mode needs of one local graph.
+    Subsample {
+        /// The server.
+        #[arg(long)]
+        addr: String,
+        /// `global`, `within:<id>` or `between:<id>:<id>`.
+        #[arg(long, default_value = "global")]
+        scope: Scope,
+        /// path_finding, anomaly_detection or scene_understanding.
+        #[arg(long, default_value = "path_finding", value_parser = parse_mode)]
+        mode: TaskMode,
+    },
+    /// Navigate to a goal on a server with a robot that walks the route pose by pose; one JSON
+    /// line per message of the stream.
+    Navigate {
+        /// The server.
+        #[arg(long)]
+        addr: String,
+        /// The robot's position and heading: x,y,z[,yaw].
+        #[arg(long, value_parser = plan::parse_start, allow_hyphen_values = true)]
+        from: [f64; 4],
+        /// The goal.
+        goal: String,
+        /// Give up after this many messages.
+        #[arg(long, default_value_t = 100_000)]
+        max_messages: usize,
+    },
+}
+
+fn parse_mode(text: &str) -> Result<TaskMode, String> {
+    TaskMode::ALL
+        .into_iter()
+        .find(|mode| mode.as_str() == text)
+        .ok_or_else(|| {
+            format!("unknown mode {text:?}: expected path_finding, anomaly_detection or scene_understanding")
+        })
+}
+
+/// Runs one service command.
+///
+/// # Errors
+/// Anything that went wrong, with context.
+pub fn run_service(command: ServiceCommand) -> Result<()> {
+    match command {
+        ServiceCommand::Serve { db, addr, config } => {
+            remote::serve(db.as_deref(), addr.as_deref(), config.as_ref())
+        }
+        ServiceCommand::Demo {
+            out,
+            targets,
+            goals,
+            obstructions,
+            seed,
+            db,
+        } => demo::run(&demo::DemoConfig {
+            out,
+            targets,
+            goals,
+            obstructions,
+            seed,
+            db,
+        }),
+        ServiceCommand::Obstruct {
+            addr,
+            aabb,
+            edge,
+            radius_m,
+            reason,
+        } => remote::obstruct(&addr, aabb, edge, radius_m, &reason),
+        ServiceCommand::Clear {
+            addr,
+            aabb,
+            edge,
+            radius_m,
+            reason,
+        } => remote::clear(&addr, aabb, edge, radius_m, &reason),
+        ServiceCommand::Subsample { addr, scope, mode } => remote::subsample(&addr, scope, mode),
+        ServiceCommand::Navigate {
+            addr,
+            from,
+            goal,
+            max_messages,
+        } => remote::navigate(&addr, from, &goal, max_messages),
+    }
+}
+
 fn parse_layer(text: &str) -> Result<Layer, String> {
     Layer::from_name(text)
         .ok_or_else(|| format!("unknown layer {text:?}: expected target, level, pose or feature"))
@@ -170,6 +350,13 @@ fn parse_layer(text: &str) -> Result<Layer, String> {
 /// Anything that went wrong, with context naming the store and the step.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        TopCommand::Store(command) => run_store(command),
+        TopCommand::Service(command) => run_service(command),
+    }
+}
+
+fn run_store(command: Command) -> Result<()> {
+    match command {
         Command::Generate {
             db,
             targets,
@@ -187,10 +374,11 @@ pub fn run(cli: Cli) -> Result<()> {
             batch_records,
             json,
         ),
-        Command::Stats { db, json } => {
-            let store = open_existing(&db)?;
-            print_stats(&store.stats()?, json)
-        }
+        Command::Stats { db, addr, json } => match (addr, db) {
+            (Some(addr), _) => remote::stats(&addr),
+            (None, Some(db)) => print_stats(&open_existing(&db)?.stats()?, json),
+            (None, None) => bail!("give --db DIR or --addr HOST:PORT"),
+        },
         Command::Nodes {
             db,
             layer,
@@ -206,6 +394,7 @@ pub fn run(cli: Cli) -> Result<()> {
         ),
         Command::Plan {
             db,
+            addr,
             from,
             goal,
             planner,
@@ -213,6 +402,13 @@ pub fn run(cli: Cli) -> Result<()> {
             max_distance_m,
             json,
         } => {
+            if let Some(addr) = addr {
+                let request = plan::request(from, &goal, planner, alternatives, max_distance_m);
+                return remote::plan(&addr, request, json);
+            }
+            let Some(db) = db else {
+                bail!("give --db DIR or --addr HOST:PORT");
+            };
             let store = open_existing(&db)?;
             let options = spade_planner::PlanOptions {
                 max_distance_m,

@@ -184,3 +184,26 @@ pub fn run(
     }
     Ok(())
 }
+
+/// The request of `spade plan --addr`.
+pub fn request(
+    start: [f64; 4],
+    goal: &str,
+    kind: PlannerKind,
+    alternatives: usize,
+    max_distance_m: f64,
+) -> spade_client::v1::PlanRequest {
+    use spade_client::v1;
+    let planner = match kind {
+        PlannerKind::Spade => v1::PlannerKind::Spade,
+        PlannerKind::Flat => v1::PlannerKind::Flat,
+        PlannerKind::FlatSubsampled => v1::PlannerKind::FlatSubsampled,
+    };
+    v1::PlanRequest {
+        start: Some(crate::remote::robot_pose(start)),
+        goal: goal.to_owned(),
+        alternatives: u32::try_from(alternatives).unwrap_or(u32::MAX),
+        max_distance_m,
+        planner: planner.into(),
+    }
+}

@@ -122,6 +122,9 @@ pub struct Navigation {
     terminal: Terminal,
     map: OccupancyMap,
     segment: Segment,
+    /// The global route of the last plan (targets from its start on) and its cost.
+    route_targets: Vec<NodeId>,
+    route_cost_m: f64,
     progress: usize,
     at: Localized,
     detours: BTreeMap<EdgeId, StoredDetour>,
@@ -192,6 +195,8 @@ impl Navigation {
                 levels: vec![at.level],
                 poses: vec![first_pose],
             },
+            route_targets: vec![at.target],
+            route_cost_m: 0.0,
             progress: 0,
             at,
             detours: BTreeMap::new(),
@@ -227,6 +232,46 @@ impl Navigation {
     /// geometric detours in place of the stretches they go around.
     pub fn waypoints_m(&self) -> Vec<[f64; 3]> {
         self.polyline().0
+    }
+
+    /// The current global route: its targets from the current segment's on, and the cost of the
+    /// whole route as last planned.
+    pub fn global_route(&self) -> (&[NodeId], f64) {
+        let from = self
+            .route_targets
+            .iter()
+            .position(|target| *target == self.segment.from_target)
+            .unwrap_or(0);
+        (
+            self.route_targets.get(from..).unwrap_or(&[]),
+            self.route_cost_m,
+        )
+    }
+
+    /// The straight-line length of the global route after the current segment, metres: from
+    /// the segment's next target through the remaining targets' positions (a lower bound of what
+    /// is left to drive beyond the current waypoints).
+    pub fn global_cost_after_segment_m(&self) -> f64 {
+        let (targets, _) = self.global_route();
+        let positions: Vec<[f64; 3]> = targets
+            .iter()
+            .skip_while(|target| **target != self.segment.to_target)
+            .filter_map(|target| self.planner.index().target(*target).map(|entry| entry.position))
+            .collect();
+        positions
+            .windows(2)
+            .map(|pair| match pair {
+                [a, b] => {
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+                }
+                _ => 0.0,
+            })
+            .sum()
+    }
+
+    /// Where the robot was last localised.
+    pub fn at(&self) -> &Localized {
+        &self.at
     }
 
     /// The log, oldest first.
@@ -475,6 +520,8 @@ impl Navigation {
             });
         };
         self.segment = segment.clone();
+        self.route_targets.clone_from(&route.targets);
+        self.route_cost_m = route.global_cost_m;
         self.progress = 0;
         Ok(())
     }

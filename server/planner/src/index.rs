@@ -7,7 +7,7 @@ use std::num::NonZero;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use spade_model::read::SceneRead;
-use spade_model::{AttrValue, LayerFields, Node, NodeId};
+use spade_model::{AttrValue, Layer, LayerFields, Node, NodeId};
 
 use crate::{PlanError, Result, scene_error};
 
@@ -57,6 +57,8 @@ pub struct LevelEntry {
     pub name: String,
     /// Level index (0 = ground).
     pub index: i32,
+    /// Position, metres, map frame.
+    pub position: [f64; 3],
     /// The level's transition pose: the one designated by [`TRANSITION_POSE_ATTRIBUTE`], else
     /// the pose named [`DEFAULT_TRANSITION_POSE_NAME`], else the pose of lowest id.
     pub transition_pose: Option<NodeId>,
@@ -252,6 +254,7 @@ impl PoseIndex {
                     target,
                     name: node.name,
                     index,
+                    position: node.position,
                     transition_pose: None,
                     poses: Vec::new(),
                     tree: None,
@@ -484,6 +487,68 @@ impl PoseIndex {
         classes.sort_unstable();
         classes.dedup();
         classes
+    }
+
+    /// Every target's id, sorted.
+    pub fn target_ids(&self) -> Vec<NodeId> {
+        self.targets.keys().copied().collect()
+    }
+
+    /// The nodes within `radius_m` of `point` (of `layer` only, if given), nearest first, ties
+    /// by id, at most `limit`: poses through the k-d tree, the other layers by a scan of their
+    /// entries (targets and levels are few; features are scanned per class).
+    pub fn nodes_within(
+        &self,
+        point: [f64; 3],
+        radius_m: f64,
+        layer: Option<Layer>,
+        limit: usize,
+    ) -> Vec<(NodeId, f64)> {
+        let wants = |candidate: Layer| layer.is_none_or(|layer| layer == candidate);
+        let radius_sq = radius_m * radius_m;
+        let mut hits: Vec<(f64, NodeId)> = Vec::new();
+        if !(finite(point) && radius_m.is_finite()) {
+            return Vec::new();
+        }
+        let mut keep = |position: [f64; 3], node: NodeId| {
+            let distance_sq = distance_sq(position, point);
+            if distance_sq <= radius_sq {
+                hits.push((distance_sq, node));
+            }
+        };
+        if wants(Layer::Target) {
+            for target in self.targets.values() {
+                keep(target.position, target.id);
+            }
+        }
+        if wants(Layer::Level) {
+            for level in self.levels.values() {
+                keep(level.position, level.id);
+            }
+        }
+        if wants(Layer::Feature) {
+            for feature in self.features_by_class.values().flatten() {
+                keep(feature.position, feature.id);
+            }
+        }
+        if wants(Layer::Pose) {
+            if let Some(tree) = &self.tree {
+                for hit in tree.within_unsorted::<SquaredEuclidean>(&point, radius_sq) {
+                    let slot = usize::try_from(hit.item).ok();
+                    let pose = slot
+                        .and_then(|item| self.tree_slots.get(item))
+                        .and_then(|slot| self.poses.get(*slot));
+                    if let Some(pose) = pose {
+                        hits.push((hit.distance, pose.id));
+                    }
+                }
+            }
+        }
+        hits.sort_by(|(da, a), (db, b)| da.total_cmp(db).then(a.cmp(b)));
+        hits.truncate(limit);
+        hits.into_iter()
+            .map(|(distance_sq, node)| (node, distance_sq.sqrt()))
+            .collect()
     }
 
     /// The poses of `level_id` nearest first to `point` (k-d tree over the level's poses), ties

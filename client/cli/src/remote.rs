@@ -1,0 +1,330 @@
+//! The subcommands that talk to a server (`--addr`), and `spade serve`.
+//!
+//! Remote answers are printed as one JSON document (`navigate`: one JSON line per message), the
+//! wire messages as the protos define them.
+
+use std::future::Future;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+use spade_client::{Client, v1};
+
+/// A runtime for one command.
+pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
+fn block_on<T>(work: impl Future<Output = Result<T>>) -> Result<T> {
+    runtime()?.block_on(work)
+}
+
+fn print_json<T: Serialize>(value: &T) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(value)?);
+    Ok(())
+}
+
+async fn connect(addr: &str) -> Result<Client> {
+    Ok(Client::connect(addr).await?)
+}
+
+/// A robot pose from `[x, y, z, yaw]`.
+pub(crate) fn robot_pose(start: [f64; 4]) -> v1::RobotPose {
+    let [x, y, z, yaw_rad] = start;
+    v1::RobotPose {
+        position: Some(v1::Vec3 { x, y, z }),
+        yaw_rad,
+    }
+}
+
+/// An axis-aligned box from `min_x,min_y,min_z,max_x,max_y,max_z`.
+pub fn parse_box(text: &str) -> Result<v1::Aabb, String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|part| part.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{text:?} is not six numbers min_x,min_y,min_z,max_x,max_y,max_z"))?;
+    let [min_x, min_y, min_z, max_x, max_y, max_z] = values[..] else {
+        return Err(format!(
+            "{text:?} is not six numbers min_x,min_y,min_z,max_x,max_y,max_z"
+        ));
+    };
+    Ok(v1::Aabb {
+        min: Some(v1::Vec3 {
+            x: min_x,
+            y: min_y,
+            z: min_z,
+        }),
+        max: Some(v1::Vec3 {
+            x: max_x,
+            y: max_y,
+            z: max_z,
+        }),
+    })
+}
+
+/// `spade serve`: serves the store until SIGINT or SIGTERM, then shuts down gracefully.
+///
+/// # Errors
+/// A bad config, an address that cannot be bound, a store that cannot be opened.
+pub fn serve(db: Option<&Path>, addr: Option<&str>, config_file: Option<&PathBuf>) -> Result<()> {
+    let config = spade_server::Config::load(config_file.map(PathBuf::as_path), db, addr)?;
+    block_on(async move {
+        let listener = tokio::net::TcpListener::bind(config.addr)
+            .await
+            .with_context(|| format!("cannot listen on {}", config.addr))?;
+        let local = listener.local_addr()?;
+        eprintln!(
+            "spade: serving {} on {local} (SIGINT or SIGTERM stops it)",
+            config.db.display()
+        );
+        spade_server::serve(config, listener, shutdown_signal())
+            .await
+            .context("the server failed")?;
+        eprintln!("spade: stopped; the store is flushed");
+        Ok(())
+    })
+}
+
+/// Resolves on SIGINT (Ctrl-C) or, on Unix, SIGTERM.
+async fn shutdown_signal() {
+    let interrupt = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut signal) => {
+                signal.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = interrupt => {}
+        () = terminate => {}
+    }
+}
+
+/// `spade plan --addr`.
+///
+/// # Errors
+/// The server's refusal, with the typed failure's reason.
+pub fn plan(addr: &str, request: v1::PlanRequest, json: bool) -> Result<()> {
+    block_on(async move {
+        let mut client = connect(addr).await?;
+        let response = client.plan_with(request).await?;
+        if json {
+            return print_json(&response);
+        }
+        let route = response.route.unwrap_or_default();
+        let targets = route.global.as_ref().map_or(0, |global| global.target_ids.len());
+        let poses: usize = route.segments.iter().map(|segment| segment.poses.len()).sum();
+        let stats = route.stats.unwrap_or_default();
+        println!(
+            "route over {targets} targets, {poses} poses, cost {:.1} m (revision {}); {} edges \
+             exposed, {} µs in the server",
+            route.cost_m, response.revision, stats.edges_exposed, stats.micros
+        );
+        Ok(())
+    })
+}
+
+/// `spade stats --addr`.
+///
+/// # Errors
+/// The server's refusal.
+pub fn stats(addr: &str) -> Result<()> {
+    block_on(async move { print_json(&connect(addr).await?.stats().await?) })
+}
+
+/// `spade obstruct --addr`: an obstacle box, or one edge marked Blocked.
+///
+/// # Errors
+/// The server's refusal.
+pub fn obstruct(
+    addr: &str,
+    aabb: Option<v1::Aabb>,
+    edge: Option<u64>,
+    radius_m: f64,
+    reason: &str,
+) -> Result<()> {
+    block_on(async move {
+        let mut client = connect(addr).await?;
+        let change = match (aabb, edge) {
+            (Some(aabb), None) => client
+                .obstructions
+                .report_obstacle(v1::ReportObstacleRequest {
+                    obstacle: Some(v1::report_obstacle_request::Obstacle::Box(aabb)),
+                    robot_radius_m: radius_m,
+                    reason: reason.to_owned(),
+                })
+                .await
+                .map_err(spade_client::ClientError::from)?,
+            (None, Some(edge_id)) => client
+                .obstructions
+                .set_edge_status(v1::SetEdgeStatusRequest {
+                    edge_id,
+                    status: v1::TraversalStatus::Blocked.into(),
+                    reason: reason.to_owned(),
+                })
+                .await
+                .map_err(spade_client::ClientError::from)?,
+            _ => bail!("give exactly one of --box or --edge"),
+        };
+        print_json(&change.into_inner())
+    })
+}
+
+/// `spade clear --addr`: a region seen free, or one edge set Traversable.
+///
+/// # Errors
+/// The server's refusal.
+pub fn clear(
+    addr: &str,
+    aabb: Option<v1::Aabb>,
+    edge: Option<u64>,
+    radius_m: f64,
+    reason: &str,
+) -> Result<()> {
+    block_on(async move {
+        let mut client = connect(addr).await?;
+        let change = match (aabb, edge) {
+            (Some(aabb), None) => client
+                .obstructions
+                .clear_region(v1::ClearRegionRequest {
+                    region: Some(aabb),
+                    robot_radius_m: radius_m,
+                    reason: reason.to_owned(),
+                })
+                .await
+                .map_err(spade_client::ClientError::from)?,
+            (None, Some(edge_id)) => client
+                .obstructions
+                .set_edge_status(v1::SetEdgeStatusRequest {
+                    edge_id,
+                    status: v1::TraversalStatus::Traversable.into(),
+                    reason: reason.to_owned(),
+                })
+                .await
+                .map_err(spade_client::ClientError::from)?,
+            _ => bail!("give exactly one of --box or --edge"),
+        };
+        print_json(&change.into_inner())
+    })
+}
+
+/// `spade subsample --addr`: a scope's projection for one task mode.
+///
+/// # Errors
+/// The server's refusal.
+pub fn subsample(addr: &str, scope: spade_model::Scope, mode: spade_model::TaskMode) -> Result<()> {
+    let scope = match scope {
+        spade_model::Scope::Global => v1::scope::Scope::Global(v1::Global {}),
+        spade_model::Scope::Within(node) => v1::scope::Scope::WithinId(node.0),
+        spade_model::Scope::Between(a, b) => v1::scope::Scope::Between(v1::Between {
+            a_id: a.0,
+            b_id: b.0,
+        }),
+    };
+    let mode = match mode {
+        spade_model::TaskMode::PathFinding => v1::TaskMode::PathFinding,
+        spade_model::TaskMode::AnomalyDetection => v1::TaskMode::AnomalyDetection,
+        spade_model::TaskMode::SceneUnderstanding => v1::TaskMode::SceneUnderstanding,
+    };
+    block_on(async move {
+        let mut client = connect(addr).await?;
+        let mut stream = client
+            .tasks
+            .subsample(v1::SubsampleRequest {
+                scope: Some(v1::Scope { scope: Some(scope) }),
+                mode: mode.into(),
+                chunk_edges: 0,
+            })
+            .await
+            .map_err(spade_client::ClientError::from)?
+            .into_inner();
+        let mut edges = Vec::new();
+        let mut revision = 0;
+        let mut entries_read = 0;
+        while let Some(chunk) = stream
+            .message()
+            .await
+            .map_err(spade_client::ClientError::from)?
+        {
+            revision = chunk.revision;
+            entries_read = chunk.entries_read;
+            edges.extend(chunk.edges);
+        }
+        #[derive(Serialize)]
+        struct Subgraph {
+            revision: u64,
+            entries_read: u64,
+            edges: Vec<v1::Edge>,
+        }
+        print_json(&Subgraph {
+            revision,
+            entries_read,
+            edges,
+        })
+    })
+}
+
+/// `spade navigate --addr`: navigates to a goal with a robot that walks the route pose by pose
+/// (reporting each pose it reaches), printing every message of the stream as a JSON line.
+///
+/// # Errors
+/// The server's refusal, or a stream that breaks.
+pub fn navigate(addr: &str, start: [f64; 4], goal: &str, max_messages: usize) -> Result<()> {
+    use v1::navigate_request::Request as In;
+    use v1::navigate_response::Response as Out;
+    block_on(async move {
+        let mut client = connect(addr).await?;
+        let mut navigator = client.navigate().await?;
+        navigator
+            .send(In::Goal(v1::NavigateGoal {
+                goal: goal.to_owned(),
+                start: Some(robot_pose(start)),
+                ..v1::NavigateGoal::default()
+            }))
+            .await?;
+        let mut local: Vec<v1::RoutePose> = Vec::new();
+        for _ in 0..max_messages {
+            let Some(message) = navigator.next().await? else {
+                bail!("the server ended the stream before the goal ended");
+            };
+            println!("{}", serde_json::to_string(&message)?);
+            match &message.response {
+                Some(Out::Route(update)) => local.clone_from(&update.local),
+                Some(Out::Result(_)) => return Ok(()),
+                Some(Out::Feedback(feedback)) => {
+                    // The robot walks on to the pose after the one it is at.
+                    let at = local
+                        .iter()
+                        .position(|pose| pose.pose_id == feedback.current_pose_id);
+                    let Some(pose) = at.and_then(|at| local.get(at + 1)) else {
+                        bail!("the route has no next pose and the goal has not ended");
+                    };
+                    let position = pose.position.unwrap_or_default();
+                    navigator
+                        .send(In::RobotState(v1::RobotPose {
+                            position: Some(position),
+                            yaw_rad: 0.0,
+                        }))
+                        .await?;
+                }
+                Some(Out::Rejected(rejected)) => {
+                    let reason = rejected.failure.as_ref().map_or("", |f| f.message.as_str());
+                    bail!("the server rejected a request: {reason}");
+                }
+                Some(Out::Event(_)) | None => {}
+            }
+        }
+        bail!("no result after {max_messages} messages")
+    })
+}

@@ -1,0 +1,250 @@
+//! A light async client of the SPADE gRPC service: the generated `spade.v1` types and clients
+//! (from `spade-proto`, without its model conversions), one [`Client`] holding a channel to each
+//! service, and typed errors: a failed plan's [`PlanFailure`] is decoded from the status details.
+//!
+//! It depends on proto and tonic only, so that an autonomy stack can use it without sled or the
+//! planner.
+//!
+//! ```no_run
+//! # async fn run() -> Result<(), spade_client::ClientError> {
+//! use spade_client::{Client, v1};
+//!
+//! let mut client = Client::connect("http://127.0.0.1:50051").await?;
+//! let start = v1::RobotPose {
+//!     position: Some(v1::Vec3 { x: 0.0, y: -12.0, z: 1.5 }),
+//!     yaw_rad: 0.0,
+//! };
+//! match client.plan(start, "GoTo building-2").await {
+//!     Ok(route) => println!("{} targets", route.global.map_or(0, |g| g.target_ids.len())),
+//!     Err(spade_client::ClientError::Plan { failure, .. }) => {
+//!         println!("cannot plan: {:?}: {}", failure.reason(), failure.message)
+//!     }
+//!     Err(other) => return Err(other),
+//! }
+//! # Ok(())
+//! # }
+//! ```
+
+use prost::Message;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::{Channel, Endpoint};
+use tonic::{Code, Status, Streaming};
+
+pub use spade_proto::v1;
+pub use v1::PlanFailure;
+use v1::{
+    obstructions_client::ObstructionsClient, planner_client::PlannerClient,
+    scene_graph_client::SceneGraphClient, store_client::StoreClient, tasks_client::TasksClient,
+};
+
+/// What a call can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// The address does not parse or the server cannot be reached.
+    #[error("cannot connect to {addr}")]
+    Connect {
+        /// The address given.
+        addr: String,
+        /// The transport's error.
+        #[source]
+        source: tonic::transport::Error,
+    },
+    /// Planning failed for a reason the robot can act on (no path, not localisable, unknown or
+    /// ambiguous goal, timeout): the typed failure from the status details.
+    #[error("{}: {}", failure.reason().as_str_name(), failure.message)]
+    Plan {
+        /// The gRPC code.
+        code: Code,
+        /// The typed failure.
+        failure: PlanFailure,
+    },
+    /// Any other error status, with its message (INVALID_ARGUMENT names the field).
+    #[error("{}: {}", .0.code(), .0.message())]
+    Rpc(Status),
+}
+
+impl From<Status> for ClientError {
+    fn from(status: Status) -> ClientError {
+        match plan_failure(&status) {
+            Some(failure) => ClientError::Plan {
+                code: status.code(),
+                failure,
+            },
+            None => ClientError::Rpc(status),
+        }
+    }
+}
+
+impl ClientError {
+    /// The gRPC code of the failure (UNAVAILABLE for a connection failure).
+    pub fn code(&self) -> Code {
+        match self {
+            ClientError::Connect { .. } => Code::Unavailable,
+            ClientError::Plan { code, .. } => *code,
+            ClientError::Rpc(status) => status.code(),
+        }
+    }
+}
+
+/// The client's result type.
+pub type Result<T, E = ClientError> = std::result::Result<T, E>;
+
+/// The [`PlanFailure`] in a status's details (`grpc-status-details-bin`, a `google.rpc.Status`),
+/// if it carries one.
+pub fn plan_failure(status: &Status) -> Option<PlanFailure> {
+    let details = spade_proto::rpc::Status::decode(status.details()).ok()?;
+    details
+        .details
+        .iter()
+        .find(|any| any.type_url.ends_with("/spade.v1.PlanFailure"))
+        .and_then(|any| PlanFailure::decode(any.value.as_slice()).ok())
+}
+
+/// One connection to a SPADE server, with a client of each service. Cloning is cheap and shares
+/// the connection.
+#[derive(Clone, Debug)]
+pub struct Client {
+    /// `spade.v1.SceneGraph`.
+    pub scene_graph: SceneGraphClient<Channel>,
+    /// `spade.v1.Planner`.
+    pub planner: PlannerClient<Channel>,
+    /// `spade.v1.Obstructions`.
+    pub obstructions: ObstructionsClient<Channel>,
+    /// `spade.v1.Tasks`.
+    pub tasks: TasksClient<Channel>,
+    /// `spade.v1.Store`.
+    pub store: StoreClient<Channel>,
+}
+
+/// The largest message the client takes, bytes (the server's default limit).
+pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
+
+impl Client {
+    /// Connects to `addr` (`http://127.0.0.1:50051`; a bare `host:port` is taken as http).
+    ///
+    /// # Errors
+    /// [`ClientError::Connect`] for an address that does not parse or a server that cannot be
+    /// reached.
+    pub async fn connect(addr: &str) -> Result<Client> {
+        let uri = if addr.contains("://") {
+            addr.to_owned()
+        } else {
+            format!("http://{addr}")
+        };
+        let connect_error = |source| ClientError::Connect {
+            addr: addr.to_owned(),
+            source,
+        };
+        let channel = Endpoint::from_shared(uri)
+            .map_err(connect_error)?
+            .connect()
+            .await
+            .map_err(connect_error)?;
+        Ok(Client::from_channel(channel))
+    }
+
+    /// A client over an existing channel.
+    pub fn from_channel(channel: Channel) -> Client {
+        Client {
+            scene_graph: SceneGraphClient::new(channel.clone())
+                .max_decoding_message_size(MAX_MESSAGE_BYTES),
+            planner: PlannerClient::new(channel.clone())
+                .max_decoding_message_size(MAX_MESSAGE_BYTES),
+            obstructions: ObstructionsClient::new(channel.clone()),
+            tasks: TasksClient::new(channel.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
+            store: StoreClient::new(channel),
+        }
+    }
+
+    /// Plans from `start` to `goal` (the goal grammar) with the spade planner and default
+    /// options.
+    ///
+    /// # Errors
+    /// [`ClientError::Plan`] with the typed reason; [`ClientError::Rpc`] otherwise.
+    pub async fn plan(&mut self, start: v1::RobotPose, goal: &str) -> Result<v1::Route> {
+        let request = v1::PlanRequest {
+            start: Some(start),
+            goal: goal.to_owned(),
+            ..v1::PlanRequest::default()
+        };
+        self.plan_with(request).await.map(|response| response.route.unwrap_or_default())
+    }
+
+    /// Plans with every option of the request.
+    ///
+    /// # Errors
+    /// As [`Client::plan`].
+    pub async fn plan_with(&mut self, request: v1::PlanRequest) -> Result<v1::PlanResponse> {
+        Ok(self.planner.plan(request).await?.into_inner())
+    }
+
+    /// The store's stats.
+    ///
+    /// # Errors
+    /// [`ClientError::Rpc`].
+    pub async fn stats(&mut self) -> Result<v1::StoreStats> {
+        Ok(self.store.get_stats(v1::GetStatsRequest {}).await?.into_inner())
+    }
+
+    /// Applies a batch.
+    ///
+    /// # Errors
+    /// [`ClientError::Rpc`]: INVALID_ARGUMENT naming the operation's field, NOT_FOUND,
+    /// FAILED_PRECONDITION, RESOURCE_EXHAUSTED for a batch over the server's limit.
+    pub async fn apply(&mut self, request: v1::ApplyBatchRequest) -> Result<v1::ApplyBatchResponse> {
+        Ok(self.scene_graph.apply_batch(request).await?.into_inner())
+    }
+
+    /// Opens a navigation stream: send requests on the returned [`Navigator`], read responses
+    /// from its stream. Dropping both ends the session on the server.
+    ///
+    /// # Errors
+    /// [`ClientError::Rpc`]: RESOURCE_EXHAUSTED when the server has its most navigations open.
+    pub async fn navigate(&mut self) -> Result<Navigator> {
+        let (sender, receiver) = mpsc::channel(64);
+        let responses = self
+            .planner
+            .navigate(ReceiverStream::new(receiver))
+            .await?
+            .into_inner();
+        Ok(Navigator { sender, responses })
+    }
+}
+
+/// One navigation stream: requests go out through [`Navigator::send`], responses come in
+/// through [`Navigator::next`].
+#[derive(Debug)]
+pub struct Navigator {
+    sender: mpsc::Sender<v1::NavigateRequest>,
+    responses: Streaming<v1::NavigateResponse>,
+}
+
+impl Navigator {
+    /// Sends one request.
+    ///
+    /// # Errors
+    /// [`ClientError::Rpc`] (CANCELLED) when the stream has ended.
+    pub async fn send(&self, request: v1::navigate_request::Request) -> Result<()> {
+        self.sender
+            .send(v1::NavigateRequest {
+                request: Some(request),
+            })
+            .await
+            .map_err(|_| ClientError::Rpc(Status::cancelled("the navigation stream has ended")))
+    }
+
+    /// The next response; `None` when the server ended the stream.
+    ///
+    /// # Errors
+    /// [`ClientError::Rpc`] for the status the stream ended with (UNAVAILABLE at server
+    /// shutdown).
+    pub async fn next(&mut self) -> Result<Option<v1::NavigateResponse>> {
+        Ok(self.responses.message().await?)
+    }
+
+    /// Closes the sending side: the server ends the session.
+    pub fn close(self) -> Streaming<v1::NavigateResponse> {
+        self.responses
+    }
+}

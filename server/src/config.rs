@@ -1,0 +1,173 @@
+//! The server's configuration: where the store is, where to listen, and the limits that keep one
+//! client from starving the others. Read from a TOML file (`spade serve --config FILE`); every
+//! field has a default, and unknown fields are refused so that a typo is not silently ignored.
+//!
+//! ```toml
+//! addr = "127.0.0.1:50051"
+//!
+//! [limits]
+//! max_batch_ops = 10000
+//! max_navigations = 64
+//! ```
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::{Result, ServerError};
+
+/// The address `spade serve` listens on by default: loopback only. Serving other hosts is a
+/// deliberate choice (`--addr 0.0.0.0:50051`).
+pub const DEFAULT_ADDR: &str = "127.0.0.1:50051";
+
+/// Everything [`crate::serve`] needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Config {
+    /// The store's folder.
+    pub db: PathBuf,
+    /// Where to listen (the CLI binds it; [`crate::serve`] takes a bound listener).
+    pub addr: SocketAddr,
+    /// Limits.
+    pub limits: Limits,
+}
+
+/// Bounds on what one request or one client may ask of the server.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Limits {
+    /// The largest request or response message, bytes (gRPC's default is 4 MiB).
+    pub max_message_bytes: usize,
+    /// The most operations in one `ApplyBatch`: sled holds readers up while a transaction
+    /// commits (about 0.25 s per 10,000 records measured), so large imports go in several
+    /// batches.
+    pub max_batch_ops: usize,
+    /// The most concurrent HTTP/2 streams per client connection.
+    pub max_concurrent_streams: u32,
+    /// The most navigation streams open at once, over all clients.
+    pub max_navigations: usize,
+    /// The most points in one obstruction report.
+    pub max_points_per_report: usize,
+    /// The largest obstacle box or region, metres along any axis (its voxels, at 0.2 m, are
+    /// filled one by one).
+    pub max_obstacle_extent_m: f64,
+    /// The longest pose edge an obstacle report considers, metres: edges are found from the poses
+    /// within this distance of the obstacle.
+    pub max_pose_edge_m: f64,
+    /// The time a unary call may take when the client set no deadline, milliseconds.
+    pub default_timeout_ms: u64,
+}
+
+impl Default for Limits {
+    fn default() -> Limits {
+        Limits {
+            max_message_bytes: 16 * 1024 * 1024,
+            max_batch_ops: 10_000,
+            max_concurrent_streams: 256,
+            max_navigations: 64,
+            max_points_per_report: 100_000,
+            max_obstacle_extent_m: 30.0,
+            max_pose_edge_m: 60.0,
+            default_timeout_ms: 30_000,
+        }
+    }
+}
+
+/// The file's shape: every field optional.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct ConfigFile {
+    db: Option<PathBuf>,
+    addr: Option<String>,
+    limits: Limits,
+}
+
+impl Config {
+    /// The defaults for a store at `db`.
+    ///
+    /// # Panics
+    /// Never: [`DEFAULT_ADDR`] is a valid address (checked by a test).
+    pub fn new(db: &Path) -> Config {
+        Config {
+            db: db.to_owned(),
+            addr: DEFAULT_ADDR
+                .parse()
+                .unwrap_or_else(|_| SocketAddr::from(([127, 0, 0, 1], 50051))),
+            limits: Limits::default(),
+        }
+    }
+
+    /// Reads a TOML config file; `db` and `addr` given here win over the file's.
+    ///
+    /// # Errors
+    /// [`ServerError::Config`] for a file that cannot be read or parsed (naming the line and the
+    /// field), a bad address, no store folder at all, or a limit out of bounds.
+    pub fn load(file: Option<&Path>, db: Option<&Path>, addr: Option<&str>) -> Result<Config> {
+        let parsed = match file {
+            None => ConfigFile::default(),
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|error| ServerError::Config {
+                    reason: format!("cannot read {}: {error}", path.display()),
+                })?;
+                toml::from_str(&text).map_err(|error| ServerError::Config {
+                    reason: format!("{}: {error}", path.display()),
+                })?
+            }
+        };
+        let Some(db) = db.map(Path::to_owned).or(parsed.db) else {
+            return Err(ServerError::Config {
+                reason: "no store folder: give --db DIR or `db` in the config file".to_owned(),
+            });
+        };
+        let addr_text = addr.map(str::to_owned).or(parsed.addr);
+        let addr = match addr_text {
+            None => Config::new(&db).addr,
+            Some(text) => text.parse().map_err(|_| ServerError::Config {
+                reason: format!("addr `{text}` is not an address such as 127.0.0.1:50051"),
+            })?,
+        };
+        let config = Config {
+            db,
+            addr,
+            limits: parsed.limits,
+        };
+        config.limits.validate()?;
+        Ok(config)
+    }
+}
+
+impl Limits {
+    /// Checks that every limit is usable.
+    ///
+    /// # Errors
+    /// [`ServerError::Config`] naming the limit.
+    pub fn validate(&self) -> Result<()> {
+        let positive = |name: &str, value: u64| {
+            if value == 0 {
+                Err(ServerError::Config {
+                    reason: format!("limits.{name} must be > 0"),
+                })
+            } else {
+                Ok(())
+            }
+        };
+        let as_u64 = |value: usize| u64::try_from(value).unwrap_or(u64::MAX);
+        positive("max_message_bytes", as_u64(self.max_message_bytes))?;
+        positive("max_batch_ops", as_u64(self.max_batch_ops))?;
+        positive("max_concurrent_streams", u64::from(self.max_concurrent_streams))?;
+        positive("max_navigations", as_u64(self.max_navigations))?;
+        positive("max_points_per_report", as_u64(self.max_points_per_report))?;
+        positive("default_timeout_ms", self.default_timeout_ms)?;
+        for (name, value) in [
+            ("max_obstacle_extent_m", self.max_obstacle_extent_m),
+            ("max_pose_edge_m", self.max_pose_edge_m),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ServerError::Config {
+                    reason: format!("limits.{name} must be finite and > 0, got {value}"),
+                });
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,479 @@
+//! The `Navigate` stream: one task per stream, holding at most one [`Navigation`] (the current
+//! goal). Each request is handled off the async executor; what it produced is sent in order:
+//! the new events, a route update when the route changed, feedback after a robot state, and a
+//! result when the goal ended. The task ends, and its session with it, when the client closes or
+//! drops its side, when the client stops reading, or when the server shuts down.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use spade_geometry::Robot;
+use spade_navigation::{EventKind, Navigation, NavigationConfig, NavigationError, Outcome};
+use spade_planner::{PlannerKind, RoutePose};
+use spade_proto::convert::{
+    aabb_from_wire, event_to_wire, global_route_to_wire, obstruction_from_wire, plan_failure,
+    point_to_wire, robot_pose_from_wire, route_pose_to_wire,
+};
+use spade_proto::v1::{self, navigate_request::Request as In, navigate_response::Response as Out};
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Status, Streaming};
+
+use crate::planning::options;
+use crate::state::{NavigationSlot, State};
+use crate::status;
+
+/// Messages buffered towards a client that reads slowly.
+const OUTBOX: usize = 64;
+const DEFAULT_RADIUS_M: f64 = 0.3;
+const DEFAULT_HEIGHT_M: f64 = 1.2;
+const DEFAULT_SPEED_M_PER_S: f64 = 1.0;
+const MAP_HALF_EXTENTS_M: [f64; 3] = [30.0, 30.0, 20.0];
+/// The local layer's budget: a way around that needs more expansions is no detour, and the
+/// cascade goes on to replan.
+const DETOUR_MAX_EXPANSIONS: u64 = 2_000;
+
+/// Opens a navigation stream.
+///
+/// # Errors
+/// RESOURCE_EXHAUSTED when [`crate::Limits::max_navigations`] streams are open.
+pub(crate) fn open(
+    state: Arc<State>,
+    inbound: Streaming<v1::NavigateRequest>,
+) -> Result<ReceiverStream<Result<v1::NavigateResponse, Status>>, Status> {
+    let Some(slot) = NavigationSlot::take(&state) else {
+        return Err(Status::resource_exhausted(format!(
+            "{} navigation streams are open, this server's limit: close one first",
+            state.limits.max_navigations
+        )));
+    };
+    let (outbox, receiver) = mpsc::channel(OUTBOX);
+    tokio::spawn(run(state, slot, inbound, outbox));
+    Ok(ReceiverStream::new(receiver))
+}
+
+/// The goal being navigated to.
+struct Goal {
+    seq: u64,
+    navigation: Navigation,
+    accepted: Instant,
+    speed_m_per_s: f64,
+    /// Events of the log already sent.
+    sent: usize,
+}
+
+/// What one request leaves: the goal (if one is still active) and the messages to send.
+struct Handled {
+    goal: Option<Goal>,
+    messages: Vec<v1::NavigateResponse>,
+}
+
+async fn run(
+    state: Arc<State>,
+    slot: NavigationSlot,
+    mut inbound: Streaming<v1::NavigateRequest>,
+    outbox: mpsc::Sender<Result<v1::NavigateResponse, Status>>,
+) {
+    let _slot = slot;
+    let mut shutdown = state.shutdown.clone();
+    let mut goal: Option<Goal> = None;
+    let mut last_seq = 0;
+    loop {
+        let message = tokio::select! {
+            message = inbound.message() => message,
+            _ = shutdown.changed() => {
+                let _ = outbox.send(Err(Status::unavailable("the server is shutting down"))).await;
+                break;
+            }
+            () = outbox.closed() => break,
+        };
+        let request = match message {
+            Ok(Some(request)) => request,
+            // The client closed its side (Ok(None)) or the stream broke: the session ends.
+            Ok(None) | Err(_) => break,
+        };
+        let Some(request) = request.request else {
+            let rejected = rejected(
+                goal.as_ref().map_or(last_seq, |goal| goal.seq),
+                "request",
+                "required: one of goal, robot_state, obstruction, clear, cancel",
+            );
+            if outbox.send(Ok(rejected)).await.is_err() {
+                break;
+            }
+            continue;
+        };
+        if let In::Goal(_) = &request {
+            last_seq += 1;
+        }
+        let seq = last_seq;
+        let worker = state.clone();
+        let handled = tokio::task::spawn_blocking(move || handle(&worker, goal, request, seq)).await;
+        let handled = match handled {
+            Ok(handled) => handled,
+            Err(error) => {
+                let _ = outbox.send(Err(status::join(error))).await;
+                break;
+            }
+        };
+        goal = handled.goal;
+        for message in handled.messages {
+            if outbox.send(Ok(message)).await.is_err() {
+                return;
+            }
+        }
+    }
+    tracing::debug!("navigation stream ended");
+}
+
+fn message(goal_seq: u64, response: Out) -> v1::NavigateResponse {
+    v1::NavigateResponse {
+        goal_seq,
+        response: Some(response),
+    }
+}
+
+fn rejected(goal_seq: u64, field: &str, reason: &str) -> v1::NavigateResponse {
+    let failure = v1::PlanFailure {
+        reason: v1::FailureReason::RequestInvalid.into(),
+        message: format!("spade.v1.NavigateRequest.{field}: {reason}"),
+        field: field.to_owned(),
+        ..v1::PlanFailure::default()
+    };
+    message(
+        goal_seq,
+        Out::Rejected(v1::RequestRejected {
+            failure: Some(failure),
+        }),
+    )
+}
+
+fn result(goal_seq: u64, code: v1::ResultCode, failure: Option<v1::PlanFailure>) -> v1::NavigateResponse {
+    message(
+        goal_seq,
+        Out::Result(v1::NavigationResult {
+            code: code.into(),
+            pose_id: 0,
+            failure,
+        }),
+    )
+}
+
+/// The typed failure of a navigation error, and whether the goal can go on after it.
+fn navigation_failure(error: &NavigationError, field: &str) -> (v1::PlanFailure, bool) {
+    match error {
+        NavigationError::Plan(plan) => {
+            let (_, mut failure) = plan_failure(plan);
+            if failure.field.is_empty() {
+                field.clone_into(&mut failure.field);
+            }
+            (failure, true)
+        }
+        NavigationError::Geometry(geometry) => (
+            v1::PlanFailure {
+                reason: v1::FailureReason::RequestInvalid.into(),
+                message: format!("spade.v1.NavigateRequest.{field}: {geometry}"),
+                field: field.to_owned(),
+                ..v1::PlanFailure::default()
+            },
+            true,
+        ),
+        NavigationError::Ended { .. } => (
+            v1::PlanFailure {
+                reason: v1::FailureReason::RequestInvalid.into(),
+                message: error.to_string(),
+                field: field.to_owned(),
+                ..v1::PlanFailure::default()
+            },
+            false,
+        ),
+        NavigationError::Write { .. } | NavigationError::Inconsistent { .. } => {
+            tracing::error!(error = %error, "navigation failed");
+            (
+                v1::PlanFailure {
+                    reason: v1::FailureReason::Internal.into(),
+                    message: error.to_string(),
+                    ..v1::PlanFailure::default()
+                },
+                false,
+            )
+        }
+    }
+}
+
+fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
+    match request {
+        In::Goal(new_goal) => {
+            let mut messages = Vec::new();
+            if let Some(old) = goal {
+                messages.push(result(old.seq, v1::ResultCode::Preempted, None));
+            }
+            let started = start(state, &new_goal, seq);
+            messages.extend(started.messages);
+            Handled {
+                goal: started.goal,
+                messages,
+            }
+        }
+        In::Cancel(_) => match goal {
+            Some(goal) => Handled {
+                messages: vec![result(goal.seq, v1::ResultCode::Canceled, None)],
+                goal: None,
+            },
+            None => Handled {
+                goal: None,
+                messages: vec![rejected(seq, "cancel", "no goal is active")],
+            },
+        },
+        In::RobotState(pose) => with_goal(goal, seq, "robot_state", |goal| {
+            let pose = robot_pose_from_wire(&Some(pose), "robot_state")
+                .map_err(|error| Box::new(rejected(goal.seq, &error.field, &error.reason)))?;
+            let mut scene = state.scene();
+            Ok(goal.navigation.robot_localised(&mut scene, pose))
+        }),
+        In::Obstruction(report) => with_goal(goal, seq, "obstruction", |goal| {
+            let obstruction = obstruction_from_wire(&report, "obstruction")
+                .map_err(|error| Box::new(rejected(goal.seq, &error.field, &error.reason)))?;
+            if let spade_navigation::Obstruction::Points(points) = &obstruction {
+                if points.len() > state.limits.max_points_per_report {
+                    return Err(Box::new(rejected(
+                        goal.seq,
+                        "obstruction.points",
+                        &format!(
+                            "{} points, more than this server's limit of {}",
+                            points.len(),
+                            state.limits.max_points_per_report
+                        ),
+                    )));
+                }
+            }
+            let mut scene = state.scene();
+            let outcome = goal
+                .navigation
+                .report_obstruction(&mut scene, &obstruction)
+                .map(|_| ());
+            Ok(outcome)
+        }),
+        In::Clear(aabb) => with_goal(goal, seq, "clear", |goal| {
+            let (min_m, max_m) = aabb_from_wire(&Some(aabb), "clear")
+                .map_err(|error| Box::new(rejected(goal.seq, &error.field, &error.reason)))?;
+            let mut scene = state.scene();
+            let outcome = goal
+                .navigation
+                .report_clear(&mut scene, min_m, max_m)
+                .map(|_| ());
+            Ok(outcome)
+        }),
+    }
+}
+
+/// Runs `act` on the active goal and reports what it did; a request without a goal is
+/// rejected. `act` answers the navigation's result, or a message that rejects the request
+/// before the navigation saw it.
+fn with_goal(
+    goal: Option<Goal>,
+    seq: u64,
+    field: &str,
+    act: impl FnOnce(&mut Goal) -> Result<spade_navigation::Result<()>, Box<v1::NavigateResponse>>,
+) -> Handled {
+    let Some(mut goal) = goal else {
+        return Handled {
+            goal: None,
+            messages: vec![rejected(seq, field, "no goal is active: send a goal first")],
+        };
+    };
+    let outcome = match act(&mut goal) {
+        Ok(done) => done,
+        Err(rejection) => {
+            return Handled {
+                goal: Some(goal),
+                messages: vec![*rejection],
+            };
+        }
+    };
+    let mut messages = Vec::new();
+    if let Err(error) = outcome {
+        let (failure, goes_on) = navigation_failure(&error, field);
+        if goes_on {
+            messages.push(message(
+                goal.seq,
+                Out::Rejected(v1::RequestRejected {
+                    failure: Some(failure),
+                }),
+            ));
+        } else {
+            messages.push(result(goal.seq, v1::ResultCode::Failed, Some(failure)));
+            return Handled {
+                goal: None,
+                messages,
+            };
+        }
+    }
+    report(goal, messages)
+}
+
+fn start(state: &State, request: &v1::NavigateGoal, seq: u64) -> Handled {
+    let failed = |failure: v1::PlanFailure| Handled {
+        goal: None,
+        messages: vec![result(seq, v1::ResultCode::Failed, Some(failure))],
+    };
+    let invalid = |field: &str, reason: String| {
+        failed(v1::PlanFailure {
+            reason: v1::FailureReason::RequestInvalid.into(),
+            message: format!("spade.v1.NavigateRequest.goal.{field}: {reason}"),
+            field: format!("goal.{field}"),
+            ..v1::PlanFailure::default()
+        })
+    };
+    let start = match robot_pose_from_wire(&request.start, "start") {
+        Ok(start) => start,
+        Err(error) => return invalid(&error.field, error.reason),
+    };
+    let or_default = |value: f64, default: f64| if value == 0.0 { default } else { value };
+    let speed_m_per_s = or_default(request.speed_m_per_s, DEFAULT_SPEED_M_PER_S);
+    if !(speed_m_per_s.is_finite() && speed_m_per_s > 0.0) {
+        return invalid("speed_m_per_s", format!("must be finite and > 0, got {speed_m_per_s}"));
+    }
+    let radius_m = or_default(request.robot_radius_m, DEFAULT_RADIUS_M);
+    let height_m = or_default(request.robot_height_m, DEFAULT_HEIGHT_M.max(2.0 * radius_m));
+    let robot = match Robot::capsule(radius_m, height_m) {
+        Ok(robot) => robot,
+        Err(error) => return invalid("robot_radius_m", error.to_string()),
+    };
+    let mut config = NavigationConfig::for_robot(robot);
+    config.plan = options(request.max_distance_m, 0);
+    // A street crossing of a generated city is up to 32 m long: the window must hold it and
+    // what the robot perceives beyond it (as the simulation's missions do).
+    config.map.half_extents_m = MAP_HALF_EXTENTS_M;
+    config.search.max_expansions = DETOUR_MAX_EXPANSIONS;
+    let planner = match state.planner(PlannerKind::Spade) {
+        Ok(planner) => planner,
+        Err(error) => return failed(plan_failure(&error).1),
+    };
+    let mut scene = state.scene();
+    match Navigation::start(&mut scene, planner, config, &request.goal, start) {
+        Ok(navigation) => {
+            let goal = Goal {
+                seq,
+                navigation,
+                accepted: Instant::now(),
+                speed_m_per_s,
+                sent: 0,
+            };
+            report(goal, Vec::new())
+        }
+        Err(error) => failed(navigation_failure(&error, "goal").0),
+    }
+}
+
+/// The goal's new events, a route update if the route changed, feedback, and the result if the
+/// goal ended: every request is answered by messages that end with exactly one feedback (the goal
+/// goes on), result (it ended) or rejection.
+fn report(mut goal: Goal, mut messages: Vec<v1::NavigateResponse>) -> Handled {
+    let events = goal.navigation.events();
+    let new = events.get(goal.sent..).unwrap_or(&[]);
+    let route_changed = new.iter().any(|event| match event.kind {
+        EventKind::Plan { .. }
+        | EventKind::GeometricDetour { .. }
+        | EventKind::LocalReplan { .. }
+        | EventKind::GlobalReplan { .. } => true,
+        EventKind::Reached { .. } | EventKind::Unreachable { .. } => false,
+    });
+    for event in new {
+        messages.push(message(goal.seq, Out::Event(event_to_wire(event))));
+    }
+    goal.sent = events.len();
+    let ended = goal.navigation.outcome().cloned();
+    if route_changed && ended.is_none() {
+        messages.push(message(goal.seq, Out::Route(route_update(&goal.navigation))));
+    }
+    if ended.is_none() {
+        messages.push(message(goal.seq, Out::Feedback(progress(&goal))));
+    }
+    match ended {
+        None => Handled {
+            goal: Some(goal),
+            messages,
+        },
+        Some(Outcome::Reached { pose }) => {
+            messages.push(message(
+                goal.seq,
+                Out::Result(v1::NavigationResult {
+                    code: v1::ResultCode::Reached.into(),
+                    pose_id: pose.0,
+                    failure: None,
+                }),
+            ));
+            Handled {
+                goal: None,
+                messages,
+            }
+        }
+        Some(Outcome::Unreachable {
+            blocked_edges,
+            reason,
+        }) => {
+            let failure = v1::PlanFailure {
+                reason: v1::FailureReason::NoValidPath.into(),
+                message: reason,
+                blocked_edge_ids: blocked_edges.iter().map(|edge| edge.0).collect(),
+                ..v1::PlanFailure::default()
+            };
+            messages.push(result(goal.seq, v1::ResultCode::Unreachable, Some(failure)));
+            Handled {
+                goal: None,
+                messages,
+            }
+        }
+    }
+}
+
+fn route_update(navigation: &Navigation) -> v1::RouteUpdate {
+    let remaining: &[RoutePose] = navigation.remaining_poses();
+    let (targets, cost_m) = navigation.global_route();
+    v1::RouteUpdate {
+        global: Some(global_route_to_wire(targets, cost_m)),
+        local: remaining.iter().map(route_pose_to_wire).collect(),
+        waypoints: navigation
+            .waypoints_m()
+            .into_iter()
+            .map(point_to_wire)
+            .collect(),
+    }
+}
+
+fn polyline_length_m(points: &[[f64; 3]]) -> f64 {
+    points
+        .windows(2)
+        .map(|pair| match pair {
+            [a, b] => ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
+            _ => 0.0,
+        })
+        .sum()
+}
+
+fn progress(goal: &Goal) -> v1::Feedback {
+    let navigation = &goal.navigation;
+    let mut replans = 0u32;
+    let mut detours = 0u32;
+    for event in navigation.events() {
+        match event.kind {
+            EventKind::LocalReplan { .. } | EventKind::GlobalReplan { .. } => replans += 1,
+            EventKind::GeometricDetour { .. } => detours += 1,
+            EventKind::Plan { .. } | EventKind::Reached { .. } | EventKind::Unreachable { .. } => {}
+        }
+    }
+    let distance_remaining_m = if navigation.outcome().is_some() {
+        0.0
+    } else {
+        polyline_length_m(&navigation.waypoints_m()) + navigation.global_cost_after_segment_m()
+    };
+    v1::Feedback {
+        current_pose_id: navigation.at().pose.0,
+        distance_remaining_m,
+        estimated_time_remaining_s: distance_remaining_m / goal.speed_m_per_s,
+        number_of_replans: replans,
+        number_of_detours: detours,
+        navigation_time_s: goal.accepted.elapsed().as_secs_f64(),
+    }
+}

@@ -1,0 +1,290 @@
+//! `spade.v1.Obstructions`: edge statuses and obstacles reported outside a navigation.
+//!
+//! An obstacle is checked against the straight stretches of the traversable pose edges near it
+//! (the poses within the obstacle's half diagonal plus `max_pose_edge_m`), each swept by an
+//! upright capsule of the given radius through the local occupancy map of `spade-geometry`; the
+//! edges it meets are written Blocked in one batch, one revision, with the reason.
+
+use std::collections::BTreeSet;
+use std::sync::Arc;
+
+use spade_geometry::{MapConfig, OccupancyMap, Robot};
+use spade_model::{EdgeId, Layer, Relation, TraversalStatus};
+use spade_proto::convert::{aabb_from_wire, points_from_wire, status_from_wire};
+use spade_proto::v1::{
+    self, obstructions_server::Obstructions, report_obstacle_request::Obstacle,
+};
+use spade_storage::{STATUS_SESSION, WriteBatch};
+use tonic::{Request, Response, Status};
+
+use crate::state::State;
+use crate::{blocking, status};
+
+const DEFAULT_RADIUS_M: f64 = 0.3;
+const RESOLUTION_M: f64 = 0.2;
+
+pub(crate) struct ObstructionsService {
+    pub state: Arc<State>,
+}
+
+/// What the obstacle is, in the map frame.
+enum Shape {
+    Box([f64; 3], [f64; 3]),
+    Points(Vec<[f64; 3]>),
+}
+
+impl Shape {
+    fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        match self {
+            Shape::Box(min, max) => (*min, *max),
+            Shape::Points(points) => {
+                let mut min = [f64::INFINITY; 3];
+                let mut max = [f64::NEG_INFINITY; 3];
+                for point in points {
+                    for axis in 0..3 {
+                        min[axis] = min[axis].min(point[axis]);
+                        max[axis] = max[axis].max(point[axis]);
+                    }
+                }
+                (min, max)
+            }
+        }
+    }
+}
+
+fn robot(radius_m: f64, message: &str) -> Result<Robot, Status> {
+    let radius_m = if radius_m == 0.0 {
+        DEFAULT_RADIUS_M
+    } else {
+        radius_m
+    };
+    Robot::capsule(radius_m, (2.0 * radius_m).max(1.2))
+        .map_err(|error| status::invalid(message, "robot_radius_m", error))
+}
+
+fn check_extent(
+    (min, max): ([f64; 3], [f64; 3]),
+    limit_m: f64,
+    message: &str,
+    field: &str,
+) -> Result<(), Status> {
+    for (axis, name) in ["x", "y", "z"].iter().enumerate() {
+        let extent = max[axis] - min[axis];
+        if extent > limit_m {
+            return Err(Status::resource_exhausted(format!(
+                "spade.v1.{message}.{field}: {extent} m along {name}, more than this server's \
+                 limit of {limit_m} m: report it in parts"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The traversable pose edges near `shape` whose stretch the robot, swept along it, would
+/// collide with the shape; of status `wanted` only.
+fn edges_meeting(
+    state: &State,
+    shape: &Shape,
+    robot: &Robot,
+    wanted: impl Fn(&TraversalStatus) -> bool,
+) -> Result<Vec<spade_model::Edge>, Status> {
+    let (min, max) = shape.bounds();
+    let centre = [0, 1, 2].map(|axis| 0.5 * (min[axis] + max[axis]));
+    let half = [0, 1, 2].map(|axis| 0.5 * (max[axis] - min[axis]));
+    let reach = robot.half_extents_m().iter().fold(0.0_f64, |a, b| a.max(*b)) + RESOLUTION_M;
+    let config = MapConfig {
+        resolution_m: RESOLUTION_M,
+        half_extents_m: half.map(|half| half + reach + 1.0),
+        ..MapConfig::default()
+    };
+    let invalid = |error: spade_geometry::GeometryError| {
+        Status::invalid_argument(format!("the obstacle: {error}"))
+    };
+    let mut map = OccupancyMap::new(config, centre).map_err(invalid)?;
+    match shape {
+        Shape::Box(min, max) => map.insert_box(*min, *max).map_err(invalid)?,
+        Shape::Points(points) => map.insert_points(points).map_err(invalid)?,
+    };
+    let index = state.index().map_err(|error| status::plan(&error))?;
+    let half_diagonal = half.iter().map(|half| half * half).sum::<f64>().sqrt();
+    let radius = half_diagonal + state.limits.max_pose_edge_m;
+    let poses = index.nodes_within(centre, radius, Some(Layer::Pose), usize::MAX);
+    let mut seen = BTreeSet::new();
+    let mut meeting = Vec::new();
+    for (pose, _) in poses {
+        for edge_id in state.store.edges_of(pose).map_err(status::store)? {
+            if !seen.insert(edge_id) {
+                continue;
+            }
+            let Some(edge) = state.store.edge(edge_id).map_err(status::store)? else {
+                continue;
+            };
+            let Relation::Traversable { status, .. } = &edge.relation else {
+                continue;
+            };
+            let ends = (index.pose(edge.src), index.pose(edge.dst));
+            let (Some(src), Some(dst)) = ends else {
+                continue;
+            };
+            if !wanted(status) {
+                continue;
+            }
+            let check = map
+                .check_route(robot, &[src.position, dst.position])
+                .map_err(invalid)?;
+            if !check.is_free() {
+                meeting.push(edge);
+            }
+        }
+    }
+    Ok(meeting)
+}
+
+/// Writes `status` on every edge in one batch; answers the revision and the ids, sorted.
+fn write_statuses(
+    state: &State,
+    edges: Vec<spade_model::Edge>,
+    status_to: TraversalStatus,
+    reason: &str,
+) -> Result<v1::StatusChange, Status> {
+    let mut batch = WriteBatch::new(STATUS_SESSION).with_reason(reason);
+    let mut ids: Vec<EdgeId> = Vec::new();
+    for mut edge in edges {
+        if let Relation::Traversable { status, .. } = &mut edge.relation {
+            *status = status_to.clone();
+        }
+        ids.push(edge.id);
+        batch.upsert_edge(edge);
+    }
+    ids.sort_unstable();
+    let commit = state.store.apply(&batch).map_err(status::store)?;
+    Ok(v1::StatusChange {
+        revision: commit.revision,
+        edge_ids: ids.into_iter().map(|edge| edge.0).collect(),
+    })
+}
+
+#[tonic::async_trait]
+impl Obstructions for ObstructionsService {
+    async fn set_edge_status(
+        &self,
+        request: Request<v1::SetEdgeStatusRequest>,
+    ) -> Result<Response<v1::StatusChange>, Status> {
+        let request = request.into_inner();
+        let status_to = status_from_wire(request.status, "status", None)
+            .map_err(|error| status::wire("SetEdgeStatusRequest", error))?;
+        let edge_id = EdgeId(request.edge_id);
+        let state = self.state.clone();
+        let guard = state.write_guard();
+        let change = blocking(move || {
+            let _guard = guard;
+            let before = state.store.revision().map_err(status::store)?;
+            let revision = state
+                .store
+                .set_edge_status(edge_id, status_to, &request.reason)
+                .map_err(status::store)?;
+            let changed = revision != before;
+            Ok(v1::StatusChange {
+                revision,
+                edge_ids: if changed { vec![edge_id.0] } else { Vec::new() },
+            })
+        })
+        .await?;
+        Ok(Response::new(change))
+    }
+
+    async fn report_obstacle(
+        &self,
+        request: Request<v1::ReportObstacleRequest>,
+    ) -> Result<Response<v1::StatusChange>, Status> {
+        const MESSAGE: &str = "ReportObstacleRequest";
+        let request = request.into_inner();
+        let shape = match &request.obstacle {
+            None => {
+                return Err(status::invalid(MESSAGE, "obstacle", "required: box or points"));
+            }
+            Some(Obstacle::Box(aabb)) => {
+                let (min, max) = aabb_from_wire(&Some(*aabb), "box")
+                    .map_err(|error| status::wire(MESSAGE, error))?;
+                Shape::Box(min, max)
+            }
+            Some(Obstacle::Points(cloud)) => {
+                let limit = self.state.limits.max_points_per_report;
+                if cloud.points.len() > limit {
+                    return Err(Status::resource_exhausted(format!(
+                        "spade.v1.{MESSAGE}.points: {} points, more than this server's limit \
+                         of {limit}",
+                        cloud.points.len()
+                    )));
+                }
+                if cloud.points.is_empty() {
+                    return Err(status::invalid(MESSAGE, "points", "no points"));
+                }
+                Shape::Points(
+                    points_from_wire(cloud, "points")
+                        .map_err(|error| status::wire(MESSAGE, error))?,
+                )
+            }
+        };
+        let field = match &shape {
+            Shape::Box(..) => "box",
+            Shape::Points(_) => "points",
+        };
+        check_extent(
+            shape.bounds(),
+            self.state.limits.max_obstacle_extent_m,
+            MESSAGE,
+            field,
+        )?;
+        let robot = robot(request.robot_radius_m, MESSAGE)?;
+        let reason = if request.reason.is_empty() {
+            "obstacle reported".to_owned()
+        } else {
+            request.reason
+        };
+        let state = self.state.clone();
+        let guard = state.write_guard();
+        let change = blocking(move || {
+            let _guard = guard;
+            let edges = edges_meeting(&state, &shape, &robot, |status| {
+                *status != TraversalStatus::Blocked
+            })?;
+            write_statuses(&state, edges, TraversalStatus::Blocked, &reason)
+        })
+        .await?;
+        Ok(Response::new(change))
+    }
+
+    async fn clear_region(
+        &self,
+        request: Request<v1::ClearRegionRequest>,
+    ) -> Result<Response<v1::StatusChange>, Status> {
+        const MESSAGE: &str = "ClearRegionRequest";
+        let request = request.into_inner();
+        let (min, max) = aabb_from_wire(&request.region, "region")
+            .map_err(|error| status::wire(MESSAGE, error))?;
+        check_extent(
+            (min, max),
+            self.state.limits.max_obstacle_extent_m,
+            MESSAGE,
+            "region",
+        )?;
+        let robot = robot(request.robot_radius_m, MESSAGE)?;
+        let reason = if request.reason.is_empty() {
+            "region reported free".to_owned()
+        } else {
+            request.reason
+        };
+        let state = self.state.clone();
+        let guard = state.write_guard();
+        let change = blocking(move || {
+            let _guard = guard;
+            let edges = edges_meeting(&state, &Shape::Box(min, max), &robot, |status| {
+                *status == TraversalStatus::Blocked
+            })?;
+            write_statuses(&state, edges, TraversalStatus::Traversable, &reason)
+        })
+        .await?;
+        Ok(Response::new(change))
+    }
+}

@@ -1,0 +1,140 @@
+//! `spade.v1.Planner`: one-shot plans, and the navigation streams ([`crate::navigate`]).
+
+use std::pin::Pin;
+use std::sync::Arc;
+use std::time::Duration;
+
+use spade_planner::{PlanOptions, PlannerKind};
+use spade_proto::convert::{planner_from_wire, robot_pose_from_wire, route_to_wire};
+use spade_proto::v1::{self, planner_server::Planner as PlannerRpc};
+use tokio_stream::Stream;
+use tonic::{Code, Request, Response, Status, Streaming};
+
+use crate::state::State;
+use crate::{blocking, navigate, status};
+
+pub(crate) struct PlannerService {
+    pub state: Arc<State>,
+}
+
+/// Options of a plan request: 0 means the default.
+pub(crate) fn options(max_distance_m: f64, alternatives: u32) -> PlanOptions {
+    let defaults = PlanOptions::default();
+    PlanOptions {
+        max_distance_m: if max_distance_m == 0.0 {
+            defaults.max_distance_m
+        } else {
+            max_distance_m
+        },
+        alternatives: usize::try_from(alternatives).unwrap_or(usize::MAX),
+        ..defaults
+    }
+}
+
+/// The time a call may take: the client's `grpc-timeout`, else the server's default.
+pub(crate) fn deadline<T>(request: &Request<T>, default_ms: u64) -> Duration {
+    request
+        .metadata()
+        .get("grpc-timeout")
+        .and_then(|value| value.to_str().ok())
+        .and_then(parse_grpc_timeout)
+        .unwrap_or(Duration::from_millis(default_ms))
+}
+
+/// `grpc-timeout` as the gRPC spec writes it: at most 8 digits and a unit (H, M, S, m, u, n).
+fn parse_grpc_timeout(text: &str) -> Option<Duration> {
+    let split = text.len().checked_sub(1)?;
+    let (digits, unit) = (text.get(..split)?, text.get(split..)?);
+    if digits.is_empty() || digits.len() > 8 {
+        return None;
+    }
+    let value: u64 = digits.parse().ok()?;
+    Some(match unit {
+        "H" => Duration::from_secs(value.saturating_mul(3600)),
+        "M" => Duration::from_secs(value.saturating_mul(60)),
+        "S" => Duration::from_secs(value),
+        "m" => Duration::from_millis(value),
+        "u" => Duration::from_micros(value),
+        "n" => Duration::from_nanos(value),
+        _ => return None,
+    })
+}
+
+fn timeout_status(limit: Duration) -> Status {
+    status::with_failure(
+        Code::DeadlineExceeded,
+        v1::PlanFailure {
+            reason: v1::FailureReason::Timeout.into(),
+            message: format!("the plan did not finish within the deadline of {limit:?}"),
+            ..v1::PlanFailure::default()
+        },
+    )
+}
+
+#[tonic::async_trait]
+impl PlannerRpc for PlannerService {
+    async fn plan(
+        &self,
+        request: Request<v1::PlanRequest>,
+    ) -> Result<Response<v1::PlanResponse>, Status> {
+        const MESSAGE: &str = "PlanRequest";
+        let limit = deadline(&request, self.state.limits.default_timeout_ms);
+        let request = request.into_inner();
+        let start = robot_pose_from_wire(&request.start, "start")
+            .map_err(|error| status::wire(MESSAGE, error))?;
+        let kind = planner_from_wire(request.planner, "planner")
+            .map_err(|error| status::wire(MESSAGE, error))?;
+        let options = options(request.max_distance_m, request.alternatives);
+        if kind != PlannerKind::Spade && options.alternatives > 0 {
+            return Err(status::invalid(
+                MESSAGE,
+                "alternatives",
+                "only the spade planner gives alternatives",
+            ));
+        }
+        let state = self.state.clone();
+        let work = blocking(move || {
+            let revision = state.store.revision().map_err(status::store)?;
+            let mut planner = state.planner(kind).map_err(|error| status::plan(&error))?;
+            let route = planner
+                .plan(&state.scene(), start, &request.goal, &options)
+                .map_err(|error| status::plan(&error))?;
+            Ok(v1::PlanResponse {
+                route: Some(route_to_wire(&route)),
+                revision,
+            })
+        });
+        match tokio::time::timeout(limit, work).await {
+            Ok(answer) => Ok(Response::new(answer?)),
+            Err(_) => Err(timeout_status(limit)),
+        }
+    }
+
+    type NavigateStream =
+        Pin<Box<dyn Stream<Item = Result<v1::NavigateResponse, Status>> + Send + 'static>>;
+
+    async fn navigate(
+        &self,
+        request: Request<Streaming<v1::NavigateRequest>>,
+    ) -> Result<Response<Self::NavigateStream>, Status> {
+        let stream = navigate::open(self.state.clone(), request.into_inner())?;
+        Ok(Response::new(Box::pin(stream)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grpc_timeouts_parse_as_the_spec_writes_them() {
+        assert_eq!(parse_grpc_timeout("100m"), Some(Duration::from_millis(100)));
+        assert_eq!(parse_grpc_timeout("2S"), Some(Duration::from_secs(2)));
+        assert_eq!(parse_grpc_timeout("1H"), Some(Duration::from_secs(3600)));
+        assert_eq!(parse_grpc_timeout("5u"), Some(Duration::from_micros(5)));
+        assert_eq!(parse_grpc_timeout("m"), None);
+        assert_eq!(parse_grpc_timeout("123456789S"), None);
+        assert_eq!(parse_grpc_timeout("10x"), None);
+        assert_eq!(parse_grpc_timeout(""), None);
+    }
+}

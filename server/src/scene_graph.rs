@@ -1,0 +1,332 @@
+//! `spade.v1.SceneGraph`: batch mutations and queries.
+
+use std::sync::Arc;
+
+use spade_model::{Layer, NodeId, Scope};
+use spade_proto::convert::{
+    edge_from_wire, edge_to_wire, layer_from_wire, node_from_wire, node_to_wire, optional_id,
+    required_point, scope_from_wire,
+};
+use spade_proto::v1::{self, batch_op::Op, scene_graph_server::SceneGraph};
+use spade_storage::{Error as StoreError, WriteBatch};
+use tonic::{Request, Response, Status};
+
+use crate::state::State;
+use crate::{blocking, status};
+
+/// Page size when a request asks for none.
+const DEFAULT_PAGE: u32 = 1_000;
+/// The largest page.
+const MAX_PAGE: u32 = 10_000;
+
+pub(crate) struct SceneGraphService {
+    pub state: Arc<State>,
+}
+
+fn page_size(limit: u32, message: &str) -> Result<usize, Status> {
+    match limit {
+        0 => Ok(DEFAULT_PAGE as usize),
+        limit if limit <= MAX_PAGE => Ok(limit as usize),
+        limit => Err(status::invalid(
+            message,
+            "limit",
+            format!("at most {MAX_PAGE}, got {limit}"),
+        )),
+    }
+}
+
+/// The batch of a request, converted; the ops are the store's to validate.
+fn batch_from_wire(request: &v1::ApplyBatchRequest, max_ops: usize) -> Result<WriteBatch, Status> {
+    const MESSAGE: &str = "ApplyBatchRequest";
+    if request.ops.len() > max_ops {
+        return Err(Status::resource_exhausted(format!(
+            "spade.v1.{MESSAGE}.ops: {} operations, more than this server's limit of {max_ops} \
+             per batch; split the batch",
+            request.ops.len()
+        )));
+    }
+    let mut batch = WriteBatch::new(&request.session);
+    if !request.reason.is_empty() {
+        batch = batch.with_reason(&request.reason);
+    }
+    for (index, op) in request.ops.iter().enumerate() {
+        let path = format!("ops[{index}]");
+        let Some(op) = &op.op else {
+            return Err(status::invalid(
+                MESSAGE,
+                &path,
+                "required: one of upsert_node, delete_node_id, delete_node_cascade_id, \
+                 upsert_edge, delete_edge_id",
+            ));
+        };
+        match op {
+            Op::UpsertNode(node) => {
+                let node = node_from_wire(node, &format!("{path}.upsert_node"))
+                    .map_err(|error| status::wire(MESSAGE, error))?;
+                batch.upsert_node(node);
+            }
+            Op::DeleteNodeId(node_id) => {
+                batch.delete_node(NodeId(*node_id));
+            }
+            Op::DeleteNodeCascadeId(node_id) => {
+                batch.delete_node_cascade(NodeId(*node_id));
+            }
+            Op::UpsertEdge(edge) => {
+                let edge = edge_from_wire(edge, &format!("{path}.upsert_edge"))
+                    .map_err(|error| status::wire(MESSAGE, error))?;
+                batch.upsert_edge(edge);
+            }
+            Op::DeleteEdgeId(edge_id) => {
+                batch.delete_edge(spade_model::EdgeId(*edge_id));
+            }
+        }
+    }
+    Ok(batch)
+}
+
+fn changes_nodes(batch: &WriteBatch) -> bool {
+    batch.ops().iter().any(|op| match op {
+        spade_storage::Op::UpsertNode(_)
+        | spade_storage::Op::DeleteNode { .. } => true,
+        spade_storage::Op::UpsertEdge(_) | spade_storage::Op::DeleteEdge { .. } => false,
+    })
+}
+
+fn node_list(store: &spade_storage::Store, ids: &[NodeId]) -> Result<v1::NodeList, StoreError> {
+    let mut nodes = Vec::with_capacity(ids.len());
+    for node_id in ids {
+        if let Some(node) = store.node(*node_id)? {
+            nodes.push(node_to_wire(&node));
+        }
+    }
+    Ok(v1::NodeList {
+        nodes,
+        next_after_id: 0,
+    })
+}
+
+/// A page of nodes in id order, from `after`, that `keep` accepts.
+fn page(
+    nodes: impl Iterator<Item = Result<spade_model::Node, StoreError>>,
+    limit: usize,
+    keep: impl Fn(&spade_model::Node) -> bool,
+) -> Result<v1::NodeList, StoreError> {
+    let mut list = v1::NodeList::default();
+    for node in nodes {
+        let node = node?;
+        if !keep(&node) {
+            continue;
+        }
+        if list.nodes.len() == limit {
+            list.next_after_id = list.nodes.last().map_or(0, |last| last.id);
+            break;
+        }
+        list.nodes.push(node_to_wire(&node));
+    }
+    Ok(list)
+}
+
+#[tonic::async_trait]
+impl SceneGraph for SceneGraphService {
+    async fn apply_batch(
+        &self,
+        request: Request<v1::ApplyBatchRequest>,
+    ) -> Result<Response<v1::ApplyBatchResponse>, Status> {
+        let batch = batch_from_wire(request.get_ref(), self.state.limits.max_batch_ops)?;
+        let nodes = changes_nodes(&batch);
+        let state = self.state.clone();
+        let guard = state.write_guard();
+        let commit = blocking(move || {
+            let _guard = guard;
+            let commit = state.store.apply(&batch).map_err(status::store)?;
+            if nodes && commit.nodes_changed > 0 {
+                state.nodes_changed();
+            }
+            Ok(commit)
+        })
+        .await?;
+        tracing::debug!(revision = commit.revision, "batch applied");
+        Ok(Response::new(v1::ApplyBatchResponse {
+            revision: commit.revision,
+            nodes_changed: commit.nodes_changed as u64,
+            edges_changed: commit.edges_changed as u64,
+        }))
+    }
+
+    async fn get_node(
+        &self,
+        request: Request<v1::GetNodeRequest>,
+    ) -> Result<Response<v1::Node>, Status> {
+        let node_id = NodeId(request.get_ref().node_id);
+        let state = self.state.clone();
+        let node = blocking(move || state.store.node(node_id).map_err(status::store)).await?;
+        match node {
+            Some(node) => Ok(Response::new(node_to_wire(&node))),
+            None => Err(Status::not_found(format!("node {node_id} not found"))),
+        }
+    }
+
+    async fn get_edge(
+        &self,
+        request: Request<v1::GetEdgeRequest>,
+    ) -> Result<Response<v1::Edge>, Status> {
+        let edge_id = spade_model::EdgeId(request.get_ref().edge_id);
+        let state = self.state.clone();
+        let edge = blocking(move || state.store.edge(edge_id).map_err(status::store)).await?;
+        match edge {
+            Some(edge) => Ok(Response::new(edge_to_wire(&edge))),
+            None => Err(Status::not_found(format!("edge {edge_id} not found"))),
+        }
+    }
+
+    async fn list_children(
+        &self,
+        request: Request<v1::ListChildrenRequest>,
+    ) -> Result<Response<v1::NodeList>, Status> {
+        let scope = scope_from_wire(&request.get_ref().scope, "scope")
+            .map_err(|error| status::wire("ListChildrenRequest", error))?;
+        let state = self.state.clone();
+        let list = blocking(move || {
+            if let Scope::Within(parent) = scope {
+                if state.store.node(parent).map_err(status::store)?.is_none() {
+                    return Err(Status::not_found(format!("node {parent} not found")));
+                }
+            }
+            if let Scope::Between(..) = scope {
+                return Err(status::invalid(
+                    "ListChildrenRequest",
+                    "scope",
+                    "a between scope has no children: give within_id or global",
+                ));
+            }
+            let ids = state.store.children(scope).map_err(status::store)?;
+            node_list(&state.store, &ids).map_err(status::store)
+        })
+        .await?;
+        Ok(Response::new(list))
+    }
+
+    async fn find_by_name(
+        &self,
+        request: Request<v1::FindByNameRequest>,
+    ) -> Result<Response<v1::Node>, Status> {
+        let request = request.into_inner();
+        let scope = optional_id(request.parent_id).map_or(Scope::Global, Scope::Within);
+        let state = self.state.clone();
+        let node = blocking(move || {
+            let Some(node_id) = state
+                .store
+                .child_by_name(scope, &request.name)
+                .map_err(status::store)?
+            else {
+                return Err(Status::not_found(format!(
+                    "no node named `{}` in {scope}",
+                    request.name
+                )));
+            };
+            state.store.node(node_id).map_err(status::store)
+        })
+        .await?;
+        node.map(|node| Response::new(node_to_wire(&node)))
+            .ok_or_else(|| Status::not_found("the node was deleted while it was read"))
+    }
+
+    async fn find_by_class(
+        &self,
+        request: Request<v1::FindByClassRequest>,
+    ) -> Result<Response<v1::NodeList>, Status> {
+        let request = request.into_inner();
+        let limit = page_size(request.limit, "FindByClassRequest")?;
+        let state = self.state.clone();
+        let list = blocking(move || {
+            let ids: Vec<NodeId> = state
+                .store
+                .nodes_by_class(&request.semantic_class)
+                .map_err(status::store)?
+                .into_iter()
+                .filter(|node| node.0 > request.after_id)
+                .collect();
+            let more = ids.len() > limit;
+            let mut list = node_list(&state.store, ids.get(..limit).unwrap_or(&ids))
+                .map_err(status::store)?;
+            if more {
+                list.next_after_id = list.nodes.last().map_or(0, |last| last.id);
+            }
+            Ok(list)
+        })
+        .await?;
+        Ok(Response::new(list))
+    }
+
+    async fn find_by_layer(
+        &self,
+        request: Request<v1::FindByLayerRequest>,
+    ) -> Result<Response<v1::NodeList>, Status> {
+        let request = request.into_inner();
+        let layer = layer_from_wire(request.layer, "layer")
+            .map_err(|error| status::wire("FindByLayerRequest", error))?;
+        let limit = page_size(request.limit, "FindByLayerRequest")?;
+        let state = self.state.clone();
+        let list = blocking(move || {
+            let nodes = state.store.nodes_after(NodeId(request.after_id));
+            page(nodes, limit, |node| node.layer() == layer).map_err(status::store)
+        })
+        .await?;
+        Ok(Response::new(list))
+    }
+
+    async fn nodes_within_radius(
+        &self,
+        request: Request<v1::NodesWithinRadiusRequest>,
+    ) -> Result<Response<v1::NodeList>, Status> {
+        const MESSAGE: &str = "NodesWithinRadiusRequest";
+        let request = request.into_inner();
+        let center = required_point(&request.center, "center")
+            .map_err(|error| status::wire(MESSAGE, error))?;
+        if !(request.radius_m.is_finite() && request.radius_m > 0.0) {
+            return Err(status::invalid(
+                MESSAGE,
+                "radius_m",
+                format!("must be finite and > 0, got {}", request.radius_m),
+            ));
+        }
+        let layer: Option<Layer> = match request.layer {
+            0 => None,
+            layer => {
+                Some(layer_from_wire(layer, "layer").map_err(|error| status::wire(MESSAGE, error))?)
+            }
+        };
+        let limit = page_size(request.limit, MESSAGE)?;
+        let state = self.state.clone();
+        let list = blocking(move || {
+            let index = state.index().map_err(|error| status::plan(&error))?;
+            let hits = index.nodes_within(center, request.radius_m, layer, limit);
+            let ids: Vec<NodeId> = hits.into_iter().map(|(node, _)| node).collect();
+            node_list(&state.store, &ids).map_err(status::store)
+        })
+        .await?;
+        Ok(Response::new(list))
+    }
+
+    async fn edges_of(
+        &self,
+        request: Request<v1::EdgesOfRequest>,
+    ) -> Result<Response<v1::EdgeList>, Status> {
+        let node_id = NodeId(request.get_ref().node_id);
+        let state = self.state.clone();
+        let list = blocking(move || {
+            if state.store.node(node_id).map_err(status::store)?.is_none() {
+                return Err(Status::not_found(format!("node {node_id} not found")));
+            }
+            let mut edges = Vec::new();
+            for edge_id in state.store.edges_of(node_id).map_err(status::store)? {
+                if let Some(edge) = state.store.edge(edge_id).map_err(status::store)? {
+                    edges.push(edge_to_wire(&edge));
+                }
+            }
+            Ok(v1::EdgeList { edges })
+        })
+        .await?;
+        Ok(Response::new(list))
+    }
+}

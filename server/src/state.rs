@@ -1,0 +1,242 @@
+//! What every handler shares: the store, the planner's index, the limits, and the counters that
+//! let shutdown wait for in-flight writes and tests see that no navigation is left behind.
+
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, RwLock};
+
+use spade_model::read::{SceneRead, SceneWrite};
+use spade_model::{CsrGraph, Edge, EdgeId, Node, NodeId, Scope, TaskMode, TraversalStatus};
+use spade_planner::{PlanError, Planner, PlannerKind, PoseIndex};
+use spade_storage::Store;
+use tokio::sync::{Notify, watch};
+
+use crate::config::Limits;
+
+/// The planner's index of the map's nodes, and the node generation it was built at.
+struct IndexEntry {
+    generation: u64,
+    index: Arc<PoseIndex>,
+}
+
+/// The state of one server.
+pub(crate) struct State {
+    pub store: Store,
+    pub limits: Limits,
+    /// Bumped after every batch that changed a node: the index is rebuilt on the next plan.
+    /// Status writes change no node and keep the index.
+    node_generation: AtomicU64,
+    index: RwLock<Arc<IndexEntry>>,
+    /// Held while the index is rebuilt, so that concurrent plans wait for one rebuild.
+    rebuilding: Mutex<()>,
+    /// The flat baselines' planners, whose graph of the whole pose layer is built once per
+    /// index; each plan takes a clone (shared graph, own search state).
+    flat_planners: Mutex<Vec<Planner>>,
+    writes_in_flight: AtomicUsize,
+    writes_done: Notify,
+    pub navigations: AtomicUsize,
+    /// Turns true when the server starts shutting down: navigation streams end.
+    pub shutdown: watch::Receiver<bool>,
+}
+
+impl State {
+    /// The state over an open store, with its index built.
+    ///
+    /// # Errors
+    /// As [`PoseIndex::build`].
+    pub fn new(store: Store, limits: Limits, shutdown: watch::Receiver<bool>) -> Result<State, PlanError> {
+        let index = Arc::new(PoseIndex::build(&SharedScene(&store))?);
+        Ok(State {
+            store,
+            limits,
+            node_generation: AtomicU64::new(0),
+            index: RwLock::new(Arc::new(IndexEntry {
+                generation: 0,
+                index,
+            })),
+            rebuilding: Mutex::new(()),
+            flat_planners: Mutex::new(Vec::new()),
+            writes_in_flight: AtomicUsize::new(0),
+            writes_done: Notify::new(),
+            navigations: AtomicUsize::new(0),
+            shutdown,
+        })
+    }
+
+    /// The store as the planner reads and the navigation writes it.
+    pub fn scene(&self) -> SharedScene<'_> {
+        SharedScene(&self.store)
+    }
+
+    /// Records that nodes changed: the next plan rebuilds the index.
+    pub fn nodes_changed(&self) {
+        self.node_generation.fetch_add(1, Ordering::SeqCst);
+    }
+
+    /// The index of the current nodes, rebuilt first if a batch changed nodes since it was
+    /// built (one rebuild however many plans ask at once).
+    ///
+    /// # Errors
+    /// As [`PoseIndex::build`].
+    pub fn index(&self) -> Result<Arc<PoseIndex>, PlanError> {
+        let wanted = self.node_generation.load(Ordering::SeqCst);
+        if let Some(index) = self.current_index(wanted) {
+            return Ok(index);
+        }
+        let _rebuilding = self
+            .rebuilding
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let wanted = self.node_generation.load(Ordering::SeqCst);
+        if let Some(index) = self.current_index(wanted) {
+            return Ok(index);
+        }
+        let index = Arc::new(PoseIndex::build(&self.scene())?);
+        let entry = Arc::new(IndexEntry {
+            generation: wanted,
+            index: index.clone(),
+        });
+        *self
+            .index
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = entry;
+        tracing::debug!(generation = wanted, "pose index rebuilt");
+        Ok(index)
+    }
+
+    /// A planner of `kind` over the current index. Spade's is built fresh (it keeps nothing
+    /// but the index); a flat baseline's is cloned from the one kept for this index.
+    ///
+    /// # Errors
+    /// As [`Planner::with_index`] and [`State::index`].
+    pub fn planner(&self, kind: PlannerKind) -> Result<Planner, PlanError> {
+        let index = self.index()?;
+        if kind == PlannerKind::Spade {
+            return Planner::with_index(&self.scene(), index, kind);
+        }
+        let mut planners = self
+            .flat_planners
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        planners.retain(|planner| Arc::ptr_eq(planner.index(), &index));
+        if let Some(planner) = planners.iter().find(|planner| planner.kind() == kind) {
+            return Ok(planner.clone());
+        }
+        let planner = Planner::with_index(&self.scene(), index, kind)?;
+        planners.push(planner.clone());
+        Ok(planner)
+    }
+
+    fn current_index(&self, wanted: u64) -> Option<Arc<PoseIndex>> {
+        let entry = self
+            .index
+            .read()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone();
+        (entry.generation == wanted).then(|| entry.index.clone())
+    }
+
+    /// Counts a write in flight until the guard drops: shutdown waits for it.
+    pub fn write_guard(self: &Arc<State>) -> WriteGuard {
+        self.writes_in_flight.fetch_add(1, Ordering::SeqCst);
+        WriteGuard(self.clone())
+    }
+
+    /// Waits until no write is in flight.
+    pub async fn writes_finished(&self) {
+        loop {
+            let notified = self.writes_done.notified();
+            if self.writes_in_flight.load(Ordering::SeqCst) == 0 {
+                return;
+            }
+            notified.await;
+        }
+    }
+}
+
+/// A write in flight ([`State::write_guard`]).
+pub(crate) struct WriteGuard(Arc<State>);
+
+impl Drop for WriteGuard {
+    fn drop(&mut self) {
+        if self.0.writes_in_flight.fetch_sub(1, Ordering::SeqCst) == 1 {
+            self.0.writes_done.notify_waiters();
+        }
+    }
+}
+
+/// A navigation stream open ([`State::navigations`]) until it drops.
+pub(crate) struct NavigationSlot(Arc<State>);
+
+impl NavigationSlot {
+    /// Takes a slot, or `None` when [`Limits::max_navigations`] are open.
+    pub fn take(state: &Arc<State>) -> Option<NavigationSlot> {
+        let limit = state.limits.max_navigations;
+        state
+            .navigations
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |open| {
+                (open < limit).then_some(open + 1)
+            })
+            .ok()
+            .map(|_| NavigationSlot(state.clone()))
+    }
+}
+
+impl Drop for NavigationSlot {
+    fn drop(&mut self) {
+        self.0.navigations.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// The shared store as a scene: the planner reads it and navigation writes statuses through it
+/// (the store's methods take `&self`; the traits' writer takes `&mut`, which this handle lends
+/// without owning the store).
+pub(crate) struct SharedScene<'a>(pub &'a Store);
+
+impl SceneRead for SharedScene<'_> {
+    type Error = spade_storage::Error;
+
+    fn node(&self, node_id: NodeId) -> Result<Option<Node>, Self::Error> {
+        self.0.node(node_id)
+    }
+
+    fn children(&self, scope: Scope) -> Result<Vec<NodeId>, Self::Error> {
+        self.0.children(scope)
+    }
+
+    fn child_by_name(&self, scope: Scope, name: &str) -> Result<Option<NodeId>, Self::Error> {
+        self.0.child_by_name(scope, name)
+    }
+
+    fn nodes_by_class(&self, class: &str) -> Result<Vec<NodeId>, Self::Error> {
+        self.0.nodes_by_class(class)
+    }
+
+    fn local_graph(&self, scope: Scope, mode: TaskMode) -> Result<Arc<CsrGraph>, Self::Error> {
+        self.0.local_graph(scope, mode)
+    }
+
+    fn for_each_node(&self, visit: &mut dyn FnMut(&Node)) -> Result<(), Self::Error> {
+        SceneRead::for_each_node(self.0, visit)
+    }
+
+    fn for_each_edge(&self, visit: &mut dyn FnMut(&Edge)) -> Result<(), Self::Error> {
+        SceneRead::for_each_edge(self.0, visit)
+    }
+
+    fn revision(&self) -> Result<u64, Self::Error> {
+        self.0.revision()
+    }
+}
+
+impl SceneWrite for SharedScene<'_> {
+    type WriteError = spade_storage::Error;
+
+    fn set_edge_status(
+        &mut self,
+        edge_id: EdgeId,
+        status: TraversalStatus,
+        reason: &str,
+    ) -> Result<u64, Self::WriteError> {
+        self.0.set_edge_status(edge_id, status, reason)
+    }
+}

@@ -1,0 +1,74 @@
+//! `spade.v1.Store`: size, revision, history.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+use spade_model::{Layer, RelationKind, TaskMode};
+use spade_proto::v1::{self, store_server::Store as StoreRpc};
+use tonic::{Request, Response, Status};
+
+use crate::state::State;
+use crate::{blocking, status};
+
+pub(crate) struct StoreService {
+    pub state: Arc<State>,
+}
+
+#[tonic::async_trait]
+impl StoreRpc for StoreService {
+    async fn get_stats(
+        &self,
+        _request: Request<v1::GetStatsRequest>,
+    ) -> Result<Response<v1::StoreStats>, Status> {
+        let state = self.state.clone();
+        let stats = blocking(move || state.store.stats().map_err(status::store)).await?;
+        let global = stats
+            .projected_global
+            .iter()
+            .find(|(mode, _)| *mode == TaskMode::PathFinding)
+            .map_or(0, |(_, count)| *count);
+        let counts = &stats.counts;
+        Ok(Response::new(v1::StoreStats {
+            revision: stats.revision,
+            schema_version: stats.schema_version,
+            targets: counts.nodes_in(Layer::Target),
+            levels: counts.nodes_in(Layer::Level),
+            poses: counts.nodes_in(Layer::Pose),
+            features: counts.nodes_in(Layer::Feature),
+            symbolic_edges: counts.edges_of(RelationKind::Symbolic),
+            traversable_edges: counts.edges_of(RelationKind::Traversable),
+            observational_edges: counts.edges_of(RelationKind::Observational),
+            global_path_finding_edges: global,
+            active_navigations: self.state.navigations.load(Ordering::SeqCst) as u64,
+        }))
+    }
+
+    async fn get_revision(
+        &self,
+        _request: Request<v1::GetRevisionRequest>,
+    ) -> Result<Response<v1::Revision>, Status> {
+        let state = self.state.clone();
+        let revision = blocking(move || state.store.revision().map_err(status::store)).await?;
+        Ok(Response::new(v1::Revision { revision }))
+    }
+
+    async fn get_change(
+        &self,
+        request: Request<v1::GetChangeRequest>,
+    ) -> Result<Response<v1::ChangeRecord>, Status> {
+        let revision = request.get_ref().revision;
+        let state = self.state.clone();
+        let record = blocking(move || state.store.change(revision).map_err(status::store)).await?;
+        let Some(record) = record else {
+            return Err(Status::not_found(format!("no revision {revision} in the store")));
+        };
+        Ok(Response::new(v1::ChangeRecord {
+            revision: record.revision,
+            session: record.session,
+            reason: record.reason.unwrap_or_default(),
+            wall_time_ms: record.wall_time_ms,
+            node_ids: record.nodes.iter().map(|change| change.node_id.0).collect(),
+            edge_ids: record.edges.iter().map(|change| change.edge_id.0).collect(),
+        }))
+    }
+}
