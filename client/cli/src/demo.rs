@@ -454,11 +454,15 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
     }
     let margin = 20.0;
     let width = max_x - min_x + 2.0 * margin;
-    let height = max_y - min_y + 2.0 * margin + 40.0;
+    // Text is sized to the drawing, so that it reads the same for any city size.
+    let font = width / 60.0;
+    let header = 3.5 * font;
+    let height = max_y - min_y + 2.0 * margin + header;
     // SVG's y grows downwards; the map's y grows northwards.
     let sx = |x: f64| x - min_x + margin;
-    let sy = |y: f64| max_y - y + margin + 40.0;
+    let sy = |y: f64| max_y - y + margin + header;
     let stroke = (width.max(height) / 800.0).max(0.3);
+    let marker_r = (width / 180.0).max(3.0);
 
     let mut document = Document::new()
         .set("viewBox", (0.0, 0.0, width, height))
@@ -539,7 +543,7 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
             Circle::new()
                 .set("cx", sx(marker.position_m[0]))
                 .set("cy", sy(marker.position_m[1]))
-                .set("r", 5.0)
+                .set("r", marker_r)
                 .set("fill", colour)
                 .set("stroke", "white")
                 .set("stroke-width", stroke),
@@ -550,13 +554,15 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
             Circle::new()
                 .set("cx", sx(start[0]))
                 .set("cy", sy(start[1]))
-                .set("r", 8.0)
+                .set("r", 1.6 * marker_r)
                 .set("fill", "#1f5fbf"),
         );
     }
-    let legend = "route travelled (blue) · obstructions perceived (red) / unseen (outline) · \
-                  goals (green) · detour (orange) · local replan (purple) · global replan (red) \
-                  · reached (green dot)";
+    let legend = [
+        "blue: route travelled from the start (large dot) · green squares: targets inspected",
+        "red boxes: obstructions perceived (outline: never seen) · dots: geometric detour \
+         (orange), local replan (purple), global replan (red), goal reached (green)",
+    ];
     document = document
         .add(
             Text::new(format!(
@@ -566,15 +572,17 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
                 mission.goal_targets.len()
             ))
             .set("x", margin)
-            .set("y", 18.0)
-            .set("font-size", 16.0),
-        )
-        .add(
-            Text::new(legend)
+            .set("y", 1.2 * font)
+            .set("font-size", 1.2 * font),
+        );
+    for (line, text) in legend.iter().enumerate() {
+        document = document.add(
+            Text::new(*text)
                 .set("x", margin)
-                .set("y", 34.0)
-                .set("font-size", 9.0)
+                .set("y", (2.2 + 0.9 * line as f64) * font)
+                .set("font-size", 0.7 * font)
                 .set("fill", "#444"),
         );
+    }
     document.to_string()
 }
