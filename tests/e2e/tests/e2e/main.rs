@@ -1,0 +1,6 @@
+//! End-to-end tests: a real server on `127.0.0.1:0`, real clients over loopback TCP.
+
+mod bad_input;
+mod navigate;
+mod service;
+mod support;
