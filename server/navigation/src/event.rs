@@ -85,6 +85,29 @@ impl fmt::Display for EventKind {
     }
 }
 
+/// Where an event's wall time went, microseconds. The parts do not sum to
+/// [`Event::micros`] exactly: localisation, the route check against the occupancy map and
+/// bookkeeping are in none of them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EventTiming {
+    /// Geometric detour searches in the local voxel map (a failed one precedes every replan
+    /// of an obstruction).
+    pub detour_micros: u64,
+    /// Durable status writes (on a store: one committed, flushed batch each).
+    pub write_micros: u64,
+    /// Planner calls, failed ones included: reading the local graphs and searching them.
+    pub plan_micros: u64,
+}
+
+impl EventTiming {
+    /// Adds `other`'s parts to this one's.
+    pub fn add(&mut self, other: &EventTiming) {
+        self.detour_micros += other.detour_micros;
+        self.write_micros += other.write_micros;
+        self.plan_micros += other.plan_micros;
+    }
+}
+
 /// One event of a session's log.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Event {
@@ -92,10 +115,13 @@ pub struct Event {
     pub step: u64,
     /// What happened.
     pub kind: EventKind,
-    /// Edges of the local graphs the plans of this event loaded (the planner's
-    /// `Touched::edges_exposed`, summed over its successful plans; 0 for a geometric detour).
+    /// Edges of the graphs the plans of this event loaded (the planner's
+    /// `Touched::edges_exposed`, summed over every plan of the event, failed ones included;
+    /// 0 for a geometric detour).
     pub edges_exposed: u64,
-    /// Wall time of the decision, microseconds (the only part of the log that is not
-    /// deterministic).
+    /// Wall time of the decision, microseconds (with `timing`, the only part of the log that
+    /// is not deterministic).
     pub micros: u64,
+    /// Where `micros` went.
+    pub timing: EventTiming,
 }

@@ -76,5 +76,5 @@ mod event;
 mod session;
 
 pub use error::{NavigationError, Result};
-pub use event::{Event, EventKind};
+pub use event::{Event, EventKind, EventTiming};
 pub use session::{BlockedEdge, Navigation, NavigationConfig, Obstruction, Outcome};

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use spade_geometry::{Bounds, DetourOutcome, MapConfig, OccupancyMap, Robot, SearchOptions};
-use spade_model::read::SceneWrite;
+use spade_model::read::{SceneRead, SceneWrite};
 use spade_model::{EdgeId, NodeId, Scope, TaskMode, TraversalStatus};
 use spade_planner::{
     Localized, PlanError, PlanOptions, Planner, Route, RoutePose, Segment, Terminal, parse_goal,
@@ -12,7 +12,7 @@ use spade_planner::{
 };
 
 use crate::error::{NavigationError, Result};
-use crate::event::{Event, EventKind};
+use crate::event::{Event, EventKind, EventTiming};
 
 /// How a session plans and repairs.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,11 +32,16 @@ pub struct NavigationConfig {
 }
 
 impl NavigationConfig {
-    /// Default options for this robot.
+    /// Default options for this robot. Plans go one segment ahead
+    /// ([`PlanOptions::eager_segments`] 1): a replan loads the local graphs of the segment the
+    /// robot is on, and the next segment is planned when the robot enters its target.
     pub fn for_robot(robot: Robot) -> NavigationConfig {
         NavigationConfig {
             robot,
-            plan: PlanOptions::default(),
+            plan: PlanOptions {
+                eager_segments: Some(1),
+                ..PlanOptions::default()
+            },
             map: MapConfig::default(),
             search: SearchOptions::default(),
             max_repairs_per_report: 32,
@@ -128,14 +133,12 @@ pub struct Navigation {
     blocked: BTreeMap<EdgeId, BlockedEdge>,
     events: Vec<Event>,
     outcome: Option<Outcome>,
+    /// Where the time of the event being decided went so far.
+    spent: EventTiming,
 }
 
 fn micros_since(started: Instant) -> u64 {
     u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX)
-}
-
-fn exposed(route: &Route) -> u64 {
-    route.touched().edges_exposed
 }
 
 fn write_error<E: std::error::Error + Send + Sync + 'static>(
@@ -159,7 +162,7 @@ impl Navigation {
     /// configuration.
     pub fn start<S: SceneWrite>(
         scene: &mut S,
-        mut planner: Planner,
+        planner: Planner,
         config: NavigationConfig,
         goal: &str,
         start: [f64; 4],
@@ -172,7 +175,6 @@ impl Navigation {
             .localize(start, config.plan.max_distance_m)?;
         let terminal = resolve(&*scene, planner.index(), &goal, at.position)?;
         let map = OccupancyMap::new(config.map, at.position)?;
-        let planned = planner.plan_from(&*scene, &at, &terminal, &config.plan);
         let first_pose = RoutePose {
             pose: at.pose,
             level: at.level,
@@ -198,15 +200,18 @@ impl Navigation {
             blocked: BTreeMap::new(),
             events: Vec::new(),
             outcome: None,
+            spent: EventTiming::default(),
         };
+        let planned = navigation.plan_to(&*scene, &terminal);
+        let edges_exposed = navigation.planner.last_touched().edges_exposed;
         match planned {
             Ok(route) => {
                 navigation.take_route(&route)?;
-                navigation.push_plan(exposed(&route), started);
+                navigation.push_plan(edges_exposed, started);
                 navigation.after_plan(scene)?;
             }
             Err(error @ PlanError::NoPath { .. }) => {
-                navigation.unreachable(error.to_string(), started);
+                navigation.unreachable(error.to_string(), edges_exposed, started);
             }
             Err(error) => return Err(error.into()),
         }
@@ -277,6 +282,7 @@ impl Navigation {
     pub fn robot_localised<S: SceneWrite>(&mut self, scene: &mut S, pose: [f64; 4]) -> Result<()> {
         self.ensure_navigating()?;
         let started = Instant::now();
+        self.spent = EventTiming::default();
         let at = self
             .planner
             .index()
@@ -317,6 +323,7 @@ impl Navigation {
         obstruction: &Obstruction,
     ) -> Result<&[Event]> {
         self.ensure_navigating()?;
+        self.spent = EventTiming::default();
         let first_new = self.events.len();
         match obstruction {
             Obstruction::Box { min_m, max_m } => {
@@ -408,7 +415,34 @@ impl Navigation {
             kind,
             edges_exposed,
             micros: micros_since(started),
+            timing: std::mem::take(&mut self.spent),
         });
+    }
+
+    /// Plans from the robot to `terminal` with the session's options, timed.
+    fn plan_to<S: SceneRead>(
+        &mut self,
+        scene: &S,
+        terminal: &Terminal,
+    ) -> spade_planner::Result<Route> {
+        let started = Instant::now();
+        let planned = self
+            .planner
+            .plan_from(scene, &self.at, terminal, &self.config.plan);
+        self.spent.plan_micros += micros_since(started);
+        planned
+    }
+
+    /// Plans only the current segment's local route from the robot into `to_target`, timed.
+    fn plan_into<S: SceneRead>(
+        &mut self,
+        scene: &S,
+        to_target: NodeId,
+    ) -> spade_planner::Result<Route> {
+        let started = Instant::now();
+        let planned = self.planner.plan_segment(scene, &self.at, to_target);
+        self.spent.plan_micros += micros_since(started);
+        planned
     }
 
     fn push_plan(&mut self, edges_exposed: u64, started: Instant) {
@@ -420,7 +454,7 @@ impl Navigation {
     }
 
     /// Ends the session: the robot stays where it is, so its segment is that pose alone.
-    fn unreachable(&mut self, reason: String, started: Instant) {
+    fn unreachable(&mut self, reason: String, edges_exposed: u64, started: Instant) {
         self.segment = Segment {
             from_target: self.at.target,
             to_target: self.at.target,
@@ -445,7 +479,7 @@ impl Navigation {
                 blocked_edges,
                 reason,
             },
-            0,
+            edges_exposed,
             started,
         );
     }
@@ -490,17 +524,17 @@ impl Navigation {
     }
 
     fn replan_from_here<S: SceneWrite>(&mut self, scene: &mut S, started: Instant) -> Result<()> {
-        match self
-            .planner
-            .plan_from(&*scene, &self.at, &self.terminal, &self.config.plan)
-        {
+        let terminal = self.terminal;
+        let planned = self.plan_to(&*scene, &terminal);
+        let edges_exposed = self.planner.last_touched().edges_exposed;
+        match planned {
             Ok(route) => {
                 self.take_route(&route)?;
-                self.push_plan(exposed(&route), started);
+                self.push_plan(edges_exposed, started);
                 self.after_plan(scene)
             }
             Err(error @ PlanError::NoPath { .. }) => {
-                self.unreachable(error.to_string(), started);
+                self.unreachable(error.to_string(), edges_exposed, started);
                 Ok(())
             }
             Err(error) => Err(error.into()),
@@ -573,6 +607,7 @@ impl Navigation {
                 return Ok(());
             }
             let started = Instant::now();
+            self.spent = EventTiming::default();
             let (points, owners) = self.polyline();
             if points.len() < 2 {
                 return Ok(());
@@ -601,9 +636,11 @@ impl Navigation {
             };
             // 1. Around it in the local voxel map.
             let options = self.search_options(from.position, to.position);
+            let detour_started = Instant::now();
             let outcome =
                 self.map
                     .find_detour(&self.config.robot, from.position, to.position, &options)?;
+            self.spent.detour_micros += micros_since(detour_started);
             let no_detour = match outcome {
                 DetourOutcome::Found(detour) => {
                     let length_m = detour.length_m;
@@ -644,15 +681,18 @@ impl Navigation {
                 "gave up after {} repairs for one report",
                 self.config.max_repairs_per_report
             );
-            self.unreachable(reason, Instant::now());
+            self.unreachable(reason, 0, Instant::now());
         }
         Ok(())
     }
 
     fn block<S: SceneWrite>(&mut self, scene: &mut S, blocked: BlockedEdge) -> Result<()> {
-        scene
+        let started = Instant::now();
+        let written = scene
             .set_edge_status(blocked.edge_id, TraversalStatus::Blocked, &blocked.reason)
-            .map_err(write_error(blocked.edge_id))?;
+            .map_err(write_error(blocked.edge_id));
+        self.spent.write_micros += micros_since(started);
+        written?;
         self.blocked.insert(blocked.edge_id, blocked);
         Ok(())
     }
@@ -714,8 +754,10 @@ impl Navigation {
             .min())
     }
 
-    /// Replans the current segment into the same next target (the local layer graphs); when
-    /// they have no way around, marks the Target-Target edge Blocked and replans globally.
+    /// Replans the current segment into the same next target (only its local layer graphs,
+    /// no global route: [`Planner::plan_segment`]); when they have no way around, marks the
+    /// Target-Target edge Blocked and replans globally. A failed local plan's work is counted
+    /// in the global replan's event.
     fn replan_local_then_global<S: SceneWrite>(
         &mut self,
         scene: &mut S,
@@ -723,31 +765,15 @@ impl Navigation {
         started: Instant,
     ) -> Result<()> {
         let (from_target, to_target) = (self.segment.from_target, self.segment.to_target);
-        let local_goal = if self.is_terminal_segment() {
-            self.terminal
+        let planned = if self.is_terminal_segment() {
+            let terminal = self.terminal;
+            self.plan_to(&*scene, &terminal)
         } else {
-            let level = self
-                .planner
-                .index()
-                .target(to_target)
-                .and_then(|entry| entry.transition_level)
-                .ok_or_else(|| NavigationError::Inconsistent {
-                    reason: format!("target #{to_target} has no transition level"),
-                })?;
-            Terminal {
-                target: to_target,
-                level,
-                pose: None,
-                feature: None,
-            }
+            self.plan_into(&*scene, to_target)
         };
-        let mut edges_exposed = 0;
-        match self
-            .planner
-            .plan_from(&*scene, &self.at, &local_goal, &self.config.plan)
-        {
+        let edges_exposed = self.planner.last_touched().edges_exposed;
+        match planned {
             Ok(route) => {
-                edges_exposed += exposed(&route);
                 let same_way = if from_target == to_target {
                     route.targets == [from_target]
                 } else {
@@ -767,6 +793,11 @@ impl Navigation {
                 }
             }
             Err(PlanError::NoPath { .. }) => {}
+            Err(PlanError::UnknownNode { node_id }) => {
+                return Err(NavigationError::Inconsistent {
+                    reason: format!("target #{node_id} has no transition level"),
+                });
+            }
             Err(error) => return Err(error.into()),
         }
         // 3. The local layers have no way around.
@@ -800,10 +831,10 @@ impl Navigation {
         edges_exposed: u64,
         started: Instant,
     ) -> Result<()> {
-        match self
-            .planner
-            .plan_from(&*scene, &self.at, &self.terminal, &self.config.plan)
-        {
+        let terminal = self.terminal;
+        let planned = self.plan_to(&*scene, &terminal);
+        let edges_exposed = edges_exposed + self.planner.last_touched().edges_exposed;
+        match planned {
             Ok(route) => {
                 self.take_route(&route)?;
                 self.push(
@@ -811,14 +842,14 @@ impl Navigation {
                         blocked_pose_edge: pose_edge,
                         blocked_target_edge: target_edge,
                     },
-                    edges_exposed + exposed(&route),
+                    edges_exposed,
                     started,
                 );
                 self.check_reached(started);
                 Ok(())
             }
             Err(error @ PlanError::NoPath { .. }) => {
-                self.unreachable(error.to_string(), started);
+                self.unreachable(error.to_string(), edges_exposed, started);
                 Ok(())
             }
             Err(error) => Err(error.into()),

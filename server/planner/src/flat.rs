@@ -6,21 +6,27 @@
 //!   skipped on the fly, as in the projected local graphs).
 //!
 //! Both are built once per map revision and reused across queries; a [`crate::Planner`] rebuilds
-//! its graph when [`SceneRead::revision`] has moved (an edge's status changed, say).
+//! its graph when [`SceneRead::revision`] has moved, unless it was told of the one status change
+//! that moved it ([`crate::Planner::note_edge_status`]): then the changed edge's arcs are patched
+//! in place, as a flat planner that owns its graph would do.
 
 use std::collections::HashSet;
 
 use spade_model::read::SceneRead;
-use spade_model::{CsrGraph, Edge, NodeId, RelationKind, TaskMode};
+use spade_model::{
+    CsrGraph, Edge, EdgeId, NodeId, Relation, RelationKind, TaskMode, TraversalStatus, status_code,
+};
 
 use crate::index::PoseIndex;
 use crate::search::{Counters, Goal, Path, Search};
 use crate::{Result, scene_error};
 
 /// A pose-layer graph for a flat baseline.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct FlatGraph {
     graph: CsrGraph,
+    /// `(edge id, arc)` for every arc, sorted: where an edge's two arcs are, for a patch.
+    arcs_by_edge: Vec<(u64, u32)>,
     subsampled: bool,
     revision: u64,
 }
@@ -51,11 +57,48 @@ impl FlatGraph {
                 }
             })
             .map_err(scene_error)?;
+        let graph = CsrGraph::from_edges(revision, TaskMode::PathFinding, &edges);
+        let mut arcs_by_edge: Vec<(u64, u32)> = graph
+            .edge_ids
+            .iter()
+            .enumerate()
+            .filter_map(|(arc, edge_id)| Some((*edge_id, u32::try_from(arc).ok()?)))
+            .collect();
+        arcs_by_edge.sort_unstable();
         Ok(FlatGraph {
-            graph: CsrGraph::from_edges(revision, TaskMode::PathFinding, &edges),
+            graph,
+            arcs_by_edge,
             subsampled,
             revision,
         })
+    }
+
+    /// Sets the status of `edge_id`'s arcs in place and stamps the graph with `revision` (the
+    /// revision the status write created). Returns how many arcs changed hands: 0 for an edge
+    /// the graph does not hold (not between two poses), which is then only restamped.
+    pub fn patch_status(
+        &mut self,
+        edge_id: EdgeId,
+        status: TraversalStatus,
+        revision: u64,
+    ) -> usize {
+        let code = status_code(&Relation::Traversable { cost: 0.0, status });
+        let first = self.arcs_by_edge.partition_point(|(id, _)| *id < edge_id.0);
+        let mut patched = 0;
+        for (_, arc) in self
+            .arcs_by_edge
+            .get(first..)
+            .unwrap_or(&[])
+            .iter()
+            .take_while(|(id, _)| *id == edge_id.0)
+        {
+            if let Some(slot) = self.graph.status.get_mut(*arc as usize) {
+                *slot = code;
+                patched += 1;
+            }
+        }
+        self.revision = revision;
+        patched
     }
 
     /// The scene revision the graph was built from.

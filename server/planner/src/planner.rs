@@ -5,8 +5,8 @@ use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Instant;
 
-use spade_model::NodeId;
 use spade_model::read::SceneRead;
+use spade_model::{EdgeId, NodeId, TraversalStatus};
 
 use crate::flat::FlatGraph;
 use crate::index::PoseIndex;
@@ -88,6 +88,11 @@ pub struct PlanOptions {
     /// How many times a plan may ban a Target-Target edge whose segment has no local route and
     /// replan globally before it gives up.
     pub max_replans: usize,
+    /// Spade only: plan the local routes of at most this many segments of the global route
+    /// (`None`: all of them, down to the terminal pose). A navigation session plans one: the
+    /// later segments' local graphs are loaded as the robot advances, not when it replans
+    /// (the route is then not [`Route::complete`]). At least 1.
+    pub eager_segments: Option<usize>,
 }
 
 impl Default for PlanOptions {
@@ -96,6 +101,7 @@ impl Default for PlanOptions {
             max_distance_m: 10.0,
             alternatives: 0,
             max_replans: 16,
+            eager_segments: None,
         }
     }
 }
@@ -119,6 +125,12 @@ impl PlanOptions {
                 reason: format!("at most {MAX_ALTERNATIVES}, got {}", self.alternatives),
             });
         }
+        if self.eager_segments == Some(0) {
+            return Err(PlanError::InvalidOption {
+                field: "eager_segments",
+                reason: "at least 1 segment, got 0".to_owned(),
+            });
+        }
         Ok(())
     }
 }
@@ -135,6 +147,7 @@ pub struct Planner {
     index: Arc<PoseIndex>,
     flat: Option<Arc<FlatGraph>>,
     search: Search,
+    last: Touched,
 }
 
 impl Clone for Planner {
@@ -144,6 +157,7 @@ impl Clone for Planner {
             index: self.index.clone(),
             flat: self.flat.clone(),
             search: Search::default(),
+            last: Touched::default(),
         }
     }
 }
@@ -183,7 +197,37 @@ impl Planner {
             index,
             flat,
             search: Search::default(),
+            last: Touched::default(),
         })
+    }
+
+    /// What the last [`Planner::plan_from`] or [`Planner::plan_segment`] touched, whether it
+    /// returned a route or failed: a failed search did its work too, and a replanning event
+    /// counts it (a route's own [`Route::touched`] says the same for a success).
+    pub fn last_touched(&self) -> Touched {
+        self.last
+    }
+
+    /// Tells a flat baseline of one status write it did not make through the planner: when its
+    /// graph reflects `revision_before` (the scene's revision just before the write), the
+    /// edge's arcs are patched in place and the graph restamped with `revision_after` (what
+    /// the write returned), so the next plan searches at once instead of rebuilding the whole
+    /// graph. Otherwise (another change came between) nothing is patched and the next plan
+    /// rebuilds. Spade does nothing: it reads the scene's local graphs at each plan.
+    pub fn note_edge_status(
+        &mut self,
+        edge_id: EdgeId,
+        status: TraversalStatus,
+        revision_before: u64,
+        revision_after: u64,
+    ) {
+        let Some(flat) = self.flat.as_mut() else {
+            return;
+        };
+        if flat.revision() != revision_before {
+            return;
+        }
+        Arc::make_mut(flat).patch_status(edge_id, status, revision_after);
     }
 
     /// The planner's kind.
@@ -278,21 +322,31 @@ impl Planner {
         options: &PlanOptions,
     ) -> Result<Route> {
         let started = Instant::now();
+        self.last = Touched::default();
         options.validate()?;
         let flat = self.current_flat(scene)?;
         let mut route = match flat {
             None => {
                 let mut walk = Walk::new(scene, &self.index, &mut self.search);
-                let outcome =
-                    walk.plan(start, terminal, options.alternatives, options.max_replans)?;
+                let planned = walk.plan(
+                    start,
+                    terminal,
+                    options.alternatives,
+                    options.max_replans,
+                    options.eager_segments,
+                );
+                self.last = walk.total();
+                self.last.micros = micros_since(started);
+                let outcome = planned?;
                 let cost_m = outcome.segments.iter().map(Segment::cost_m).sum();
                 Route {
                     planner: self.kind,
                     start: *start,
                     terminal: Terminal {
-                        pose: Some(outcome.final_pose),
+                        pose: outcome.final_pose.or(terminal.pose),
                         ..*terminal
                     },
+                    complete: outcome.final_pose.is_some(),
                     targets: outcome.targets,
                     global_cost_m: outcome.global_cost_m,
                     alternatives: outcome.alternatives,
@@ -302,7 +356,78 @@ impl Planner {
                     micros: 0,
                 }
             }
-            Some(flat) => self.plan_flat(&flat, start, terminal)?,
+            Some(flat) => {
+                let planned = self.plan_flat(&flat, start, terminal);
+                self.last.micros = micros_since(started);
+                planned?
+            }
+        };
+        route.micros = micros_since(started);
+        Ok(route)
+    }
+
+    /// Plans only the local route of the segment from an already localised robot into the
+    /// next target `to_target` (its closest reachable pose), without the global route: what a
+    /// local replan needs when the segment's pose edge is blocked and the target sequence
+    /// stays. The route has that one segment and is not [`Route::complete`]. A flat baseline
+    /// searches its whole graph to the poses of `to_target`'s transition level.
+    ///
+    /// # Errors
+    /// [`PlanError::NoPath`] when no local route leads into `to_target` (scope: the local
+    /// graph the walk could not get through); [`PlanError::UnknownNode`] for a `to_target`
+    /// that is not a target; [`PlanError::Inconsistent`] or [`PlanError::Scene`].
+    pub fn plan_segment<S: SceneRead>(
+        &mut self,
+        scene: &S,
+        start: &Localized,
+        to_target: NodeId,
+    ) -> Result<Route> {
+        let started = Instant::now();
+        self.last = Touched::default();
+        let Some(level) = self
+            .index
+            .target(to_target)
+            .and_then(|target| target.transition_level)
+        else {
+            return Err(PlanError::UnknownNode { node_id: to_target });
+        };
+        let terminal = Terminal {
+            target: to_target,
+            level,
+            pose: None,
+            feature: None,
+        };
+        let flat = self.current_flat(scene)?;
+        let mut route = match flat {
+            None => {
+                let mut walk = Walk::new(scene, &self.index, &mut self.search);
+                let planned = walk.segment_only(start, to_target);
+                self.last = walk.total();
+                self.last.micros = micros_since(started);
+                let segment = planned?;
+                let entry = segment.poses.last().map(|pose| pose.pose);
+                Route {
+                    planner: self.kind,
+                    start: *start,
+                    terminal: Terminal {
+                        pose: entry,
+                        ..terminal
+                    },
+                    complete: false,
+                    targets: vec![start.target, to_target],
+                    global_cost_m: 0.0,
+                    alternatives: Vec::new(),
+                    cost_m: segment.cost_m(),
+                    segments: vec![segment],
+                    steps: walk.into_steps(),
+                    micros: 0,
+                }
+            }
+            Some(flat) => {
+                let planned = self.plan_flat(&flat, start, &terminal);
+                self.last.micros = micros_since(started);
+                planned?
+            }
         };
         route.micros = micros_since(started);
         Ok(route)
@@ -339,13 +464,19 @@ impl Planner {
                 .unwrap_or_default(),
         };
         let mut counters = Counters::default();
-        let path = flat
-            .shortest(&mut self.search, start.pose, &goals, &mut counters)
-            .ok_or(PlanError::NoPath {
-                from: start.pose,
-                to: terminal.pose.unwrap_or(terminal.level),
-                scope: None,
-            })?;
+        let found = flat.shortest(&mut self.search, start.pose, &goals, &mut counters);
+        self.last = Touched {
+            graphs_loaded: 1,
+            nodes_settled: counters.settled,
+            edges_relaxed: counters.relaxed,
+            edges_exposed: flat.edge_count() as u64,
+            micros: micros_since(started),
+        };
+        let path = found.ok_or(PlanError::NoPath {
+            from: start.pose,
+            to: terminal.pose.unwrap_or(terminal.level),
+            scope: None,
+        })?;
         let mut poses = Vec::with_capacity(path.poses.len());
         for (pose, via) in path.poses {
             poses.push(crate::spade::route_pose(&self.index, pose, via)?);
@@ -372,6 +503,7 @@ impl Planner {
                 pose: Some(final_pose),
                 ..*terminal
             },
+            complete: true,
             targets,
             global_cost_m: 0.0,
             alternatives: Vec::new(),

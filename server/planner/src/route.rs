@@ -23,7 +23,7 @@ pub struct Touched {
 }
 
 impl Touched {
-    fn add(&mut self, other: &Touched) {
+    pub(crate) fn add(&mut self, other: &Touched) {
         self.graphs_loaded += other.graphs_loaded;
         self.nodes_settled += other.nodes_settled;
         self.edges_relaxed += other.edges_relaxed;
@@ -145,14 +145,20 @@ pub struct Route {
     pub start: Localized,
     /// The goal's terminal nodes; `terminal.pose` is filled in with where the route ends.
     pub terminal: Terminal,
-    /// The global target sequence the route follows.
+    /// Whether `segments` go all the way to the terminal pose. A plan cut at
+    /// [`crate::PlanOptions::eager_segments`], or a [`crate::Planner::plan_segment`], is not
+    /// complete: its segments cover the start of `targets` only, and `terminal.pose` is the
+    /// goal's own (`None` for `GoTo <target>`) or, for a segment plan, the pose it enters.
+    pub complete: bool,
+    /// The global target sequence the route follows (for a route that is not complete, the
+    /// whole planned sequence, beyond its last segment).
     pub targets: Vec<NodeId>,
     /// Cost of the global route on the target graph (the flat planners: 0).
     pub global_cost_m: f64,
     /// The next-best loopless global routes, when asked for (`PlanOptions::alternatives`).
     pub alternatives: Vec<GlobalRoute>,
     /// One local route per target of `targets`: a segment into each next target, then the
-    /// terminal segment inside the last one.
+    /// terminal segment inside the last one (when [`Route::complete`]; else the first ones).
     pub segments: Vec<Segment>,
     /// Sum of the costs of the route's pose edges.
     pub cost_m: f64,

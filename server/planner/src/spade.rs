@@ -88,7 +88,8 @@ pub(crate) struct Outcome {
     pub global_cost_m: f64,
     pub alternatives: Vec<GlobalRoute>,
     pub segments: Vec<Segment>,
-    pub final_pose: NodeId,
+    /// The terminal pose; `None` when the plan stopped at its eager segments.
+    pub final_pose: Option<NodeId>,
 }
 
 struct StepAcc {
@@ -159,6 +160,39 @@ impl<'a, S: SceneRead> Walk<'a, S> {
 
     pub(crate) fn into_steps(self) -> Vec<StepStats> {
         self.steps
+    }
+
+    /// Everything the walk touched so far, its finished steps and the one in progress (a
+    /// failed plan's work is in the latter); micros are left to the caller.
+    pub(crate) fn total(&self) -> Touched {
+        let mut total = Touched::default();
+        for step in &self.steps {
+            total.add(&step.touched);
+        }
+        total.add(&Touched {
+            graphs_loaded: self.acc.graphs,
+            nodes_settled: self.acc.counters.settled,
+            edges_relaxed: self.acc.counters.relaxed,
+            edges_exposed: self.acc.exposed,
+            micros: 0,
+        });
+        total.micros = 0;
+        total
+    }
+
+    /// The local route of the one segment from `start` into `to`, without a global route.
+    pub(crate) fn segment_only(&mut self, start: &Localized, to: NodeId) -> Result<Segment> {
+        let from = start.target;
+        let (hops, _) = self
+            .segment(from, to, start.level, start.pose, &[])?
+            .map_err(NoWay::error)?;
+        let segment = self.make_segment(from, to, start.pose, &hops)?;
+        self.finish_step(Step::Segment {
+            index: 0,
+            from_target: from,
+            to_target: to,
+        });
+        Ok(segment)
     }
 
     /// A local graph for path finding, loaded at most once per plan and counted when it is.
@@ -752,6 +786,7 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         terminal: &Terminal,
         alternatives: usize,
         max_replans: usize,
+        eager_segments: Option<usize>,
     ) -> Result<Outcome> {
         let mut routes = self
             .global(
@@ -838,12 +873,15 @@ impl<'a, S: SceneRead> Walk<'a, S> {
                         global_cost_m: planned.hop_costs.get(position).copied().unwrap_or(0.0),
                     };
                     self.push_leg(&mut legs, leg);
+                    if eager_segments.is_some_and(|eager| legs.len() >= eager) {
+                        // The later segments are planned as the robot advances.
+                        break None;
+                    }
                 }
-                Advance::Arrived { hops, final_pose } => break (at, hops, final_pose),
+                Advance::Arrived { hops, final_pose } => break Some((at, hops, final_pose)),
             }
         };
 
-        let (at, hops, final_pose) = arrived;
         let target = terminal.target;
         let mut segments = Vec::with_capacity(legs.len() + 1);
         for leg in &legs {
@@ -854,6 +892,15 @@ impl<'a, S: SceneRead> Walk<'a, S> {
                 &leg.hops,
             )?);
         }
+        let Some((at, hops, final_pose)) = arrived else {
+            return Ok(Outcome {
+                global_cost_m: planned.hop_costs.iter().sum(),
+                targets: planned.targets,
+                alternatives,
+                segments,
+                final_pose: None,
+            });
+        };
         segments.push(self.make_segment(target, target, at, &hops)?);
         self.finish_step(Step::Terminal { target });
         let mut followed = vec![start.target];
@@ -863,7 +910,7 @@ impl<'a, S: SceneRead> Walk<'a, S> {
             global_cost_m: legs.iter().map(|leg| leg.global_cost_m).sum(),
             alternatives,
             segments,
-            final_pose,
+            final_pose: Some(final_pose),
         })
     }
 }

@@ -47,6 +47,7 @@
 
 pub mod mission;
 pub mod robot;
+pub mod truth;
 
 pub use mission::{
     EVENT_KINDS, GoalOutcome, GoalReport, HiddenObstruction, MissionConfig, MissionEvent,
@@ -54,6 +55,7 @@ pub use mission::{
     place_obstructions, run_mission,
 };
 pub use robot::SimRobot;
+pub use truth::TrueMap;
 
 use std::f64::consts::TAU;
 use std::fmt;

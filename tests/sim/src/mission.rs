@@ -7,7 +7,9 @@
 //! * [`Strategy::Global`]: the decoupled baseline of existing pipelines: on any obstruction in
 //!   the way, the pose edge is marked Blocked and the whole route replanned from scratch over
 //!   the entire graph with a [`PlannerKind::Flat`] planner (every event exposes the flat
-//!   graph's edges).
+//!   graph's edges). Its flat graph is built once and patched in place at each status write
+//!   ([`Planner::note_edge_status`]), so that a replan costs the write and the search, as
+//!   spade's does, not a rebuild of the graph.
 //!
 //! Obstructions ([`place_obstructions`]) are axis-aligned boxes across the pose crossings of
 //! the city: across the streets between targets, and across the ring edges around targets;
@@ -33,7 +35,7 @@ use spade_geometry::{GeometryError, MapConfig, OccupancyMap, Robot};
 use spade_model::read::{SceneRead, SceneWrite};
 use spade_model::{EdgeId, NodeId, Relation, TraversalStatus};
 use spade_navigation::{
-    EventKind, Navigation, NavigationConfig, NavigationError, Obstruction, Outcome,
+    EventKind, EventTiming, Navigation, NavigationConfig, NavigationError, Obstruction, Outcome,
 };
 use spade_planner::{
     Localized, PlanError, PlanOptions, Planner, PlannerKind, PoseIndex, RoutePose, Terminal,
@@ -245,6 +247,8 @@ pub struct MissionEvent {
     pub edges_exposed: u64,
     /// Wall time of the decision, microseconds (not deterministic).
     pub micros: u64,
+    /// Where `micros` went: detour searches, status writes, plans (not deterministic).
+    pub timing: EventTiming,
 }
 
 /// How a goal ended.
@@ -263,6 +267,8 @@ pub enum GoalOutcome {
 pub struct GoalReport {
     /// The goal, in the goal grammar.
     pub goal: String,
+    /// The pose the robot was localised at when the goal began.
+    pub start_pose: NodeId,
     /// How it ended.
     pub outcome: GoalOutcome,
 }
@@ -607,6 +613,11 @@ pub fn run_mission<S: SceneWrite>(
     };
     let mut planner = planner;
     for (goal_index, goal) in goals.iter().enumerate() {
+        let [x, y, z] = mission.robot.position_m();
+        let start_pose = mission
+            .index
+            .localize([x, y, z, 0.0], PlanOptions::default().max_distance_m)?
+            .pose;
         let (outcome, back) = match config.strategy {
             Strategy::Spade => mission.spade_goal(scene, planner, goal_index, goal)?,
             Strategy::Global => mission.global_goal(scene, planner, goal_index, goal)?,
@@ -614,6 +625,7 @@ pub fn run_mission<S: SceneWrite>(
         planner = back;
         mission.report.goals.push(GoalReport {
             goal: goal.clone(),
+            start_pose,
             outcome,
         });
     }
@@ -630,6 +642,10 @@ struct Mission<'a> {
     /// Every edge Blocked now (no strategy clears one), by id.
     blocked: BTreeSet<EdgeId>,
     report: MissionReport,
+}
+
+fn micros_since(started: Instant) -> u64 {
+    u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX)
 }
 
 /// The voxel edge of the default map: a true box grown by it covers its occupied voxels.
@@ -693,13 +709,21 @@ impl Mission<'_> {
         }
     }
 
-    fn push(&mut self, goal_index: usize, kind: EventKind, edges_exposed: u64, micros: u64) {
+    fn push(
+        &mut self,
+        goal_index: usize,
+        kind: EventKind,
+        edges_exposed: u64,
+        micros: u64,
+        timing: EventTiming,
+    ) {
         self.report.events.push(MissionEvent {
             goal_index,
             step: self.report.steps,
             kind,
             edges_exposed,
             micros,
+            timing,
         });
     }
 
@@ -729,6 +753,7 @@ impl Mission<'_> {
                     kind: event.kind.clone(),
                     edges_exposed: event.edges_exposed,
                     micros: event.micros,
+                    timing: event.timing,
                 });
             }
             logged = navigation.events().len();
@@ -800,6 +825,7 @@ impl Mission<'_> {
             poses: Vec::new(),
             progress: 0,
             blocked_here: Vec::new(),
+            spent: EventTiming::default(),
         };
         self.robot.anchor();
         let started = Instant::now();
@@ -861,15 +887,23 @@ impl Mission<'_> {
                     break;
                 };
                 let reason = format!("global strategy: obstruction blocks pose edge {edge_id}");
-                scene
+                let write_started = Instant::now();
+                let before = scene
+                    .revision()
+                    .map_err(SimError::scene("reading the revision"))?;
+                let after = scene
                     .set_edge_status(edge_id, TraversalStatus::Blocked, &reason)
                     .map_err(SimError::scene(format!("blocking edge {edge_id}")))?;
+                // The flat planner patches its graph rather than rebuild it.
+                planner.note_edge_status(edge_id, TraversalStatus::Blocked, before, after);
+                let write_micros = micros_since(write_started);
                 self.blocked.insert(edge_id);
                 run.blocked_here.push(edge_id);
                 let kind = EventKind::GlobalReplan {
                     blocked_pose_edge: Some(edge_id),
                     blocked_target_edge: None,
                 };
+                run.spent.write_micros += write_micros;
                 if !self.global_plan(scene, &mut planner, &mut run, &at, kind, started)? {
                     return Ok((GoalOutcome::Unreachable, planner));
                 }
@@ -886,7 +920,8 @@ impl Mission<'_> {
         }
     }
 
-    /// Plans from `at` over the whole graph; logs `kind`, or Unreachable (returning false).
+    /// Plans from `at` over the whole graph; logs `kind` (with the run's time spent so far and
+    /// the plan's), or Unreachable (returning false).
     fn global_plan<S: SceneWrite>(
         &mut self,
         scene: &S,
@@ -897,17 +932,22 @@ impl Mission<'_> {
         started: Instant,
     ) -> Result<bool, SimError> {
         let goal_index = run.goal_index;
-        match planner.plan_from(scene, at, &run.terminal, &PlanOptions::default()) {
+        let mut spent = std::mem::take(&mut run.spent);
+        let plan_started = Instant::now();
+        let planned = planner.plan_from(scene, at, &run.terminal, &PlanOptions::default());
+        spent.plan_micros += micros_since(plan_started);
+        let edges_exposed = planner.last_touched().edges_exposed;
+        match planned {
             Ok(route) => {
                 run.poses = route.poses();
                 run.poses.dedup_by_key(|pose| pose.pose);
                 run.progress = 0;
-                let micros = u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX);
-                self.push(goal_index, kind, route.touched().edges_exposed, micros);
+                let micros = micros_since(started);
+                self.push(goal_index, kind, edges_exposed, micros, spent);
                 Ok(true)
             }
             Err(error @ PlanError::NoPath { .. }) => {
-                let micros = u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX);
+                let micros = micros_since(started);
                 let mut blocked_edges = run.blocked_here.clone();
                 blocked_edges.sort_unstable();
                 blocked_edges.dedup();
@@ -915,7 +955,7 @@ impl Mission<'_> {
                     blocked_edges,
                     reason: error.to_string(),
                 };
-                self.push(goal_index, kind, 0, micros);
+                self.push(goal_index, kind, edges_exposed, micros, spent);
                 Ok(false)
             }
             Err(error) => Err(error.into()),
@@ -925,7 +965,8 @@ impl Mission<'_> {
     fn push_reached(&mut self, goal_index: usize, run: &GlobalRun) {
         if let Some(last) = run.poses.last() {
             let pose = last.pose;
-            self.push(goal_index, EventKind::Reached { pose }, 0, 0);
+            let timing = EventTiming::default();
+            self.push(goal_index, EventKind::Reached { pose }, 0, 0, timing);
         }
     }
 }
@@ -939,6 +980,8 @@ struct GlobalRun {
     poses: Vec<RoutePose>,
     progress: usize,
     blocked_here: Vec<EdgeId>,
+    /// Where the time of the event being decided went so far.
+    spent: EventTiming,
 }
 
 impl GlobalRun {

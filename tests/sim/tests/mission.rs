@@ -3,7 +3,7 @@
 
 use spade_planner::MemoryScene;
 use spade_sim::{
-    City, CityConfig, GoalOutcome, MissionConfig, MissionReport, Strategy, run_mission,
+    City, CityConfig, GoalOutcome, MissionConfig, MissionReport, Strategy, TrueMap, run_mission,
 };
 
 fn mission(seed: u64, strategy: Strategy) -> (MissionReport, MemoryScene) {
@@ -128,4 +128,125 @@ fn seeded_missions_keep_the_invariants_and_use_every_repair() {
     assert!(repairs[&("global", "global-replan")] > 0);
     assert_eq!(repairs[&("global", "geometric-detour")], 0);
     assert_eq!(repairs[&("global", "local-replan")], 0);
+}
+
+/// Runs one mission on a fresh city and checks every goal against a flat search over the true
+/// map (every hidden obstruction's edges known): a goal it reaches must end Reached, and a goal
+/// that ended Unreachable must be unreachable on it. Returns (truly reachable, truly
+/// unreachable) goals.
+fn check_against_the_true_map(
+    targets: usize,
+    goals: usize,
+    obstructions: usize,
+    seed: u64,
+    strategy: Strategy,
+) -> (usize, usize) {
+    let city = City::generate(&CityConfig {
+        targets,
+        seed,
+        extra_edges: 1,
+    });
+    let before = MemoryScene::new(city.nodes.clone(), city.edges.clone()).expect("a valid city");
+    let mut scene = MemoryScene::new(city.nodes, city.edges).expect("a valid city");
+    let config = MissionConfig::new(goals, obstructions, seed, strategy).expect("config");
+    let report = run_mission(&mut scene, &config).expect("the mission runs");
+    let index = spade_planner::PoseIndex::build(&before).expect("an index");
+    let truth = TrueMap::build(&before, &index, &report.obstructions, &config).expect("truth");
+    let context = format!("seed {seed} {strategy} {targets} targets {obstructions} obstructions");
+    assert_eq!(
+        report.collisions, 0,
+        "{context}: the robot hit a true obstruction"
+    );
+    assert_eq!(
+        report.blocked_traversals, 0,
+        "{context}: the robot followed a Blocked edge"
+    );
+    let mut counts = (0, 0);
+    for goal in &report.goals {
+        let target = goal
+            .goal
+            .strip_prefix("GoTo #")
+            .and_then(|id| id.parse().ok())
+            .map(spade_model::NodeId)
+            .expect("a GoTo #<target> goal");
+        let poses = index
+            .target(target)
+            .and_then(|entry| entry.transition_level)
+            .and_then(|level| index.level(level))
+            .map(|level| level.poses.clone())
+            .expect("the goal's transition level");
+        let reachable = truth.reachable(goal.start_pose, &poses);
+        if reachable {
+            counts.0 += 1;
+            assert_eq!(
+                goal.outcome,
+                GoalOutcome::Reached,
+                "{context}: {} from #{} is reachable on the true map but ended {:?}",
+                goal.goal,
+                goal.start_pose,
+                goal.outcome
+            );
+        } else {
+            counts.1 += 1;
+            assert_ne!(
+                goal.outcome,
+                GoalOutcome::StepLimit,
+                "{context}: {} ran out of steps",
+                goal.goal
+            );
+        }
+        if goal.outcome == GoalOutcome::Unreachable {
+            assert!(
+                !reachable,
+                "{context}: {} ended Unreachable but the true map reaches it",
+                goal.goal
+            );
+        }
+    }
+    counts
+}
+
+#[test]
+fn every_reachable_goal_is_reached_and_unreachable_only_when_the_true_map_agrees() {
+    let mut reachable = 0;
+    let mut unreachable = 0;
+    for seed in 1..=6 {
+        for strategy in [Strategy::Spade, Strategy::Global] {
+            // Dense obstructions in a small city, so that some goals are sealed off.
+            let (yes, no) = check_against_the_true_map(16, 3, 14, seed, strategy);
+            reachable += yes;
+            unreachable += no;
+        }
+    }
+    assert!(
+        reachable > 0,
+        "no goal was reachable: the test checks nothing"
+    );
+    assert!(
+        unreachable > 0,
+        "no goal was sealed off: the Unreachable side is not exercised ({reachable} reachable)"
+    );
+}
+
+/// Many seeds and sizes; run in release: `cargo test --release -p spade-sim --test mission --
+/// --ignored`.
+#[test]
+#[ignore = "soak: hundreds of missions, minutes in release"]
+fn soak_every_reachable_goal_is_reached_over_many_seeds() {
+    let mut reachable = 0;
+    let mut unreachable = 0;
+    for seed in 1..=200 {
+        for strategy in [Strategy::Spade, Strategy::Global] {
+            let (targets, obstructions) = match seed % 3 {
+                0 => (16, 14),
+                1 => (36, 12),
+                _ => (64, 40),
+            };
+            let (yes, no) = check_against_the_true_map(targets, 4, obstructions, seed, strategy);
+            reachable += yes;
+            unreachable += no;
+        }
+    }
+    eprintln!("{reachable} goals truly reachable, {unreachable} sealed off");
+    assert!(reachable > 0 && unreachable > 0);
 }
