@@ -16,6 +16,7 @@
 //! run. Only `--release` builds give meaningful numbers.
 
 mod planner;
+mod replanning;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -139,6 +140,9 @@ pub enum Suite {
     Planner,
     /// Both.
     All,
+    /// Spade vs. the global strategy on missions with obstructions ([`replanning`]; not part
+    /// of `all`).
+    Replanning,
 }
 
 /// Runs every storage benchmark and prints the JSON report (also to `out`).
@@ -154,6 +158,15 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
     let temp = tempfile::tempdir().context("cannot create a temporary folder")?;
     let work: PathBuf = work_dir.map_or_else(|| temp.path().to_owned(), Path::to_owned);
     std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    if suite == Suite::Replanning {
+        let json = serde_json::to_string_pretty(&replanning::run(quick, &work)?)?;
+        println!("{json}");
+        if let Some(out) = out {
+            std::fs::write(out, &json)
+                .with_context(|| format!("cannot write {}", out.display()))?;
+        }
+        return Ok(());
+    }
     let plan = Plan::new(quick);
     let mut report = Report {
         quick,

@@ -25,6 +25,12 @@ pub struct EventJson {
     pub edges_exposed: u64,
     /// Wall time, microseconds.
     pub micros: u64,
+    /// Of which geometric detour searches, microseconds.
+    pub detour_micros: u64,
+    /// Of which durable status writes, microseconds.
+    pub write_micros: u64,
+    /// Of which plans (failed ones included), microseconds.
+    pub plan_micros: u64,
     /// The edges it marked Blocked (a replan), or every edge found blocked (unreachable).
     pub blocked_edges: Vec<u64>,
 }
@@ -54,6 +60,9 @@ impl From<&MissionEvent> for EventJson {
             kind: event.kind.name(),
             edges_exposed: event.edges_exposed,
             micros: event.micros,
+            detour_micros: event.timing.detour_micros,
+            write_micros: event.timing.write_micros,
+            plan_micros: event.timing.plan_micros,
             blocked_edges,
         }
     }

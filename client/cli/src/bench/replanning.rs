@@ -1,0 +1,448 @@
+//! The replanning benchmark (`spade bench --suite replanning`): spade's local-first cascade vs.
+//! the global strategy (block the edge, replan the whole route over the flat pose graph) on
+//! missions with hidden obstructions, per city size and mission seed, in one run.
+//!
+//! Each city is generated once and loaded into a store (durable batches, as `spade
+//! generate`). Every (seed, strategy) mission then runs on its own fresh copy of that store,
+//! reopened, so both strategies face the same city, goals and obstructions, and every status
+//! change is a durable, flushed write to a store as `spade simulate` does it.
+//!
+//! A **replanning event** is a local or a global replan (a geometric detour replans nothing
+//! and exposes no graph; it is counted and timed separately). Per event the mission records
+//! its edges exposed (every plan of the event, failed ones included) and where its time went:
+//! the failed detour search before it (spade), the durable status write(s), the plans. The
+//! figures are medians over the replanning events of every seed of a size, and their ratios
+//! global / spade from the same run: with the durable write and without it (the write costs
+//! both strategies the same; on these VMs a flush is cheap, MEASURED.md).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use spade_navigation::EventKind;
+use spade_sim::{City, CityConfig, MissionConfig, MissionEvent, MissionReport, Strategy};
+use spade_storage::Store;
+
+use crate::ingest::{DEFAULT_BATCH_RECORDS, load_city};
+
+/// The city seed (the README's `spade generate` default) and its extra edges per traversable
+/// edge.
+const CITY_SEED: u64 = 1;
+const EXTRA_EDGES: u32 = 2;
+
+/// Sizes and missions.
+struct Plan {
+    targets: Vec<usize>,
+    seeds: Vec<u64>,
+    goals: usize,
+    /// Hidden obstructions per target (one per five: 200 at 1,000 targets).
+    obstructions_per_target: f64,
+}
+
+impl Plan {
+    fn new(quick: bool) -> Plan {
+        if quick {
+            Plan {
+                targets: vec![100],
+                seeds: vec![1, 2],
+                goals: 3,
+                obstructions_per_target: 0.2,
+            }
+        } else {
+            Plan {
+                targets: vec![1_000, 10_000],
+                seeds: vec![1, 2, 3],
+                goals: 5,
+                obstructions_per_target: 0.2,
+            }
+        }
+    }
+}
+
+/// One mission.
+#[derive(Debug, Serialize)]
+pub struct MissionRow {
+    /// Targets in the city.
+    pub targets: usize,
+    /// The mission's seed (start, goals, obstructions).
+    pub seed: u64,
+    /// spade or global.
+    pub strategy: &'static str,
+    /// Goals.
+    pub goals: usize,
+    /// Goals reached.
+    pub reached: usize,
+    /// Goals unreachable.
+    pub unreachable: usize,
+    /// Hidden obstructions placed.
+    pub obstructions: usize,
+    /// Events per kind.
+    pub counts: BTreeMap<&'static str, u64>,
+    /// Planning time of every event, milliseconds.
+    pub planning_ms: f64,
+    /// Median edges exposed per replanning event.
+    pub median_edges_exposed_per_replan: Option<u64>,
+    /// Median microseconds per replanning event.
+    pub median_us_per_replan: Option<u64>,
+    /// Points of the robot's path inside a true obstruction (must be 0).
+    pub collisions: u64,
+    /// Blocked edges followed (must be 0).
+    pub blocked_traversals: u64,
+    /// Wall time of the whole mission (robot simulation included), seconds.
+    pub mission_s: f64,
+}
+
+/// Medians of one kind of event over every seed of a size.
+#[derive(Debug, Default, Serialize)]
+pub struct EventStats {
+    /// Events.
+    pub events: usize,
+    /// Median edges exposed.
+    pub median_edges_exposed: Option<u64>,
+    /// Median wall time, microseconds.
+    pub median_us: Option<u64>,
+    /// Median wall time without the durable status writes, microseconds.
+    pub median_us_without_write: Option<u64>,
+    /// Median time of the failed geometric detour search before the replan, microseconds.
+    pub median_detour_us: Option<u64>,
+    /// Median time of the durable status writes, microseconds.
+    pub median_write_us: Option<u64>,
+    /// Median time of the plans (failed ones included), microseconds.
+    pub median_plan_us: Option<u64>,
+}
+
+/// One strategy over every seed of a size.
+#[derive(Debug, Serialize)]
+pub struct StrategyRow {
+    /// Targets in the city.
+    pub targets: usize,
+    /// spade or global.
+    pub strategy: &'static str,
+    /// Missions (one per seed).
+    pub missions: usize,
+    /// Goals over the missions.
+    pub goals: usize,
+    /// Goals reached.
+    pub reached: usize,
+    /// Events per kind over the missions: the replans per level (geometric, local, global).
+    pub counts: BTreeMap<&'static str, u64>,
+    /// Median planning time of all events of a mission, over the missions, milliseconds.
+    pub median_planning_ms_per_mission: f64,
+    /// Every replanning event (local and global replans).
+    pub replans: EventStats,
+    /// Local replans only.
+    pub local_replans: EventStats,
+    /// Global replans only.
+    pub global_replans: EventStats,
+    /// Geometric detours (no graph exposed; their time is the detour search).
+    pub geometric_detours: EventStats,
+}
+
+/// global / spade of one size, from the same run.
+#[derive(Debug, Serialize)]
+pub struct RatioRow {
+    /// Targets in the city.
+    pub targets: usize,
+    /// Median edges exposed per replanning event, global / spade.
+    pub edges_exposed_per_replan: Option<f64>,
+    /// Median time per replanning event, global / spade.
+    pub us_per_replan: Option<f64>,
+    /// The same without the durable status writes.
+    pub us_per_replan_without_write: Option<f64>,
+    /// Median planning time per mission, global / spade.
+    pub planning_ms_per_mission: Option<f64>,
+}
+
+/// The suite's JSON document.
+#[derive(Debug, Serialize)]
+pub struct ReplanningReport {
+    /// A quick (small) run.
+    pub quick: bool,
+    /// Seed of the generated cities.
+    pub city_seed: u64,
+    /// Extra non-traversable edges per traversable edge.
+    pub extra_edges: u32,
+    /// Seconds to generate and load each city into its store.
+    pub load_s: BTreeMap<usize, f64>,
+    /// Every mission.
+    pub missions: Vec<MissionRow>,
+    /// Per size and strategy, over the seeds.
+    pub strategies: Vec<StrategyRow>,
+    /// global / spade per size.
+    pub ratios: Vec<RatioRow>,
+}
+
+/// Runs the suite in `work` and returns its report.
+///
+/// # Errors
+/// If a store cannot be written, copied or opened, or a mission fails.
+pub fn run(quick: bool, work: &Path) -> Result<ReplanningReport> {
+    let plan = Plan::new(quick);
+    let mut report = ReplanningReport {
+        quick,
+        city_seed: CITY_SEED,
+        extra_edges: EXTRA_EDGES,
+        load_s: BTreeMap::new(),
+        missions: Vec::new(),
+        strategies: Vec::new(),
+        ratios: Vec::new(),
+    };
+    for &targets in &plan.targets {
+        let base = work.join(format!("replanning-{targets}"));
+        let started = Instant::now();
+        load(&base, targets)?;
+        let load_s = started.elapsed().as_secs_f64();
+        eprintln!("replanning: {targets}-target store loaded in {load_s:.1} s");
+        report.load_s.insert(targets, load_s);
+        let obstructions = (targets as f64 * plan.obstructions_per_target).round() as usize;
+        let mut events: BTreeMap<&'static str, Vec<MissionEvent>> = BTreeMap::new();
+        let mut rows: Vec<MissionRow> = Vec::new();
+        for &seed in &plan.seeds {
+            for strategy in [Strategy::Spade, Strategy::Global] {
+                let copy = work.join(format!("replanning-{targets}-{strategy}-{seed}"));
+                let (mission, mission_s) =
+                    mission_on_copy(&base, &copy, plan.goals, obstructions, seed, strategy)?;
+                let row = mission_row(targets, seed, &mission, mission_s);
+                eprintln!(
+                    "replanning {targets} targets seed {seed} {strategy}: {}/{} reached, {:?}, \
+                     median {:?} edges / {:?} us per replan, mission {mission_s:.1} s",
+                    row.reached,
+                    row.goals,
+                    row.counts,
+                    row.median_edges_exposed_per_replan,
+                    row.median_us_per_replan
+                );
+                events
+                    .entry(strategy.as_str())
+                    .or_default()
+                    .extend(mission.events);
+                rows.push(row);
+            }
+        }
+        let mut by_strategy = Vec::new();
+        for strategy in [Strategy::Spade, Strategy::Global] {
+            let name = strategy.as_str();
+            let own: Vec<&MissionRow> = rows.iter().filter(|row| row.strategy == name).collect();
+            let all = events.get(name).map(Vec::as_slice).unwrap_or(&[]);
+            by_strategy.push(strategy_row(targets, name, &own, all));
+        }
+        if let [spade, global] = by_strategy.as_slice() {
+            report.ratios.push(ratio_row(targets, spade, global));
+        }
+        report.strategies.extend(by_strategy);
+        report.missions.extend(rows);
+        std::fs::remove_dir_all(&base)
+            .with_context(|| format!("cannot remove {}", base.display()))?;
+    }
+    Ok(report)
+}
+
+/// Generates the city and loads it into a new store at `dir`.
+fn load(dir: &Path, targets: usize) -> Result<()> {
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).with_context(|| format!("cannot remove {}", dir.display()))?;
+    }
+    let city = City::generate(&CityConfig {
+        targets,
+        seed: CITY_SEED,
+        extra_edges: EXTRA_EDGES,
+    });
+    let store: Store =
+        spade_migrations::open(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
+    Ok(())
+}
+
+/// Copies `base` to `copy`, runs one mission on the copy, removes it.
+fn mission_on_copy(
+    base: &Path,
+    copy: &Path,
+    goals: usize,
+    obstructions: usize,
+    seed: u64,
+    strategy: Strategy,
+) -> Result<(MissionReport, f64)> {
+    if copy.exists() {
+        std::fs::remove_dir_all(copy)
+            .with_context(|| format!("cannot remove {}", copy.display()))?;
+    }
+    copy_dir(base, copy)?;
+    let mut store = spade_migrations::open(copy)
+        .with_context(|| format!("cannot open store {}", copy.display()))?;
+    let config = MissionConfig::new(goals, obstructions, seed, strategy)?;
+    let started = Instant::now();
+    let mission = spade_sim::run_mission(&mut store, &config)
+        .with_context(|| format!("the {strategy} mission of seed {seed} failed"))?;
+    let mission_s = started.elapsed().as_secs_f64();
+    drop(store);
+    std::fs::remove_dir_all(copy).with_context(|| format!("cannot remove {}", copy.display()))?;
+    Ok((mission, mission_s))
+}
+
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to).with_context(|| format!("cannot create {}", to.display()))?;
+    let entries =
+        std::fs::read_dir(from).with_context(|| format!("cannot read {}", from.display()))?;
+    for entry in entries {
+        let entry = entry.with_context(|| format!("cannot read {}", from.display()))?;
+        let target: PathBuf = to.join(entry.file_name());
+        if entry.file_type()?.is_dir() {
+            copy_dir(&entry.path(), &target)?;
+        } else {
+            std::fs::copy(entry.path(), &target)
+                .with_context(|| format!("cannot copy to {}", target.display()))?;
+        }
+    }
+    Ok(())
+}
+
+fn median(mut values: Vec<u64>) -> Option<u64> {
+    values.sort_unstable();
+    values.get(values.len() / 2).copied()
+}
+
+fn median_f64(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() / 2).copied().unwrap_or(0.0)
+}
+
+fn is_replan(kind: &EventKind) -> bool {
+    matches!(
+        kind,
+        EventKind::LocalReplan { .. } | EventKind::GlobalReplan { .. }
+    )
+}
+
+fn mission_row(targets: usize, seed: u64, mission: &MissionReport, mission_s: f64) -> MissionRow {
+    let summary = mission.summary();
+    MissionRow {
+        targets,
+        seed,
+        strategy: mission.strategy.as_str(),
+        goals: summary.goals,
+        reached: summary.reached,
+        unreachable: summary.unreachable,
+        obstructions: mission.obstructions.len(),
+        counts: summary.counts,
+        planning_ms: summary.planning_micros as f64 / 1e3,
+        median_edges_exposed_per_replan: summary.median_edges_exposed_per_replan,
+        median_us_per_replan: summary.median_micros_per_replan,
+        collisions: mission.collisions,
+        blocked_traversals: mission.blocked_traversals,
+        mission_s,
+    }
+}
+
+fn event_stats<'a>(events: impl Iterator<Item = &'a MissionEvent>) -> EventStats {
+    let events: Vec<&MissionEvent> = events.collect();
+    let of = |value: fn(&MissionEvent) -> u64| median(events.iter().map(|e| value(e)).collect());
+    EventStats {
+        events: events.len(),
+        median_edges_exposed: of(|event| event.edges_exposed),
+        median_us: of(|event| event.micros),
+        median_us_without_write: of(|event| event.micros.saturating_sub(event.timing.write_micros)),
+        median_detour_us: of(|event| event.timing.detour_micros),
+        median_write_us: of(|event| event.timing.write_micros),
+        median_plan_us: of(|event| event.timing.plan_micros),
+    }
+}
+
+fn strategy_row(
+    targets: usize,
+    strategy: &'static str,
+    missions: &[&MissionRow],
+    events: &[MissionEvent],
+) -> StrategyRow {
+    let mut counts: BTreeMap<&'static str, u64> = BTreeMap::new();
+    for mission in missions {
+        for (kind, count) in &mission.counts {
+            *counts.entry(kind).or_default() += count;
+        }
+    }
+    let kind_is = |name: &'static str| move |event: &&MissionEvent| event.kind.name() == name;
+    StrategyRow {
+        targets,
+        strategy,
+        missions: missions.len(),
+        goals: missions.iter().map(|mission| mission.goals).sum(),
+        reached: missions.iter().map(|mission| mission.reached).sum(),
+        counts,
+        median_planning_ms_per_mission: median_f64(
+            missions.iter().map(|mission| mission.planning_ms).collect(),
+        ),
+        replans: event_stats(events.iter().filter(|event| is_replan(&event.kind))),
+        local_replans: event_stats(events.iter().filter(kind_is("local-replan"))),
+        global_replans: event_stats(events.iter().filter(kind_is("global-replan"))),
+        geometric_detours: event_stats(events.iter().filter(kind_is("geometric-detour"))),
+    }
+}
+
+fn ratio(global: Option<u64>, spade: Option<u64>) -> Option<f64> {
+    match (global, spade) {
+        (Some(global), Some(spade)) if spade > 0 => Some(global as f64 / spade as f64),
+        (Some(_) | None, Some(_) | None) => None,
+    }
+}
+
+fn ratio_row(targets: usize, spade: &StrategyRow, global: &StrategyRow) -> RatioRow {
+    RatioRow {
+        targets,
+        edges_exposed_per_replan: ratio(
+            global.replans.median_edges_exposed,
+            spade.replans.median_edges_exposed,
+        ),
+        us_per_replan: ratio(global.replans.median_us, spade.replans.median_us),
+        us_per_replan_without_write: ratio(
+            global.replans.median_us_without_write,
+            spade.replans.median_us_without_write,
+        ),
+        planning_ms_per_mission: (spade.median_planning_ms_per_mission > 0.0)
+            .then(|| global.median_planning_ms_per_mission / spade.median_planning_ms_per_mission),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_quick_run_compares_both_strategies_on_the_same_missions() {
+        let work = tempfile::tempdir().expect("a temporary folder");
+        let base = work.path().join("base");
+        load(&base, 30).expect("loaded");
+        let mut rows = Vec::new();
+        let mut events = Vec::new();
+        for strategy in [Strategy::Spade, Strategy::Global] {
+            let copy = work.path().join(strategy.as_str());
+            let (mission, seconds) =
+                mission_on_copy(&base, &copy, 3, 20, 2, strategy).expect("the mission runs");
+            assert!(!copy.exists(), "the copy is removed");
+            events.push(mission.events.clone());
+            rows.push(mission_row(30, 2, &mission, seconds));
+        }
+        let [spade, global] = rows.as_slice() else {
+            panic!("two rows");
+        };
+        assert_eq!(spade.obstructions, global.obstructions);
+        assert_eq!(spade.collisions + global.collisions, 0);
+        assert_eq!(spade.blocked_traversals + global.blocked_traversals, 0);
+        assert_eq!(global.counts["local-replan"], 0);
+        assert_eq!(global.counts["geometric-detour"], 0);
+        let spade_row = strategy_row(30, "spade", &[spade], &events[0]);
+        let global_row = strategy_row(30, "global", &[global], &events[1]);
+        assert_eq!(
+            spade_row.replans.events,
+            spade_row.local_replans.events + spade_row.global_replans.events
+        );
+        assert!(spade_row.replans.events > 0, "{:?}", spade_row.counts);
+        assert!(global_row.replans.events > 0, "{:?}", global_row.counts);
+        let ratios = ratio_row(30, &spade_row, &global_row);
+        let edges = ratios.edges_exposed_per_replan.expect("a ratio");
+        assert!(
+            edges > 1.0,
+            "the flat graph is larger than a segment's: {edges}"
+        );
+    }
+}
