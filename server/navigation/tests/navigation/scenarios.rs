@@ -143,9 +143,12 @@ fn a_wall_without_a_gap_forces_a_local_replan_over_the_footbridge() {
             EventKind::Reached { pose: NodeId(33) },
         ]
     );
-    // A local replan loads local graphs only, never more than the whole map has.
+    // A local replan re-plans only the segment it is on: the crossings of building-2 ->
+    // building-3 (edge 7) and building-2's level-0 pose graph (edges 2, 3, 4); neither the
+    // target graph (edges 8, 9) nor building-3's graphs.
     let local = &navigation.events()[2];
-    assert!(local.edges_exposed > 0);
+    assert_eq!(local.edges_exposed, 4);
+    assert!(local.timing.write_micros <= local.micros);
 }
 
 #[test]

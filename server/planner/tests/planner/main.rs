@@ -4,6 +4,7 @@ mod grammar;
 mod localize;
 mod props;
 mod regressions;
+mod replanning;
 mod support;
 mod walk;
 mod yen;
