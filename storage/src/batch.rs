@@ -11,7 +11,9 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 use rkyv::{Archive, Deserialize, Serialize};
-use spade_model::{AttrValue, Edge, EdgeId, Layer, LayerFields, Node, NodeId, Relation, Scope};
+use spade_model::{
+    AttrValue, Edge, EdgeId, Layer, LayerFields, Node, NodeId, Relation, Scope, TraversalStatus,
+};
 
 use crate::codec::encode;
 use crate::error::Entity;
@@ -184,6 +186,27 @@ pub(crate) struct Prepared {
     pub writes: TreeWrites,
     pub record: ChangeRecord,
     pub counts: Counts,
+    /// The edges whose only change is their traversal status, with their scope: when the
+    /// whole batch is such changes, the store patches its cached local graphs in place.
+    pub status_only: Vec<(Scope, EdgeId, TraversalStatus)>,
+}
+
+/// The new status when `after` differs from `before` in its traversal status only.
+fn status_only_change(before: &Edge, after: &Edge) -> Option<TraversalStatus> {
+    let (
+        Relation::Traversable {
+            status: old_status, ..
+        },
+        Relation::Traversable { status, .. },
+    ) = (&before.relation, &after.relation)
+    else {
+        return None;
+    };
+    let mut probe = after.clone();
+    if let Relation::Traversable { status: probed, .. } = &mut probe.relation {
+        *probed = *old_status;
+    }
+    (probe == *before).then_some(*status)
 }
 
 /// Validates `batch` against the committed state of `store` and derives its writes, as
@@ -634,11 +657,20 @@ impl<'s> Stage<'s> {
 
         let mut edge_ids: Vec<EdgeId> = self.after_edges.keys().copied().collect();
         edge_ids.sort_unstable();
+        let mut status_only = Vec::new();
+        let mut only_statuses = record.nodes.is_empty();
         for edge_id in edge_ids {
             let before = self.before_edges.get(&edge_id).cloned().flatten();
             let after = self.after_edges.get(&edge_id).cloned().flatten();
             if before == after {
                 continue;
+            }
+            match (&before, &after) {
+                (Some(old), Some(new)) => match status_only_change(old, new) {
+                    Some(status) => status_only.push((self.scope_of(new)?, edge_id, status)),
+                    None => only_statuses = false,
+                },
+                (Some(_), None) | (None, Some(_) | None) => only_statuses = false,
             }
             if let Some(old) = &before {
                 counts.remove_edge(old.relation.kind());
@@ -682,10 +714,14 @@ impl<'s> Stage<'s> {
             keys::id(revision).to_vec(),
             encode(&record)?.to_vec(),
         );
+        if !only_statuses {
+            status_only.clear();
+        }
         Ok(Some(Prepared {
             writes: writes.trees,
             record,
             counts,
+            status_only,
         }))
     }
 }

@@ -333,9 +333,17 @@ impl Store {
             });
         };
         let prepared_at = std::time::Instant::now();
+        // Under the writer lock, so no other write can move these between here and the commit.
+        let mut scopes_before = Vec::with_capacity(prepared.status_only.len());
+        for (scope, _, _) in &prepared.status_only {
+            scopes_before.push(self.scope_revision(*scope)?);
+        }
         self.commit(&prepared.writes)?;
         let committed_at = std::time::Instant::now();
         self.raw.flush()?;
+        for ((scope, edge_id, status), before) in prepared.status_only.iter().zip(scopes_before) {
+            self.patch_cached_status(*scope, *edge_id, *status, before, prepared.record.revision);
+        }
         tracing::debug!(
             revision = prepared.record.revision,
             nodes = prepared.record.nodes.len(),
@@ -351,6 +359,42 @@ impl Store {
             nodes_changed: prepared.record.nodes.len(),
             edges_changed: prepared.record.edges.len(),
         })
+    }
+
+    /// A status-only write of `edge_id` in `scope` committed as `revision`: each cached local
+    /// graph of the scope that reflected the scope's revision before it (`scope_before`) gets
+    /// the edge's arcs set to `status` and is restamped, rather than left stale and rebuilt
+    /// from the projection index at the next read (a rebuild of the target graph costs
+    /// milliseconds at 10,000 targets). Graphs already stale are left to be rebuilt. The
+    /// stored snapshot stays behind: it is a cache, rebuilt at its next read.
+    fn patch_cached_status(
+        &self,
+        scope: Scope,
+        edge_id: EdgeId,
+        status: spade_model::TraversalStatus,
+        scope_before: u64,
+        revision: u64,
+    ) {
+        let code =
+            spade_model::status_code(&spade_model::Relation::Traversable { cost: 0.0, status });
+        let mut cache = self
+            .graphs
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        for ((cached_scope, _), graph) in cache.iter_mut() {
+            if *cached_scope != scope || graph.revision < scope_before {
+                continue;
+            }
+            let graph = std::sync::Arc::make_mut(graph);
+            for (arc, id) in graph.edge_ids.iter().enumerate() {
+                if *id == edge_id.0 {
+                    if let Some(slot) = graph.status.get_mut(arc) {
+                        *slot = code;
+                    }
+                }
+            }
+            graph.revision = revision;
+        }
     }
 
     /// Writes every tree's prepared writes in one transaction. The closure only replays the

@@ -98,3 +98,78 @@ fn a_status_write_names_a_missing_or_non_traversable_edge() {
     assert!(error.to_string().contains("edge 2"), "{error}");
     assert_eq!(store.revision().expect("revision"), base);
 }
+
+#[test]
+fn a_status_write_patches_the_cached_local_graph_as_a_rebuild_would_make_it() {
+    let (dir, mut store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let crossing = EdgeId(5);
+    let scope = Scope::between(spade_model::NodeId(1), spade_model::NodeId(6));
+    // Cached before the write, and still held by a reader (the patch must not change it).
+    let held = store
+        .local_graph(scope, TaskMode::PathFinding)
+        .expect("graph");
+    let blocked_at = store
+        .set_edge_status(crossing, TraversalStatus::Blocked, "a crate")
+        .expect("block");
+    let patched = store
+        .local_graph(scope, TaskMode::PathFinding)
+        .expect("graph");
+    assert_eq!(patched.revision, blocked_at);
+    let arcs: Vec<usize> = (0..patched.edge_ids.len())
+        .filter(|arc| patched.edge_ids[*arc] == crossing.0)
+        .collect();
+    assert!(!arcs.is_empty());
+    assert!(arcs.iter().all(|arc| !patched.is_passable(*arc)));
+    assert!(
+        arcs.iter().all(|arc| held.is_passable(*arc)),
+        "a held graph is not changed"
+    );
+
+    // What a reopened store rebuilds from its projection index is the same graph.
+    drop(store);
+    let store = spade_migrations::open(dir.path()).expect("reopen");
+    let rebuilt = store
+        .local_graph(scope, TaskMode::PathFinding)
+        .expect("graph");
+    assert_eq!(*rebuilt, *patched);
+}
+
+#[test]
+fn a_cached_graph_already_stale_is_not_patched_but_rebuilt() {
+    let (_dir, mut store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let crossing = EdgeId(5);
+    let scope = Scope::between(spade_model::NodeId(1), spade_model::NodeId(6));
+    store
+        .local_graph(scope, TaskMode::PathFinding)
+        .expect("graph");
+    // A cost change (not a status-only write) leaves the cached graph stale...
+    let mut edge = store.edge(crossing).expect("read").expect("the crossing");
+    if let Relation::Traversable { cost, .. } = &mut edge.relation {
+        *cost += 5.0;
+    }
+    let mut batch = spade_storage::WriteBatch::new("remap");
+    batch.upsert_edge(edge);
+    store.apply(&batch).expect("valid batch");
+    // ...so the status writes after it do not patch it: the read rebuilds it, with both.
+    store
+        .set_edge_status(crossing, TraversalStatus::Blocked, "a crate")
+        .expect("block");
+    let cleared_at = store
+        .set_edge_status(crossing, TraversalStatus::Traversable, "gone")
+        .expect("clear");
+    let graph = store
+        .local_graph(scope, TaskMode::PathFinding)
+        .expect("graph");
+    assert_eq!(graph.revision, cleared_at);
+    let arcs: Vec<usize> = (0..graph.edge_ids.len())
+        .filter(|arc| graph.edge_ids[*arc] == crossing.0)
+        .collect();
+    assert!(arcs.iter().all(|arc| graph.is_passable(*arc)));
+    let fresh = store.edge(crossing).expect("read").expect("the crossing");
+    assert!(
+        arcs.iter()
+            .all(|arc| graph.weights[*arc] == fresh.relation.weight())
+    );
+}
