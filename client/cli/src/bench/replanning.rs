@@ -151,6 +151,8 @@ pub struct RatioRow {
     pub us_per_replan: Option<f64>,
     /// The same without the durable status writes.
     pub us_per_replan_without_write: Option<f64>,
+    /// Median time of the plans alone per replanning event (no detour search, no write).
+    pub plan_us_per_replan: Option<f64>,
     /// Median planning time per mission, global / spade.
     pub planning_ms_per_mission: Option<f64>,
 }
@@ -397,6 +399,10 @@ fn ratio_row(targets: usize, spade: &StrategyRow, global: &StrategyRow) -> Ratio
         us_per_replan_without_write: ratio(
             global.replans.median_us_without_write,
             spade.replans.median_us_without_write,
+        ),
+        plan_us_per_replan: ratio(
+            global.replans.median_plan_us,
+            spade.replans.median_plan_us,
         ),
         planning_ms_per_mission: (spade.median_planning_ms_per_mission > 0.0)
             .then(|| global.median_planning_ms_per_mission / spade.median_planning_ms_per_mission),
