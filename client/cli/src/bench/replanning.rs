@@ -400,10 +400,7 @@ fn ratio_row(targets: usize, spade: &StrategyRow, global: &StrategyRow) -> Ratio
             global.replans.median_us_without_write,
             spade.replans.median_us_without_write,
         ),
-        plan_us_per_replan: ratio(
-            global.replans.median_plan_us,
-            spade.replans.median_plan_us,
-        ),
+        plan_us_per_replan: ratio(global.replans.median_plan_us, spade.replans.median_plan_us),
         planning_ms_per_mission: (spade.median_planning_ms_per_mission > 0.0)
             .then(|| global.median_planning_ms_per_mission / spade.median_planning_ms_per_mission),
     }
