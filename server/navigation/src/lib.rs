@@ -15,11 +15,17 @@
 //!    blocked stretch, inside the window and between the stretch's heights. Found: the detour
 //!    replaces the stretch ([`EventKind::GeometricDetour`]); the graph is unchanged.
 //! 2. **Local replan**: else the pose edge is marked Blocked (the reason names the obstruction)
-//!    and the segment replanned into the same next target ([`EventKind::LocalReplan`]).
-//! 3. **Global replan**: else (the plan into that target needs another target sequence, or
-//!    there is none) the segment's Target-Target edge is marked Blocked and the route replanned
-//!    from the current target to the goal ([`EventKind::GlobalReplan`]). No route:
-//!    [`EventKind::Unreachable`] with every edge the session blocked.
+//!    and only the current segment replanned into the same next target, over that segment's
+//!    local graphs and no global route ([`Planner::plan_segment`](spade_planner::Planner::plan_segment);
+//!    [`EventKind::LocalReplan`]).
+//! 3. **Global replan**: else (no local route into that target, or this is the terminal
+//!    segment) the segment's Target-Target edge is marked Blocked and the route replanned on
+//!    `G_T` from the current target to the goal; only the new route's first segment's local
+//!    graphs are loaded, the later ones as the robot advances ([`EventKind::GlobalReplan`]).
+//!    No route: [`EventKind::Unreachable`] with every edge the session blocked.
+//!
+//! Every event says what its plans touched, failed ones included ([`Event::edges_exposed`]),
+//! and where its time went ([`EventTiming`]: detour searches, durable writes, plans).
 //!
 //! The new segment is checked again, so one report can cause several repairs (bounded by
 //! [`NavigationConfig::max_repairs_per_report`]). [`Navigation::report_clear`] clears voxels
@@ -27,6 +33,8 @@
 //!
 //! # The session
 //!
+//! Plans go one segment ahead ([`NavigationConfig::for_robot`] sets
+//! [`PlanOptions::eager_segments`](spade_planner::PlanOptions::eager_segments) to 1).
 //! [`Navigation::start`] plans the first segment ([`EventKind::Plan`]);
 //! [`Navigation::robot_localised`] advances along it, and into the next target plans the
 //! next segment (the paper: a segment is done once the robot is localised in the local layers
