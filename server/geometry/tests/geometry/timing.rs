@@ -64,3 +64,36 @@ fn timing_of_a_check_and_a_detour_on_a_40_m_window() -> Result<(), Box<dyn std::
     }
     Ok(())
 }
+
+#[test]
+#[ignore = "a timing, not a test: run it in release"]
+fn timing_of_a_failed_detour_by_budget() -> Result<(), Box<dyn std::error::Error>> {
+    // A street-wide wall without a gap: every search fails, after its setup (the stencil and
+    // the lattice steps, swept with parry) and as many expansions as its budget allows.
+    let mut map = map(0.2, 30.0, [0.0, 0.0, 1.0]);
+    wall(&mut map, 0.0, None);
+    let robot = Robot::capsule(0.3, 1.2)?;
+    let (from, to) = ([-15.0, 0.0, 1.0], [15.0, 0.0, 1.0]);
+    // Warm up once, so the first budget does not pay for page faults.
+    map.find_detour(&robot, from, to, &planar(&map, 1.0))?;
+    for budget in [1_u64, 10, 100, 2_000] {
+        let mut options = planar(&map, 1.0);
+        options.max_expansions = budget;
+        let runs = 20;
+        let started = Instant::now();
+        for _ in 0..runs {
+            let outcome = map.find_detour(&robot, from, to, &options)?;
+            assert_eq!(
+                outcome.reason(),
+                Some(spade_geometry::NoDetourReason::BudgetExhausted {
+                    max_expansions: budget
+                })
+            );
+        }
+        println!(
+            "failed detour, budget {budget}: {} us",
+            started.elapsed().as_micros() / runs
+        );
+    }
+    Ok(())
+}
