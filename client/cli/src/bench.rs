@@ -1,21 +1,33 @@
-//! `spade bench`: the storage benchmarks, printed as one JSON document.
+//! `spade bench`: every benchmark, as one JSON document on stdout and, with `--out DIR`, a
+//! results folder: `report.json`, `summary.md` (the markdown tables), SVG plots, and `raw/`
+//! (per-step data of the mission, not for committing).
 //!
-//! * **ingest**: durable ingest rate of generated cities (records/s, every batch flushed),
-//!   by city size, and by batch size on one city (what grouping writes buys).
-//! * **open_and_project**: a fresh open of the largest store, then the global path-finding
-//!   projection; first open and median of reopens.
-//! * **projection_vs_filter**: one local graph (a Level-0 pose graph) and the global graph,
-//!   projected through the (scope, relation) index vs. read whole and filtered, per number of
-//!   extra edges: entries read and median time of each, and their ratio.
-//!
+//! * **storage**: durable ingest rate of generated cities (records/s, every batch flushed), by
+//!   city size and by batch size; a fresh open of the largest store, then the global
+//!   path-finding projection; one local graph and the global graph projected through the
+//!   (scope, relation) index vs. read whole and filtered, per number of extra edges.
 //! * **planner** ([`planner`]): spade vs. flat vs. flat-subsampled on cross-city queries, per
-//!   city size and extra edges; and on the largest store, spade's first plan after open (cold:
-//!   local graphs read from disk) and warm.
+//!   city size and extra edges; and on the largest store, spade's first plan after open.
+//! * **mission** ([`mission`]): the paper's figures, graph size and path computation time per
+//!   time step of a long inspection mission with obstructions, and the time against the
+//!   `O((|E|+|V|) log |V|)` model.
+//! * **peers** ([`peers`]): point-to-point Dijkstra on one graph by a minimal CSR kernel,
+//!   petgraph, our flat planner, networkx, rustworkx and python-igraph, and spade's
+//!   hierarchical query; every optimal cost checked equal.
+//! * **cold** ([`cold`]): a fresh process opens a store and answers a first plan, layer
+//!   snapshots vs. graphs built from records; its resident memory.
 //!
-//! Timings are medians over repetitions in one process; ratios compare figures from the same
-//! run. Only `--release` builds give meaningful numbers.
+//! Warm-up: every query runs once before it is timed. Timings are medians over repetitions
+//! in one process; ratios compare figures from the same run. Only `--release` builds give
+//! meaningful numbers.
 
+mod cold;
+mod kernel;
+mod mission;
+mod peers;
 mod planner;
+mod plot;
+mod summary;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -44,6 +56,14 @@ struct Plan {
     planner_targets: Vec<usize>,
     planner_queries: usize,
     planner_repetitions: usize,
+    mission_targets: usize,
+    mission_block_every: usize,
+    peers_targets: usize,
+    peers_queries: usize,
+    peers_repetitions: usize,
+    cold_targets: usize,
+    /// K of the mission, peers and cold-start cities.
+    extra_edges: u32,
 }
 
 impl Plan {
@@ -61,6 +81,13 @@ impl Plan {
                 planner_targets: vec![100, 1_000],
                 planner_queries: 5,
                 planner_repetitions: 3,
+                mission_targets: 200,
+                mission_block_every: 5,
+                peers_targets: 1_000,
+                peers_queries: 3,
+                peers_repetitions: 3,
+                cold_targets: 1_000,
+                extra_edges: 8,
             }
         } else {
             Plan {
@@ -75,6 +102,13 @@ impl Plan {
                 planner_targets: vec![100, 1_000, 10_000],
                 planner_queries: 15,
                 planner_repetitions: 5,
+                mission_targets: 1_000,
+                mission_block_every: 5,
+                peers_targets: 10_000,
+                peers_queries: 5,
+                peers_repetitions: 5,
+                cold_targets: 10_000,
+                extra_edges: 8,
             }
         }
     }
@@ -120,14 +154,32 @@ struct ProjectionRow {
     filter_over_index_time: f64,
 }
 
+/// Where and when the run happened.
+#[derive(Debug, Serialize)]
+struct Machine {
+    date_utc: String,
+    cpu: String,
+    cpus: usize,
+    memory_gib: f64,
+    command: String,
+    git_commit: String,
+    debug_build: bool,
+}
+
 #[derive(Debug, Serialize)]
 struct Report {
     quick: bool,
     seed: u64,
+    machine: Machine,
     ingest: Vec<IngestRow>,
     open_and_project: Vec<OpenRow>,
     projection_vs_filter: Vec<ProjectionRow>,
     planner: Vec<planner::PlannerRow>,
+    mission: Option<mission::MissionReport>,
+    peers: Option<peers::PeersReport>,
+    cold_start: Option<cold::ColdReport>,
+    /// Plot files written beside the report.
+    plots: Vec<String>,
 }
 
 /// Which benchmarks `spade bench` runs.
@@ -135,17 +187,54 @@ struct Report {
 pub enum Suite {
     /// Ingest, open, projections.
     Storage,
-    /// Planners on generated cities.
+    /// Planners on generated cities (cross-city queries).
     Planner,
-    /// Both.
+    /// The paper's figures: a long inspection mission with obstructions.
+    Mission,
+    /// Dijkstra peers (kernel, petgraph, Python libraries) on the same graph.
+    Peers,
+    /// Cold open to first plan, snapshots vs records, and resident memory.
+    Cold,
+    /// Every suite.
     All,
+    /// Internal: one cold-start measurement with layer snapshots (`--work-dir` is the store).
+    #[value(hide = true)]
+    ColdChildSnapshots,
+    /// Internal: one cold-start measurement building graphs from records.
+    #[value(hide = true)]
+    ColdChildRecords,
 }
 
-/// Runs every storage benchmark and prints the JSON report (also to `out`).
+impl Suite {
+    fn runs(self, part: Suite) -> bool {
+        self == part || self == Suite::All
+    }
+}
+
+/// Runs the benchmarks of `suite`, prints the JSON report, and with `out` writes into that
+/// folder `report.json`, `summary.md` (the tables), the SVG plots and `raw/` (per-step data).
 ///
 /// # Errors
-/// If a store cannot be written or read, or `out` cannot be written.
+/// If a store cannot be written or read, a benchmark fails its own checks (peers that
+/// disagree on an optimal cost), or `out` cannot be written.
 pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path>) -> Result<()> {
+    match suite {
+        Suite::ColdChildSnapshots | Suite::ColdChildRecords => {
+            let dir = work_dir.context("an internal cold-start suite needs --work-dir <store>")?;
+            let source = if suite == Suite::ColdChildSnapshots {
+                cold::GraphSource::Snapshots
+            } else {
+                cold::GraphSource::Records
+            };
+            return cold::child(dir, source);
+        }
+        Suite::Storage
+        | Suite::Planner
+        | Suite::Mission
+        | Suite::Peers
+        | Suite::Cold
+        | Suite::All => {}
+    }
     if cfg!(debug_assertions) {
         eprintln!(
             "spade bench: this is a debug build; run `cargo run --release -p spade-cli -- bench` for real figures"
@@ -154,19 +243,28 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
     let temp = tempfile::tempdir().context("cannot create a temporary folder")?;
     let work: PathBuf = work_dir.map_or_else(|| temp.path().to_owned(), Path::to_owned);
     std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    if let Some(out) = out {
+        std::fs::create_dir_all(out.join("raw"))
+            .with_context(|| format!("cannot create {}", out.display()))?;
+    }
     let plan = Plan::new(quick);
     let mut report = Report {
         quick,
         seed: SEED,
+        machine: machine(),
         ingest: Vec::new(),
         open_and_project: Vec::new(),
         projection_vs_filter: Vec::new(),
         planner: Vec::new(),
+        mission: None,
+        peers: None,
+        cold_start: None,
+        plots: Vec::new(),
     };
-    if suite != Suite::Planner {
+    if suite.runs(Suite::Storage) {
         storage_suite(&plan, &work, &mut report)?;
     }
-    if suite != Suite::Storage {
+    if suite.runs(Suite::Planner) {
         for &targets in &plan.planner_targets {
             for extra_edges in [0, 2, 8] {
                 let config = CityConfig {
@@ -186,13 +284,147 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
             }
         }
     }
+    if suite.runs(Suite::Mission) {
+        let config = CityConfig {
+            targets: plan.mission_targets,
+            seed: SEED,
+            extra_edges: plan.extra_edges,
+        };
+        eprintln!(
+            "mission: {} targets K={}",
+            config.targets, config.extra_edges
+        );
+        let mission = mission::bench_mission(&config, plan.mission_block_every)?;
+        for summary in &mission.summaries {
+            eprintln!(
+                "mission {}: median {:.0} us, {} edges exposed, c = {:.2} ns, R2 = {:.3}",
+                summary.planner,
+                summary.median_us,
+                summary.median_edges_exposed,
+                summary.model.c_ns,
+                summary.model.r2
+            );
+        }
+        if let Some(out) = out {
+            let csv = out.join("raw").join("mission-steps.csv");
+            std::fs::write(&csv, mission::steps_csv(&mission))
+                .with_context(|| format!("cannot write {}", csv.display()))?;
+            report.plots.extend(plot::mission_plots(out, &mission)?);
+        }
+        report.mission = Some(mission);
+    }
+    if suite.runs(Suite::Peers) {
+        let config = CityConfig {
+            targets: plan.peers_targets,
+            seed: SEED,
+            extra_edges: plan.extra_edges,
+        };
+        eprintln!("peers: {} targets K={}", config.targets, config.extra_edges);
+        let peers = peers::bench_peers(
+            &config,
+            plan.peers_queries,
+            plan.peers_repetitions,
+            &work,
+            true,
+        )?;
+        for row in &peers.rows {
+            eprintln!(
+                "peer {}: {:.3} ms ({:.2}x kernel)",
+                row.peer, row.median_ms, row.over_kernel
+            );
+        }
+        if let Some(out) = out {
+            report.plots.push(plot::peers_plot(out, &peers)?);
+        }
+        report.peers = Some(peers);
+    }
+    if suite.runs(Suite::Cold) {
+        let config = CityConfig {
+            targets: plan.cold_targets,
+            seed: SEED,
+            extra_edges: plan.extra_edges,
+        };
+        eprintln!(
+            "cold start: {} targets K={}",
+            config.targets, config.extra_edges
+        );
+        let cold = cold::bench_cold(&config, &work)?;
+        for run in &cold.runs {
+            eprintln!(
+                "cold {:?}: open to first plan {:.0} ms, RSS {:.0} MiB, HWM {:.0} MiB",
+                run.source, run.open_to_first_plan_ms, run.vm_rss_mib, run.vm_hwm_mib
+            );
+        }
+        report.cold_start = Some(cold);
+    }
 
     let json = serde_json::to_string_pretty(&report)?;
     println!("{json}");
     if let Some(out) = out {
-        std::fs::write(out, &json).with_context(|| format!("cannot write {}", out.display()))?;
+        let path = out.join("report.json");
+        std::fs::write(&path, &json).with_context(|| format!("cannot write {}", path.display()))?;
+        let path = out.join("summary.md");
+        std::fs::write(&path, summary::markdown(&report))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        eprintln!("spade bench: results in {}", out.display());
     }
     Ok(())
+}
+
+fn machine() -> Machine {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let cpu = cpuinfo
+        .lines()
+        .find_map(|line| line.strip_prefix("model name"))
+        .map(|rest| rest.trim_start_matches([' ', '\t', ':']).to_owned())
+        .unwrap_or_else(|| "unknown".to_owned());
+    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
+    let memory_gib = meminfo
+        .lines()
+        .find_map(|line| line.strip_prefix("MemTotal:"))
+        .and_then(|rest| {
+            rest.trim()
+                .trim_end_matches("kB")
+                .trim()
+                .parse::<f64>()
+                .ok()
+        })
+        .map_or(f64::NAN, |kib| kib / 1024.0 / 1024.0);
+    let git_commit = std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .output()
+        .ok()
+        .filter(|output| output.status.success())
+        .map(|output| String::from_utf8_lossy(&output.stdout).trim().to_owned())
+        .unwrap_or_else(|| "unknown".to_owned());
+    Machine {
+        date_utc: date_utc(),
+        cpu,
+        cpus: std::thread::available_parallelism().map_or(1, usize::from),
+        memory_gib,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        git_commit,
+        debug_build: cfg!(debug_assertions),
+    }
+}
+
+/// Now as `YYYY-MM-DD HH:MM` UTC (civil-from-days, Howard Hinnant's algorithm).
+fn date_utc() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |elapsed| elapsed.as_secs());
+    let days = (secs / 86_400) as i64;
+    let (hour, minute) = ((secs % 86_400) / 3_600, (secs % 3_600) / 60);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1_460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02} {hour:02}:{minute:02} UTC")
 }
 
 fn storage_suite(plan: &Plan, work: &Path, report: &mut Report) -> Result<()> {
@@ -396,7 +628,7 @@ pub(crate) fn median(samples: &[Duration]) -> Duration {
     sorted.get(sorted.len() / 2).copied().unwrap_or_default()
 }
 
-fn ms(duration: Duration) -> f64 {
+pub(crate) fn ms(duration: Duration) -> f64 {
     duration.as_secs_f64() * 1e3
 }
 

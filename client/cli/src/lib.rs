@@ -150,7 +150,7 @@ pub enum Command {
         /// Which benchmarks.
         #[arg(long, value_enum, default_value = "all")]
         suite: bench::Suite,
-        /// Also write the JSON results to this file.
+        /// Results folder: report.json, summary.md, SVG plots (created if missing).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Folder for the benchmark stores (a temporary folder by default).

@@ -68,6 +68,11 @@ impl FlatGraph {
         self.subsampled
     }
 
+    /// The pose-layer CSR the baseline searches (benchmarks export it to other libraries).
+    pub fn graph(&self) -> &CsrGraph {
+        &self.graph
+    }
+
     /// Edges in the adjacency: the graph size the baseline exposes to every query.
     pub fn edge_count(&self) -> usize {
         self.graph.arc_count() / 2

@@ -1,0 +1,298 @@
+//! Cold start and memory: a fresh process opens a generated store and answers a first plan,
+//! with the store's rkyv layer snapshots vs. building each local graph by deserialising its
+//! edge records (the projection index scan, then a CSR built from the edges); then the
+//! resident memory of that process (VmRSS and VmHWM of /proc/self/status) with the planner's
+//! caches warm.
+//!
+//! Each measurement is a child process (`spade bench --suite cold-child-*`, internal), so
+//! that "cold" means a new process (the OS page cache is warm: the store was just written or
+//! read) and the high-water mark is that of the store and planner alone. This is the
+//! in-process store + planner; the gRPC server does not exist yet.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::process::Command;
+use std::sync::{Arc, PoisonError, RwLock};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use spade_model::read::SceneRead;
+use spade_model::{CsrGraph, Edge, Node, NodeId, Scope, TaskMode};
+use spade_planner::{PlanOptions, Planner, PlannerKind};
+use spade_sim::{City, CityConfig};
+use spade_storage::Store;
+
+use super::planner::cross_city_queries;
+use super::{median, ms};
+use crate::ingest::{DEFAULT_BATCH_RECORDS, load_city};
+
+/// The query a child answers, passed in the environment.
+const START_VAR: &str = "SPADE_BENCH_COLD_START";
+const GOAL_VAR: &str = "SPADE_BENCH_COLD_GOAL";
+
+/// How a child builds local graphs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GraphSource {
+    /// The store's rkyv layer snapshots (`Store::local_graph`).
+    Snapshots,
+    /// The projection index scanned and its edge records deserialised into a CSR.
+    Records,
+}
+
+/// What one child measured.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ColdRun {
+    /// Where the local graphs came from.
+    pub source: GraphSource,
+    /// Opening the store (migrations check included), milliseconds.
+    pub open_ms: f64,
+    /// Building the planner (its pose index: every node read), milliseconds.
+    pub planner_build_ms: f64,
+    /// The first plan (every local graph on its way loaded), milliseconds.
+    pub first_plan_ms: f64,
+    /// Open + planner build + first plan, milliseconds.
+    pub open_to_first_plan_ms: f64,
+    /// Median of 21 warm plans of the same query, milliseconds.
+    pub warm_plan_ms: f64,
+    /// Local graphs the first plan loaded.
+    pub graphs_loaded: u64,
+    /// Resident set after the warm plans, MiB.
+    pub vm_rss_mib: f64,
+    /// Peak resident set of the process, MiB.
+    pub vm_hwm_mib: f64,
+}
+
+/// The cold-start benchmark.
+#[derive(Clone, Debug, Serialize)]
+pub struct ColdReport {
+    /// Targets of the store.
+    pub targets: usize,
+    /// Extra edges per traversable edge.
+    pub extra_edges: u32,
+    /// Records (nodes + edges) in the store.
+    pub records: usize,
+    /// Seconds the ingest took (not part of the figures).
+    pub ingest_s: f64,
+    /// One run per graph source.
+    pub runs: Vec<ColdRun>,
+}
+
+/// Generates and ingests the store, writes the snapshots of the query's route, then measures
+/// a child per graph source.
+///
+/// # Errors
+/// If the store cannot be written, a child fails or prints no report.
+pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport> {
+    let dir = work.join(format!("cold-{}-{}", config.targets, config.extra_edges));
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir)?;
+    }
+    let city = City::generate(config);
+    let query = cross_city_queries(&city, 1)?
+        .into_iter()
+        .next()
+        .context("no query")?;
+    let started = Instant::now();
+    let report = {
+        let store = spade_migrations::open(&dir)?;
+        let report = load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
+        drop(city);
+        // One plan writes the layer snapshots of every local graph on the route.
+        let mut planner = Planner::new(&store, PlannerKind::Spade)?;
+        planner.plan(&store, query.start, &query.goal, &PlanOptions::default())?;
+        store.flush()?;
+        report
+    };
+    let ingest_s = started.elapsed().as_secs_f64();
+    let [x, y, z, _] = query.start;
+    let exe = std::env::current_exe().context("cannot find the spade binary")?;
+    let mut runs = Vec::new();
+    for (source, suite) in [
+        (GraphSource::Snapshots, "cold-child-snapshots"),
+        (GraphSource::Records, "cold-child-records"),
+    ] {
+        // Once to settle the OS page cache the same way for both, then the measured run.
+        let mut last = None;
+        for _ in 0..2 {
+            let output = Command::new(&exe)
+                .args(["bench", "--suite", suite, "--work-dir"])
+                .arg(&dir)
+                .env(START_VAR, format!("{x},{y},{z}"))
+                .env(GOAL_VAR, &query.goal)
+                .output()
+                .with_context(|| format!("cannot run {}", exe.display()))?;
+            if !output.status.success() {
+                bail!(
+                    "cold-start child ({source:?}) failed: {}",
+                    String::from_utf8_lossy(&output.stderr).trim()
+                );
+            }
+            let run: ColdRun = serde_json::from_slice(&output.stdout)
+                .context("the cold-start child printed no report")?;
+            last = Some(run);
+        }
+        runs.extend(last);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(ColdReport {
+        targets: config.targets,
+        extra_edges: config.extra_edges,
+        records: report.records,
+        ingest_s,
+        runs,
+    })
+}
+
+/// The child: opens the store at `dir`, plans the query of the environment, prints its
+/// [`ColdRun`] as JSON.
+///
+/// # Errors
+/// If the environment has no query, or opening or planning fails.
+pub(super) fn child(dir: &Path, source: GraphSource) -> Result<()> {
+    let start: Vec<f64> = std::env::var(START_VAR)
+        .with_context(|| format!("{START_VAR} is not set (an internal suite)"))?
+        .split(',')
+        .map(str::parse)
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{START_VAR} is not x,y,z"))?;
+    let [x, y, z] = start[..] else {
+        bail!("{START_VAR} is not x,y,z");
+    };
+    let goal = std::env::var(GOAL_VAR).with_context(|| format!("{GOAL_VAR} is not set"))?;
+    let options = PlanOptions::default();
+    let started = Instant::now();
+    let store = spade_migrations::open(dir)?;
+    let open = started.elapsed();
+    let (planner_build, first_plan, graphs_loaded, warm) = match source {
+        GraphSource::Snapshots => plan_cold(&store, [x, y, z, 0.0], &goal, &options)?,
+        GraphSource::Records => {
+            plan_cold(&RecordsScene::new(&store), [x, y, z, 0.0], &goal, &options)?
+        }
+    };
+    let (rss, hwm) = memory_mib();
+    let run = ColdRun {
+        source,
+        open_ms: ms(open),
+        planner_build_ms: ms(planner_build),
+        first_plan_ms: ms(first_plan),
+        open_to_first_plan_ms: ms(open + planner_build + first_plan),
+        warm_plan_ms: ms(warm),
+        graphs_loaded,
+        vm_rss_mib: rss,
+        vm_hwm_mib: hwm,
+    };
+    println!("{}", serde_json::to_string(&run)?);
+    Ok(())
+}
+
+fn plan_cold<S: SceneRead>(
+    scene: &S,
+    start: [f64; 4],
+    goal: &str,
+    options: &PlanOptions,
+) -> Result<(Duration, Duration, u64, Duration)> {
+    let started = Instant::now();
+    let mut planner = Planner::new(scene, PlannerKind::Spade)?;
+    let build = started.elapsed();
+    let started = Instant::now();
+    let route = planner.plan(scene, start, goal, options)?;
+    let first = started.elapsed();
+    let mut warm = Vec::new();
+    for _ in 0..21 {
+        let started = Instant::now();
+        planner.plan(scene, start, goal, options)?;
+        warm.push(started.elapsed());
+    }
+    Ok((build, first, route.touched().graphs_loaded, median(&warm)))
+}
+
+/// VmRSS and VmHWM of this process, MiB (NaN where /proc is not there).
+pub fn memory_mib() -> (f64, f64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|line| line.strip_prefix(name))
+            .and_then(|rest| {
+                rest.trim()
+                    .trim_end_matches("kB")
+                    .trim()
+                    .parse::<f64>()
+                    .ok()
+            })
+            .map_or(f64::NAN, |kib| kib / 1024.0)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+/// The store read as [`SceneRead`], except that a local graph is built from its edge records
+/// (projection scan + CSR build) instead of its layer snapshot, and cached in memory by scope
+/// revision as the store caches snapshots.
+struct RecordsScene<'a> {
+    store: &'a Store,
+    cache: RwLock<HashMap<(Scope, TaskMode), Arc<CsrGraph>>>,
+}
+
+impl<'a> RecordsScene<'a> {
+    fn new(store: &'a Store) -> RecordsScene<'a> {
+        RecordsScene {
+            store,
+            cache: RwLock::new(HashMap::new()),
+        }
+    }
+}
+
+impl SceneRead for RecordsScene<'_> {
+    type Error = spade_storage::Error;
+
+    fn node(&self, node_id: NodeId) -> Result<Option<Node>, Self::Error> {
+        self.store.node(node_id)
+    }
+
+    fn children(&self, scope: Scope) -> Result<Vec<NodeId>, Self::Error> {
+        self.store.children(scope)
+    }
+
+    fn child_by_name(&self, scope: Scope, name: &str) -> Result<Option<NodeId>, Self::Error> {
+        self.store.child_by_name(scope, name)
+    }
+
+    fn nodes_by_class(&self, class: &str) -> Result<Vec<NodeId>, Self::Error> {
+        self.store.nodes_by_class(class)
+    }
+
+    fn local_graph(&self, scope: Scope, mode: TaskMode) -> Result<Arc<CsrGraph>, Self::Error> {
+        let touched = self.store.scope_revision(scope)?;
+        if let Some(graph) = self
+            .cache
+            .read()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(&(scope, mode))
+        {
+            if graph.revision >= touched {
+                return Ok(graph.clone());
+            }
+        }
+        let projection = self.store.project(scope, mode)?;
+        let edges: Vec<Edge> = projection.edges;
+        let graph = Arc::new(CsrGraph::from_edges(touched, mode, &edges));
+        self.cache
+            .write()
+            .unwrap_or_else(PoisonError::into_inner)
+            .insert((scope, mode), graph.clone());
+        Ok(graph)
+    }
+
+    fn for_each_node(&self, visit: &mut dyn FnMut(&Node)) -> Result<(), Self::Error> {
+        self.store.for_each_node(visit)
+    }
+
+    fn for_each_edge(&self, visit: &mut dyn FnMut(&Edge)) -> Result<(), Self::Error> {
+        self.store.for_each_edge(visit)
+    }
+
+    fn revision(&self) -> Result<u64, Self::Error> {
+        self.store.revision()
+    }
+}

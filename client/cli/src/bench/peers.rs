@@ -1,0 +1,509 @@
+//! Peers on the same graph, in one run: point-to-point Dijkstra on the traversable pose graph
+//! of one generated city (what `flat-subsampled` searches), by
+//!
+//! * `kernel`: the minimal CSR Dijkstra of [`super::kernel`], in this process;
+//! * `petgraph`: `petgraph::algo::dijkstra` on an `UnGraph`, target given, in this process;
+//! * `spade flat search`: our planner's flat search ([`Planner::plan_from`] of
+//!   `flat-subsampled` from the localised start to the resolved terminal pose: the search plus
+//!   the route's poses built from the path), in this process;
+//! * `spade flat plan`: the same planner's whole `Planner::plan` of the `GoTo` goal (goal
+//!   parsing, localisation, resolution, search, route);
+//! * `spade flat (original graph)`: `flat` (every relation between poses, other relations
+//!   skipped on the fly), `plan_from` as above;
+//! * networkx, rustworkx, python-igraph: from Python on an exported edge list
+//!   (`scripts/peers.py`, one library call timed per query: Python's call overhead included,
+//!   graph building excluded and reported apart);
+//! * `spade` (hierarchical): its `Planner::plan` of the same `GoTo` goal, with its cost ratio
+//!   to the optimum (its walk is not pose-optimal; the others are).
+//!
+//! Every exact peer's cost is checked against the kernel's, within 1e-6 relative; a mismatch
+//! fails the run.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail, ensure};
+use petgraph::graph::{NodeIndex, UnGraph};
+use serde::{Deserialize, Serialize};
+use spade_planner::{MemoryScene, PlanOptions, Planner, PlannerKind, PoseIndex, Terminal};
+use spade_sim::{City, CityConfig};
+
+use super::kernel::{Kernel, KernelGraph};
+use super::planner::cross_city_queries;
+use super::{median, ms};
+
+/// Relative tolerance between two peers' optimal costs.
+const COST_TOLERANCE: f64 = 1e-6;
+
+/// One peer's figures.
+#[derive(Debug, Serialize)]
+pub struct PeerRow {
+    /// Who answered.
+    pub peer: String,
+    /// Where it ran and what is timed.
+    pub timed: String,
+    /// Seconds to build its graph from the edge list (not in the query time).
+    pub build_s: f64,
+    /// Median per query over every query and repetition, milliseconds.
+    pub median_ms: f64,
+    /// This peer's median over the kernel's, same run.
+    pub over_kernel: f64,
+    /// Largest relative difference of its costs from the kernel's (0 for the kernel).
+    pub max_cost_error: f64,
+    /// Median of its route cost / optimum (1 for the exact peers).
+    pub median_cost_ratio: f64,
+    /// Largest route cost / optimum.
+    pub max_cost_ratio: f64,
+}
+
+/// The peers table of one city.
+#[derive(Debug, Serialize)]
+pub struct PeersReport {
+    /// Targets of the city.
+    pub targets: usize,
+    /// Extra edges per traversable edge.
+    pub extra_edges: u32,
+    /// Nodes of the traversable pose graph.
+    pub graph_nodes: usize,
+    /// Edges of the traversable pose graph (parallel edges merged).
+    pub graph_edges: usize,
+    /// Edges of the original pose graph (every relation) that `flat` searches.
+    pub original_graph_edges: usize,
+    /// Queries (cross-city).
+    pub queries: usize,
+    /// Timed repetitions per query, after one warm-up.
+    pub repetitions: usize,
+    /// Median nodes the flat search settled per query.
+    pub median_nodes_settled: u64,
+    /// One row per peer.
+    pub rows: Vec<PeerRow>,
+    /// Why the Python peers did not run, when they did not.
+    pub python_skipped: Option<String>,
+    /// The Python version that ran them.
+    pub python: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+struct PythonReport {
+    python: String,
+    peers: Vec<PythonPeer>,
+    skipped: Vec<PythonSkipped>,
+}
+
+#[derive(Debug, Deserialize)]
+struct PythonPeer {
+    name: String,
+    version: String,
+    call: String,
+    build_s: f64,
+    costs: Vec<f64>,
+    samples_s: Vec<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+struct PythonSkipped {
+    name: String,
+    reason: String,
+}
+
+struct Measured {
+    samples: Vec<Duration>,
+    costs: Vec<f64>,
+}
+
+impl Measured {
+    fn new() -> Measured {
+        Measured {
+            samples: Vec::new(),
+            costs: Vec::new(),
+        }
+    }
+}
+
+/// Times `query` on each query: once to warm up (its answer recorded), then `repetitions`.
+fn measure(
+    count: usize,
+    repetitions: usize,
+    mut query: impl FnMut(usize) -> Result<f64>,
+) -> Result<Measured> {
+    let mut measured = Measured::new();
+    for index in 0..count {
+        measured.costs.push(query(index)?);
+        for _ in 0..repetitions {
+            let started = Instant::now();
+            let cost = query(index)?;
+            measured.samples.push(started.elapsed());
+            std::hint::black_box(cost);
+        }
+    }
+    Ok(measured)
+}
+
+fn relative_error(a: f64, b: f64) -> f64 {
+    (a - b).abs() / a.abs().max(b.abs()).max(f64::MIN_POSITIVE)
+}
+
+/// Where the peers' Python is: `SPADE_PEERS_PYTHON`, else `.venv-peers/bin/python` under the
+/// current folder or the repository this binary was built from.
+fn peers_python() -> Option<PathBuf> {
+    if let Some(path) = std::env::var_os("SPADE_PEERS_PYTHON") {
+        return Some(PathBuf::from(path));
+    }
+    let candidates = [
+        PathBuf::from(".venv-peers/bin/python"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv-peers/bin/python"),
+    ];
+    candidates.into_iter().find(|path| path.exists())
+}
+
+fn peers_script() -> Option<PathBuf> {
+    let candidates = [
+        PathBuf::from("scripts/peers.py"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/peers.py"),
+    ];
+    candidates.into_iter().find(|path| path.exists())
+}
+
+/// Runs every peer on one city.
+///
+/// # Errors
+/// If a planner fails, a peer's cost differs from the kernel's, or the Python report does not
+/// parse (Python itself missing is not an error: the report says it was skipped).
+pub(super) fn bench_peers(
+    config: &CityConfig,
+    queries: usize,
+    repetitions: usize,
+    work: &Path,
+    python: bool,
+) -> Result<PeersReport> {
+    let city = City::generate(config);
+    let queries = cross_city_queries(&city, queries)?;
+    let scene = MemoryScene::new(city.nodes, city.edges).context("generated city is invalid")?;
+    let index = Arc::new(PoseIndex::build(&scene)?);
+    let options = PlanOptions::default();
+    let mut subsampled = Planner::with_index(&scene, index.clone(), PlannerKind::FlatSubsampled)?;
+    let mut original = Planner::with_index(&scene, index.clone(), PlannerKind::Flat)?;
+    let mut spade = Planner::with_index(&scene, index.clone(), PlannerKind::Spade)?;
+    let flat_graph = subsampled
+        .flat_graph()
+        .context("flat-subsampled has no flat graph")?;
+    let csr = &flat_graph.graph().clone();
+    let original_graph_edges = original.flat_graph().map_or(0, |graph| graph.edge_count());
+    let started = Instant::now();
+    let kernel_graph = KernelGraph::from_csr(csr);
+    let kernel_build_s = started.elapsed().as_secs_f64();
+
+    // Point-to-point endpoints: the localised start and the pose the optimal GoTo route ends at.
+    let mut endpoints = Vec::new();
+    let mut settled = Vec::new();
+    for query in &queries {
+        let route = subsampled.plan(&scene, query.start, &query.goal, &options)?;
+        settled.push(route.touched().nodes_settled);
+        let localized = index.localize(query.start, options.max_distance_m)?;
+        let final_pose = route
+            .terminal
+            .pose
+            .context("a flat route has a final pose")?;
+        let pose = index.pose(final_pose).context("final pose not indexed")?;
+        let terminal = Terminal {
+            target: pose.target,
+            level: pose.level,
+            pose: Some(final_pose),
+            feature: None,
+        };
+        let slot = |node| {
+            csr.index_of(node)
+                .and_then(|slot| u32::try_from(slot).ok())
+                .context("pose not in the flat graph")
+        };
+        endpoints.push((
+            localized,
+            terminal,
+            slot(localized.pose)?,
+            slot(final_pose)?,
+        ));
+    }
+    settled.sort_unstable();
+    let count = endpoints.len();
+
+    let mut kernel = Kernel::default();
+    let kernel_run = measure(count, repetitions, |i| {
+        let (_, _, source, target) = endpoints[i];
+        kernel
+            .cost(&kernel_graph, source, target)
+            .context("kernel: no path")
+    })?;
+
+    let started = Instant::now();
+    let edges = kernel_graph.edges();
+    let mut petgraph_graph: UnGraph<(), f64> =
+        UnGraph::with_capacity(kernel_graph.node_count(), edges.len());
+    for _ in 0..kernel_graph.node_count() {
+        petgraph_graph.add_node(());
+    }
+    for &(tail, head, weight) in &edges {
+        petgraph_graph.add_edge(
+            NodeIndex::new(tail as usize),
+            NodeIndex::new(head as usize),
+            weight,
+        );
+    }
+    let petgraph_build_s = started.elapsed().as_secs_f64();
+    let petgraph_run = measure(count, repetitions, |i| {
+        let (_, _, source, target) = endpoints[i];
+        let target = NodeIndex::new(target as usize);
+        let scores = petgraph::algo::dijkstra(
+            &petgraph_graph,
+            NodeIndex::new(source as usize),
+            Some(target),
+            |edge| *edge.weight(),
+        );
+        scores.get(&target).copied().context("petgraph: no path")
+    })?;
+
+    let flat_search = measure(count, repetitions, |i| {
+        let (localized, terminal, _, _) = &endpoints[i];
+        Ok(subsampled
+            .plan_from(&scene, localized, terminal, &options)?
+            .cost_m)
+    })?;
+    let flat_plan = measure(count, repetitions, |i| {
+        let query = &queries[i];
+        Ok(subsampled
+            .plan(&scene, query.start, &query.goal, &options)?
+            .cost_m)
+    })?;
+    let original_search = measure(count, repetitions, |i| {
+        let (localized, terminal, _, _) = &endpoints[i];
+        Ok(original
+            .plan_from(&scene, localized, terminal, &options)?
+            .cost_m)
+    })?;
+    let spade_run = measure(count, repetitions, |i| {
+        let query = &queries[i];
+        Ok(spade
+            .plan(&scene, query.start, &query.goal, &options)?
+            .cost_m)
+    })?;
+
+    let optimum = kernel_run.costs.clone();
+    let kernel_median = median(&kernel_run.samples);
+    let mut rows = Vec::new();
+    let mut push = |peer: String, timed: &str, build_s: f64, run: &Measured, exact: bool| {
+        let mut ratios: Vec<f64> = run
+            .costs
+            .iter()
+            .zip(&optimum)
+            .map(|(cost, best)| cost / best.max(f64::MIN_POSITIVE))
+            .collect();
+        ratios.sort_by(f64::total_cmp);
+        let max_cost_error = run
+            .costs
+            .iter()
+            .zip(&optimum)
+            .map(|(cost, best)| relative_error(*cost, *best))
+            .fold(0.0, f64::max);
+        let row = PeerRow {
+            peer,
+            timed: timed.to_owned(),
+            build_s,
+            median_ms: ms(median(&run.samples)),
+            over_kernel: median(&run.samples).as_secs_f64()
+                / kernel_median.as_secs_f64().max(f64::MIN_POSITIVE),
+            max_cost_error: if exact { max_cost_error } else { 0.0 },
+            median_cost_ratio: ratios.get(ratios.len() / 2).copied().unwrap_or(f64::NAN),
+            max_cost_ratio: ratios.last().copied().unwrap_or(f64::NAN),
+        };
+        rows.push(row);
+    };
+    push(
+        "kernel (minimal CSR Dijkstra)".into(),
+        "in process; cost only",
+        kernel_build_s,
+        &kernel_run,
+        true,
+    );
+    push(
+        "spade flat search".into(),
+        "in process; plan_from on flat-subsampled: search + route poses",
+        0.0,
+        &flat_search,
+        true,
+    );
+    push(
+        "spade flat plan".into(),
+        "in process; Planner::plan GoTo: parse, localise, resolve, search, route",
+        0.0,
+        &flat_plan,
+        true,
+    );
+    push(
+        format!("spade flat, original graph ({original_graph_edges} edges)"),
+        "in process; plan_from on flat: other relations skipped on the fly",
+        0.0,
+        &original_search,
+        true,
+    );
+    push(
+        "petgraph 0.8 algo::dijkstra (UnGraph)".into(),
+        "in process; cost map (HashMap) per call",
+        petgraph_build_s,
+        &petgraph_run,
+        true,
+    );
+
+    let mut python_skipped = None;
+    let mut python_version = None;
+    if python {
+        match run_python(work, &edges, &endpoints, repetitions)? {
+            Ok(report) => {
+                python_version = Some(report.python.clone());
+                for skipped in &report.skipped {
+                    eprintln!("peers: {} skipped: {}", skipped.name, skipped.reason);
+                }
+                if !report.skipped.is_empty() {
+                    python_skipped = Some(
+                        report
+                            .skipped
+                            .iter()
+                            .map(|skipped| format!("{}: {}", skipped.name, skipped.reason))
+                            .collect::<Vec<_>>()
+                            .join("; "),
+                    );
+                }
+                for peer in report.peers {
+                    let run = Measured {
+                        samples: peer
+                            .samples_s
+                            .iter()
+                            .map(|s| Duration::from_secs_f64(s.max(0.0)))
+                            .collect(),
+                        costs: peer.costs,
+                    };
+                    push(
+                        format!("{} {}", peer.name, peer.version),
+                        &format!("Python {}; `{}`", report.python, peer.call),
+                        peer.build_s,
+                        &run,
+                        true,
+                    );
+                }
+            }
+            Err(reason) => {
+                eprintln!("peers: Python peers skipped: {reason}");
+                python_skipped = Some(reason);
+            }
+        }
+    } else {
+        python_skipped = Some("not asked for (tests)".to_owned());
+    }
+    push(
+        "spade (hierarchical)".into(),
+        "in process; Planner::plan GoTo",
+        0.0,
+        &spade_run,
+        false,
+    );
+
+    for row in &rows {
+        ensure!(
+            row.max_cost_error <= COST_TOLERANCE,
+            "{} returned a cost {:.3e} (relative) away from the kernel's optimum",
+            row.peer,
+            row.max_cost_error
+        );
+    }
+    Ok(PeersReport {
+        targets: config.targets,
+        extra_edges: config.extra_edges,
+        graph_nodes: kernel_graph.node_count(),
+        graph_edges: edges.len(),
+        original_graph_edges,
+        queries: count,
+        repetitions,
+        median_nodes_settled: settled.get(settled.len() / 2).copied().unwrap_or(0),
+        rows,
+        python_skipped,
+        python: python_version,
+    })
+}
+
+/// Writes the edge list and queries and runs `scripts/peers.py`; `Ok(Err(reason))` when Python
+/// or the script is not there.
+fn run_python(
+    work: &Path,
+    edges: &[(u32, u32, f64)],
+    endpoints: &[(spade_planner::Localized, Terminal, u32, u32)],
+    repetitions: usize,
+) -> Result<std::result::Result<PythonReport, String>> {
+    let Some(python) = peers_python() else {
+        return Ok(Err(
+            "no Python venv: run scripts/peers-venv.sh (or set SPADE_PEERS_PYTHON)".to_owned(),
+        ));
+    };
+    let Some(script) = peers_script() else {
+        return Ok(Err("scripts/peers.py not found".to_owned()));
+    };
+    let edges_path = work.join("peers-edges.txt");
+    let queries_path = work.join("peers-queries.txt");
+    let mut text = String::with_capacity(edges.len() * 24);
+    for (tail, head, weight) in edges {
+        text.push_str(&format!("{tail} {head} {weight}\n"));
+    }
+    std::fs::write(&edges_path, text)
+        .with_context(|| format!("cannot write {}", edges_path.display()))?;
+    let queries: String = endpoints
+        .iter()
+        .map(|(_, _, source, target)| format!("{source} {target}\n"))
+        .collect();
+    std::fs::write(&queries_path, queries)
+        .with_context(|| format!("cannot write {}", queries_path.display()))?;
+    let output = match Command::new(&python)
+        .arg(&script)
+        .arg(&edges_path)
+        .arg(&queries_path)
+        .arg(repetitions.to_string())
+        .output()
+    {
+        Ok(output) => output,
+        Err(error) => return Ok(Err(format!("cannot run {}: {error}", python.display()))),
+    };
+    std::fs::remove_file(&edges_path).ok();
+    std::fs::remove_file(&queries_path).ok();
+    if !output.status.success() {
+        bail!(
+            "{} {} failed: {}",
+            python.display(),
+            script.display(),
+            String::from_utf8_lossy(&output.stderr).trim()
+        );
+    }
+    let report: PythonReport =
+        serde_json::from_slice(&output.stdout).context("peers.py printed no JSON report")?;
+    Ok(Ok(report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_exact_peer_agrees_with_the_kernel() {
+        let config = CityConfig {
+            targets: 30,
+            seed: 5,
+            extra_edges: 2,
+        };
+        let work = tempfile::tempdir().expect("temp");
+        let report = bench_peers(&config, 2, 1, work.path(), false).expect("peers");
+        assert!(report.rows.len() >= 6, "{report:?}");
+        for row in &report.rows {
+            assert!(row.max_cost_error <= COST_TOLERANCE, "{row:?}");
+            assert!(row.median_ms > 0.0, "{row:?}");
+        }
+        let spade = report.rows.last().expect("spade row");
+        assert!(spade.median_cost_ratio >= 1.0 - 1e-9);
+    }
+}
