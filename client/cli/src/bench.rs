@@ -635,3 +635,63 @@ pub(crate) fn ms(duration: Duration) -> f64 {
 fn us(duration: Duration) -> f64 {
     duration.as_secs_f64() * 1e6
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_runs_write_plots_and_tables() {
+        let out = tempfile::tempdir().expect("temp");
+        let mission = mission::bench_mission(
+            &CityConfig {
+                targets: 16,
+                seed: 3,
+                extra_edges: 2,
+            },
+            4,
+        )
+        .expect("mission");
+        let peers = peers::bench_peers(
+            &CityConfig {
+                targets: 16,
+                seed: 3,
+                extra_edges: 2,
+            },
+            1,
+            1,
+            out.path(),
+            false,
+        )
+        .expect("peers");
+        let mut plots = plot::mission_plots(out.path(), &mission).expect("mission plots");
+        plots.push(plot::peers_plot(out.path(), &peers).expect("peers plot"));
+        for plot in &plots {
+            let svg = std::fs::read_to_string(out.path().join(plot)).expect("plot written");
+            assert!(svg.starts_with("<svg"), "{plot}");
+        }
+        let report = Report {
+            quick: true,
+            seed: SEED,
+            machine: machine(),
+            ingest: Vec::new(),
+            open_and_project: Vec::new(),
+            projection_vs_filter: Vec::new(),
+            planner: Vec::new(),
+            mission: Some(mission),
+            peers: Some(peers),
+            cold_start: None,
+            plots,
+        };
+        let md = summary::markdown(&report);
+        assert!(md.contains("## Mission") && md.contains("## Peers"), "{md}");
+        assert!(serde_json::to_string(&report).is_ok());
+    }
+
+    #[test]
+    fn dates_are_civil() {
+        let date = date_utc();
+        assert_eq!(date.len(), "2026-12-15 04:13 UTC".len(), "{date}");
+        assert!(date.starts_with("20"));
+    }
+}

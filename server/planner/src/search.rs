@@ -8,7 +8,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashSet};
 
-use spade_model::CsrGraph;
+use spade_model::{CsrGraph, STATUS_TRAVERSABLE, STATUS_UNKNOWN};
 
 /// What a search touched: the planner's evidence.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -57,8 +57,24 @@ pub(crate) struct Path {
 
 #[derive(Clone, Copy, Debug)]
 struct Entry {
-    cost: f64,
+    /// The bits of the (finite, non-negative) cost: for such floats the bits order as the
+    /// values do, so the heap compares integers.
+    cost_bits: u64,
     node: u32,
+}
+
+impl Entry {
+    fn new(cost: f64, node: u32) -> Entry {
+        debug_assert!(cost >= 0.0 && cost.is_finite());
+        Entry {
+            cost_bits: cost.to_bits(),
+            node,
+        }
+    }
+
+    fn cost(self) -> f64 {
+        f64::from_bits(self.cost_bits)
+    }
 }
 
 impl PartialEq for Entry {
@@ -79,49 +95,70 @@ impl Ord for Entry {
     /// Reversed, so that `BinaryHeap` pops the cheapest first; ties by node index.
     fn cmp(&self, other: &Self) -> Ordering {
         other
-            .cost
-            .total_cmp(&self.cost)
+            .cost_bits
+            .cmp(&self.cost_bits)
             .then_with(|| other.node.cmp(&self.node))
     }
 }
 
 const NONE: u32 = u32::MAX;
 
-/// Whether an arc may be searched over: passable (traversable, not Blocked) with a usable
-/// weight. A negative or non-finite weight would break Dijkstra, so such arcs are skipped.
+/// Whether an arc of this status and weight may be searched over: passable (traversable, not
+/// Blocked) with a usable weight. A negative or non-finite weight would break Dijkstra, so
+/// such arcs are skipped.
+fn usable(status: u8, weight: f64) -> bool {
+    matches!(status, STATUS_TRAVERSABLE | STATUS_UNKNOWN) && weight >= 0.0 && weight.is_finite()
+}
+
+/// Whether an arc may be searched over ([`usable`] of its status and weight).
 pub(crate) fn arc_usable(graph: &CsrGraph, arc: usize) -> bool {
-    graph.is_passable(arc)
-        && graph
-            .weights
-            .get(arc)
-            .is_some_and(|weight| weight.is_finite() && *weight >= 0.0)
+    match (graph.status.get(arc), graph.weights.get(arc)) {
+        (Some(&status), Some(&weight)) => usable(status, weight),
+        _ => false,
+    }
+}
+
+/// One node's search state, 16 bytes kept together so that a relaxation touches one cache
+/// line of a small array. The predecessor node is not stored: it is the tail of `prev_arc`,
+/// found from the CSR offsets when a path is read back.
+#[derive(Clone, Copy, Debug)]
+struct NodeState {
+    dist: f64,
+    prev_arc: u32,
+    /// The epoch `dist` and `prev_arc` belong to.
+    stamp: u32,
+}
+
+impl Default for NodeState {
+    fn default() -> NodeState {
+        NodeState {
+            dist: f64::INFINITY,
+            prev_arc: NONE,
+            stamp: 0,
+        }
+    }
 }
 
 /// Reusable Dijkstra state.
 #[derive(Debug, Default)]
 pub(crate) struct Search {
-    dist: Vec<f64>,
-    prev_node: Vec<u32>,
-    prev_arc: Vec<u32>,
-    stamp: Vec<u32>,
-    finish: Vec<f64>,
+    state: Vec<NodeState>,
+    /// The epoch a node is a goal of, and its finish cost: read only when a node is settled.
     goal_stamp: Vec<u32>,
+    finish: Vec<f64>,
     epoch: u32,
     heap: BinaryHeap<Entry>,
 }
 
 impl Search {
     fn begin(&mut self, nodes: usize) {
-        if self.dist.len() < nodes {
-            self.dist.resize(nodes, f64::INFINITY);
-            self.prev_node.resize(nodes, NONE);
-            self.prev_arc.resize(nodes, NONE);
-            self.stamp.resize(nodes, 0);
-            self.finish.resize(nodes, 0.0);
+        if self.state.len() < nodes {
+            self.state.resize(nodes, NodeState::default());
             self.goal_stamp.resize(nodes, 0);
+            self.finish.resize(nodes, 0.0);
         }
         if self.epoch == u32::MAX {
-            self.stamp.iter_mut().for_each(|stamp| *stamp = 0);
+            self.state.iter_mut().for_each(|state| state.stamp = 0);
             self.goal_stamp.iter_mut().for_each(|stamp| *stamp = 0);
             self.epoch = 0;
         }
@@ -130,10 +167,9 @@ impl Search {
     }
 
     fn distance(&self, node: usize) -> f64 {
-        if self.stamp.get(node) == Some(&self.epoch) {
-            self.dist.get(node).copied().unwrap_or(f64::INFINITY)
-        } else {
-            f64::INFINITY
+        match self.state.get(node) {
+            Some(state) if state.stamp == self.epoch => state.dist,
+            _ => f64::INFINITY,
         }
     }
 
@@ -155,81 +191,94 @@ impl Search {
         let epoch = self.epoch;
         for goal in goals {
             let slot = goal.node as usize;
+            let (Some(stamp), Some(finish)) =
+                (self.goal_stamp.get_mut(slot), self.finish.get_mut(slot))
+            else {
+                continue;
+            };
             if slot >= nodes || !(goal.finish_cost >= 0.0 && goal.finish_cost.is_finite()) {
                 continue;
             }
-            if self.goal_stamp[slot] != epoch || goal.finish_cost < self.finish[slot] {
-                self.finish[slot] = goal.finish_cost;
+            if *stamp != epoch || goal.finish_cost < *finish {
+                *finish = goal.finish_cost;
             }
-            self.goal_stamp[slot] = epoch;
+            *stamp = epoch;
         }
         let bans = bans.filter(|bans| !bans.is_empty());
         if bans.is_some_and(|bans| bans.nodes.contains(&source)) {
             return None;
         }
-        let source_slot = source as usize;
-        self.dist[source_slot] = 0.0;
-        self.prev_node[source_slot] = NONE;
-        self.prev_arc[source_slot] = NONE;
-        self.stamp[source_slot] = epoch;
-        self.heap.push(Entry {
-            cost: 0.0,
-            node: source,
-        });
+        let source_state = self.state.get_mut(source as usize)?;
+        source_state.dist = 0.0;
+        source_state.prev_arc = NONE;
+        source_state.stamp = epoch;
+        self.heap.push(Entry::new(0.0, source));
         let mut best: Option<(u32, f64)> = None;
-        while let Some(Entry { cost, node }) = self.heap.pop() {
+        while let Some(entry) = self.heap.pop() {
+            let (cost, node) = (entry.cost(), entry.node);
             if best.is_some_and(|(_, total)| cost >= total) {
                 break;
             }
             let slot = node as usize;
-            if cost > self.dist[slot] {
+            let Some(state) = self.state.get(slot) else {
+                continue;
+            };
+            if cost > state.dist {
                 continue; // stale entry (lazy deletion)
             }
             counters.settled += 1;
-            if self.goal_stamp[slot] == epoch {
-                let total = cost + self.finish[slot];
+            if self.goal_stamp.get(slot) == Some(&epoch) {
+                let total = cost + self.finish.get(slot).copied().unwrap_or(0.0);
                 if best.is_none_or(|(_, known)| total < known) {
                     best = Some((node, total));
                 }
             }
-            for arc in graph.arcs(slot) {
-                counters.relaxed += 1;
-                if !arc_usable(graph, arc) {
+            let arcs = graph.arcs(slot);
+            let first_arc = arcs.start;
+            let (Some(heads), Some(weights), Some(statuses)) = (
+                graph.targets.get(arcs.clone()),
+                graph.weights.get(arcs.clone()),
+                graph.status.get(arcs),
+            ) else {
+                continue;
+            };
+            counters.relaxed += heads.len() as u64;
+            for (offset, ((&head, &weight), &status)) in
+                heads.iter().zip(weights).zip(statuses).enumerate()
+            {
+                if !usable(status, weight) {
                     continue;
                 }
-                let (Some(&head), Some(&weight)) = (graph.targets.get(arc), graph.weights.get(arc))
-                else {
-                    continue;
-                };
+                let arc = first_arc + offset;
                 if let Some(bans) = bans {
                     let edge = graph.edge_ids.get(arc).copied().unwrap_or_default();
                     if bans.edges.contains(&edge) || bans.nodes.contains(&head) {
                         continue;
                     }
                 }
-                let head_slot = head as usize;
-                if head_slot >= nodes {
+                let Some(head_state) = self.state.get_mut(head as usize) else {
                     continue;
-                }
+                };
                 let next = cost + weight;
-                if next < self.distance(head_slot) {
-                    self.dist[head_slot] = next;
-                    self.prev_node[head_slot] = node;
-                    self.prev_arc[head_slot] = u32::try_from(arc).unwrap_or(NONE);
-                    self.stamp[head_slot] = epoch;
-                    self.heap.push(Entry {
-                        cost: next,
-                        node: head,
-                    });
+                let known = if head_state.stamp == epoch {
+                    head_state.dist
+                } else {
+                    f64::INFINITY
+                };
+                if next < known {
+                    head_state.dist = next;
+                    head_state.prev_arc = u32::try_from(arc).unwrap_or(NONE);
+                    head_state.stamp = epoch;
+                    self.heap.push(Entry::new(next, head));
                 }
             }
         }
         let (goal, _) = best?;
-        self.path_to(goal)
+        self.path_to(graph, goal)
     }
 
     /// The path the last search found to `node`, walking the predecessors back to the source.
-    fn path_to(&self, node: u32) -> Option<Path> {
+    fn path_to(&self, graph: &CsrGraph, node: u32) -> Option<Path> {
         let slot = node as usize;
         let cost = self.distance(slot);
         if !cost.is_finite() {
@@ -237,12 +286,18 @@ impl Search {
         }
         let mut nodes = vec![node];
         let mut arcs = Vec::new();
-        let mut current = slot;
-        while self.prev_node[current] != NONE {
-            arcs.push(self.prev_arc[current]);
-            nodes.push(self.prev_node[current]);
-            current = self.prev_node[current] as usize;
-            if nodes.len() > self.dist.len() + 1 {
+        let mut current = self.state.get(slot)?;
+        while current.prev_arc != NONE {
+            let arc = current.prev_arc;
+            // The tail of an arc: the last node whose arcs start at or before it.
+            let tail = graph
+                .offsets
+                .partition_point(|&start| start <= arc)
+                .checked_sub(1)?;
+            arcs.push(arc);
+            nodes.push(u32::try_from(tail).ok()?);
+            current = self.state.get(tail)?;
+            if nodes.len() > self.state.len() + 1 {
                 return None; // a cycle in the predecessors would be a kernel bug
             }
         }

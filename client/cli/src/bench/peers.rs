@@ -122,25 +122,6 @@ impl Measured {
     }
 }
 
-/// Times `query` on each query: once to warm up (its answer recorded), then `repetitions`.
-fn measure(
-    count: usize,
-    repetitions: usize,
-    mut query: impl FnMut(usize) -> Result<f64>,
-) -> Result<Measured> {
-    let mut measured = Measured::new();
-    for index in 0..count {
-        measured.costs.push(query(index)?);
-        for _ in 0..repetitions {
-            let started = Instant::now();
-            let cost = query(index)?;
-            measured.samples.push(started.elapsed());
-            std::hint::black_box(cost);
-        }
-    }
-    Ok(measured)
-}
-
 fn relative_error(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(f64::MIN_POSITIVE)
 }
@@ -228,14 +209,6 @@ pub(super) fn bench_peers(
     settled.sort_unstable();
     let count = endpoints.len();
 
-    let mut kernel = Kernel::default();
-    let kernel_run = measure(count, repetitions, |i| {
-        let (_, _, source, target) = endpoints[i];
-        kernel
-            .cost(&kernel_graph, source, target)
-            .context("kernel: no path")
-    })?;
-
     let started = Instant::now();
     let edges = kernel_graph.edges();
     let mut petgraph_graph: UnGraph<(), f64> =
@@ -251,42 +224,88 @@ pub(super) fn bench_peers(
         );
     }
     let petgraph_build_s = started.elapsed().as_secs_f64();
-    let petgraph_run = measure(count, repetitions, |i| {
-        let (_, _, source, target) = endpoints[i];
-        let target = NodeIndex::new(target as usize);
-        let scores = petgraph::algo::dijkstra(
-            &petgraph_graph,
-            NodeIndex::new(source as usize),
-            Some(target),
-            |edge| *edge.weight(),
-        );
-        scores.get(&target).copied().context("petgraph: no path")
-    })?;
 
-    let flat_search = measure(count, repetitions, |i| {
-        let (localized, terminal, _, _) = &endpoints[i];
-        Ok(subsampled
-            .plan_from(&scene, localized, terminal, &options)?
-            .cost_m)
-    })?;
-    let flat_plan = measure(count, repetitions, |i| {
-        let query = &queries[i];
-        Ok(subsampled
-            .plan(&scene, query.start, &query.goal, &options)?
-            .cost_m)
-    })?;
-    let original_search = measure(count, repetitions, |i| {
-        let (localized, terminal, _, _) = &endpoints[i];
-        Ok(original
-            .plan_from(&scene, localized, terminal, &options)?
-            .cost_m)
-    })?;
-    let spade_run = measure(count, repetitions, |i| {
-        let query = &queries[i];
-        Ok(spade
-            .plan(&scene, query.start, &query.goal, &options)?
-            .cost_m)
-    })?;
+    // The in-process peers take turns, query by query and repetition by repetition, so that a
+    // busy spell of the shared machine lands on all of them alike.
+    let mut kernel = Kernel::default();
+    let mut subsampled_plan = subsampled.clone();
+    let mut peers: Vec<Box<dyn FnMut(usize) -> Result<f64> + '_>> = vec![
+        Box::new(|i| {
+            let (_, _, source, target) = endpoints[i];
+            kernel
+                .cost(&kernel_graph, source, target)
+                .context("kernel: no path")
+        }),
+        Box::new(|i| {
+            let (localized, terminal, _, _) = &endpoints[i];
+            Ok(subsampled
+                .plan_from(&scene, localized, terminal, &options)?
+                .cost_m)
+        }),
+        Box::new(|i| {
+            let query = &queries[i];
+            Ok(subsampled_plan
+                .plan(&scene, query.start, &query.goal, &options)?
+                .cost_m)
+        }),
+        Box::new(|i| {
+            let (localized, terminal, _, _) = &endpoints[i];
+            Ok(original
+                .plan_from(&scene, localized, terminal, &options)?
+                .cost_m)
+        }),
+        Box::new(|i| {
+            let (_, _, source, target) = endpoints[i];
+            let target = NodeIndex::new(target as usize);
+            let scores = petgraph::algo::dijkstra(
+                &petgraph_graph,
+                NodeIndex::new(source as usize),
+                Some(target),
+                |edge| *edge.weight(),
+            );
+            scores.get(&target).copied().context("petgraph: no path")
+        }),
+        Box::new(|i| {
+            let query = &queries[i];
+            Ok(spade
+                .plan(&scene, query.start, &query.goal, &options)?
+                .cost_m)
+        }),
+    ];
+    let mut runs: Vec<Measured> = peers.iter().map(|_| Measured::new()).collect();
+    for query in 0..count {
+        for (peer, run) in peers.iter_mut().zip(&mut runs) {
+            run.costs.push(peer(query)?); // warm-up
+        }
+        for _ in 0..repetitions {
+            for (peer, run) in peers.iter_mut().zip(&mut runs) {
+                let started = Instant::now();
+                let cost = peer(query)?;
+                run.samples.push(started.elapsed());
+                std::hint::black_box(cost);
+            }
+        }
+    }
+    drop(peers);
+    let mut runs = runs.into_iter();
+    let (
+        Some(kernel_run),
+        Some(flat_search),
+        Some(flat_plan),
+        Some(original_search),
+        Some(petgraph_run),
+        Some(spade_run),
+    ) = (
+        runs.next(),
+        runs.next(),
+        runs.next(),
+        runs.next(),
+        runs.next(),
+        runs.next(),
+    )
+    else {
+        bail!("a peer has no measurements");
+    };
 
     let optimum = kernel_run.costs.clone();
     let kernel_median = median(&kernel_run.samples);
