@@ -263,6 +263,9 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
     };
     if suite.runs(Suite::Storage) {
         storage_suite(&plan, &work, &mut report)?;
+        if let Some(out) = out {
+            write_results(out, &report)?;
+        }
     }
     if suite.runs(Suite::Planner) {
         for &targets in &plan.planner_targets {
@@ -282,6 +285,9 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
                     report.planner.push(row);
                 }
             }
+        }
+        if let Some(out) = out {
+            write_results(out, &report)?;
         }
     }
     if suite.runs(Suite::Mission) {
@@ -312,6 +318,9 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
             report.plots.extend(plot::mission_plots(out, &mission)?);
         }
         report.mission = Some(mission);
+        if let Some(out) = out {
+            write_results(out, &report)?;
+        }
     }
     if suite.runs(Suite::Peers) {
         let config = CityConfig {
@@ -337,6 +346,9 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
             report.plots.push(plot::peers_plot(out, &peers)?);
         }
         report.peers = Some(peers);
+        if let Some(out) = out {
+            write_results(out, &report)?;
+        }
     }
     if suite.runs(Suite::Cold) {
         let config = CityConfig {
@@ -361,14 +373,21 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
     let json = serde_json::to_string_pretty(&report)?;
     println!("{json}");
     if let Some(out) = out {
-        let path = out.join("report.json");
-        std::fs::write(&path, &json).with_context(|| format!("cannot write {}", path.display()))?;
-        let path = out.join("summary.md");
-        std::fs::write(&path, summary::markdown(&report))
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        write_results(out, &report)?;
         eprintln!("spade bench: results in {}", out.display());
     }
     Ok(())
+}
+
+/// `report.json` and `summary.md` into `out`; written after every suite too, so that a long
+/// run stopped part-way keeps what it measured.
+fn write_results(out: &Path, report: &Report) -> Result<()> {
+    let path = out.join("report.json");
+    std::fs::write(&path, serde_json::to_string_pretty(report)?)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let path = out.join("summary.md");
+    std::fs::write(&path, summary::markdown(report))
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 fn machine() -> Machine {
