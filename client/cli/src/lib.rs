@@ -142,7 +142,7 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Run the benchmarks and print JSON (release builds only give meaningful figures).
+    /// Run the benchmarks: JSON on stdout; with --out, a results folder with tables and plots.
     Bench {
         /// Smaller cities and fewer repetitions, for checking that it runs.
         #[arg(long)]
