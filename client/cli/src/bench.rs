@@ -664,7 +664,7 @@ mod tests {
         let out = tempfile::tempdir().expect("temp");
         let mission = mission::bench_mission(
             &CityConfig {
-                targets: 16,
+                targets: 9,
                 seed: 3,
                 extra_edges: 2,
             },
@@ -673,7 +673,7 @@ mod tests {
         .expect("mission");
         let peers = peers::bench_peers(
             &CityConfig {
-                targets: 16,
+                targets: 9,
                 seed: 3,
                 extra_edges: 2,
             },

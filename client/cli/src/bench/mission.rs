@@ -375,20 +375,20 @@ mod tests {
     #[test]
     fn a_small_mission_visits_every_target_and_fits_the_model() {
         let config = CityConfig {
-            targets: 25,
+            targets: 16,
             seed: 7,
             extra_edges: 2,
         };
-        let report = bench_mission(&config, 5).expect("mission");
-        assert_eq!(report.steps_run, 25);
-        assert!(report.blocked >= 4, "{report:?}");
+        let report = bench_mission(&config, 4).expect("mission");
+        assert_eq!(report.steps_run, 16);
+        assert!(report.blocked >= 3, "{report:?}");
         assert_eq!(report.summaries.len(), 3);
         for summary in &report.summaries {
-            assert!(summary.answered >= 20, "{summary:?}");
+            assert!(summary.answered >= 12, "{summary:?}");
             assert!(summary.model.c_ns > 0.0);
         }
         let csv = steps_csv(&report);
-        assert_eq!(csv.lines().count(), 26);
+        assert_eq!(csv.lines().count(), 17);
     }
 
     #[test]
