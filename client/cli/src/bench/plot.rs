@@ -228,10 +228,12 @@ pub(super) fn peers_plot(dir: &Path, report: &PeersReport) -> Result<String> {
     chart
         .configure_mesh()
         .disable_y_mesh()
-        .y_labels(rows)
+        .y_labels(rows + 1)
+        // A label sits on its bar's lower edge; half a bar (about 36 px a row) up centres it.
+        .y_label_offset(-18)
         .y_label_formatter(&|slot| {
-            labels
-                .get(rows.saturating_sub(slot + 1))
+            rows.checked_sub(slot + 1)
+                .and_then(|row| labels.get(row))
                 .cloned()
                 .unwrap_or_default()
         })
