@@ -48,6 +48,45 @@ pub(super) fn markdown(report: &Report) -> String {
         }
         md.push('\n');
     }
+    for row in &report.open_and_project {
+        let _ = writeln!(
+            md,
+            "## Open the {}-target store ({} records) and project the global graph ({} edges)\n\n| what | first | median of reopens |\n|---|--:|--:|\n| open | {:.0} ms | {:.0} ms |\n| project(global, PathFinding) | {:.1} ms | {:.1} ms |\n\nSpade over that store: planner build {:.2} s, first plan {:.1} ms, warm plan {:.2} ms, {} edges exposed.\n",
+            row.targets,
+            row.records,
+            row.global_edges,
+            row.first_open_ms,
+            row.median_open_ms,
+            row.first_project_global_ms,
+            row.median_project_global_ms,
+            row.planner_build_s,
+            row.cold_plan_us / 1e3,
+            row.warm_plan_median_us / 1e3,
+            row.plan_edges_exposed
+        );
+    }
+    if !report.projection_vs_filter.is_empty() {
+        let _ = writeln!(
+            md,
+            "## Projection index vs filtering every edge of the scope\n\n| targets | K | scope | edges | entries read: index | entries read: filter | index µs | filter µs | filter / index |\n|--:|--:|---|--:|--:|--:|--:|--:|--:|"
+        );
+        for row in &report.projection_vs_filter {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1}x |",
+                row.targets,
+                row.extra_edges,
+                row.scope,
+                row.edges_projected,
+                row.index_entries_read,
+                row.filter_entries_read,
+                row.index_median_us,
+                row.filter_median_us,
+                row.filter_over_index_time
+            );
+        }
+        md.push('\n');
+    }
     if !report.planner.is_empty() {
         let _ = writeln!(
             md,
