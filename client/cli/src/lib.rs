@@ -161,7 +161,7 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Run the benchmarks and print JSON (release builds only give meaningful figures).
+    /// Run the benchmarks: JSON on stdout; with --out, a results folder with tables and plots.
     Bench {
         /// Smaller cities and fewer repetitions, for checking that it runs.
         #[arg(long)]
@@ -169,7 +169,7 @@ pub enum Command {
         /// Which benchmarks.
         #[arg(long, value_enum, default_value = "all")]
         suite: bench::Suite,
-        /// Also write the JSON results to this file.
+        /// Results folder: report.json, summary.md, SVG plots (created if missing).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Folder for the benchmark stores (a temporary folder by default).

@@ -15,7 +15,7 @@ fn status_of(store: &spade_storage::Store, edge_id: EdgeId) -> Option<TraversalS
 
 #[test]
 fn a_blocked_status_lands_in_the_change_record_with_its_reason_and_clearing_restores_it() {
-    let (dir, mut store) = open_temp();
+    let (dir, store) = open_temp();
     let base = store.apply(&small_city()).expect("valid batch").revision;
     let crossing = EdgeId(5);
     let reason = "box [10.0, -1.0, 0.0]..[11.0, 1.0, 2.0] across the crossing, no detour";
@@ -67,7 +67,7 @@ fn a_blocked_status_lands_in_the_change_record_with_its_reason_and_clearing_rest
 
 #[test]
 fn a_status_write_names_a_missing_or_non_traversable_edge() {
-    let (_dir, mut store) = open_temp();
+    let (_dir, store) = open_temp();
     let base = store.apply(&small_city()).expect("valid batch").revision;
     let error = store
         .set_edge_status(EdgeId(1234), TraversalStatus::Blocked, "wall")
@@ -101,7 +101,7 @@ fn a_status_write_names_a_missing_or_non_traversable_edge() {
 
 #[test]
 fn a_status_write_patches_the_cached_local_graph_as_a_rebuild_would_make_it() {
-    let (dir, mut store) = open_temp();
+    let (dir, store) = open_temp();
     store.apply(&small_city()).expect("valid batch");
     let crossing = EdgeId(5);
     let scope = Scope::between(spade_model::NodeId(1), spade_model::NodeId(6));
@@ -137,7 +137,7 @@ fn a_status_write_patches_the_cached_local_graph_as_a_rebuild_would_make_it() {
 
 #[test]
 fn a_cached_graph_already_stale_is_not_patched_but_rebuilt() {
-    let (_dir, mut store) = open_temp();
+    let (_dir, store) = open_temp();
     store.apply(&small_city()).expect("valid batch");
     let crossing = EdgeId(5);
     let scope = Scope::between(spade_model::NodeId(1), spade_model::NodeId(6));
