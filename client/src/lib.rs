@@ -15,7 +15,7 @@
 //!     yaw_rad: 0.0,
 //! };
 //! match client.plan(start, "GoTo building-2").await {
-//!     Ok(route) => println!("{} targets", route.global.map_or(0, |g| g.target_ids.len())),
+//!     Ok(route) => println!("{} targets", route.global_route.map_or(0, |g| g.target_ids.len())),
 //!     Err(spade_client::ClientError::Plan { failure, .. }) => {
 //!         println!("cannot plan: {:?}: {}", failure.reason(), failure.message)
 //!     }
@@ -168,7 +168,9 @@ impl Client {
             goal: goal.to_owned(),
             ..v1::PlanRequest::default()
         };
-        self.plan_with(request).await.map(|response| response.route.unwrap_or_default())
+        self.plan_with(request)
+            .await
+            .map(|response| response.route.unwrap_or_default())
     }
 
     /// Plans with every option of the request.
@@ -184,7 +186,11 @@ impl Client {
     /// # Errors
     /// [`ClientError::Rpc`].
     pub async fn stats(&mut self) -> Result<v1::StoreStats> {
-        Ok(self.store.get_stats(v1::GetStatsRequest {}).await?.into_inner())
+        Ok(self
+            .store
+            .get_stats(v1::GetStatsRequest {})
+            .await?
+            .into_inner())
     }
 
     /// Applies a batch.
@@ -192,7 +198,10 @@ impl Client {
     /// # Errors
     /// [`ClientError::Rpc`]: INVALID_ARGUMENT naming the operation's field, NOT_FOUND,
     /// FAILED_PRECONDITION, RESOURCE_EXHAUSTED for a batch over the server's limit.
-    pub async fn apply(&mut self, request: v1::ApplyBatchRequest) -> Result<v1::ApplyBatchResponse> {
+    pub async fn apply(
+        &mut self,
+        request: v1::ApplyBatchRequest,
+    ) -> Result<v1::ApplyBatchResponse> {
         Ok(self.scene_graph.apply_batch(request).await?.into_inner())
     }
 

@@ -65,7 +65,7 @@ def pose_near(graph, target):
 
 
 def print_route(route):
-    glob = getattr(route, "global")  # `global` is a Python keyword: route.global does not parse
+    glob = route.global_route
     print(f"  planner {planner.PlannerKind.Name(route.planner)}: start pose {route.start_pose_id}"
           f" -> terminal pose {route.terminal_pose_id}")
     print(f"  targets ({len(glob.target_ids)}): {list(glob.target_ids)}")
@@ -111,7 +111,7 @@ def navigate(planner_stub, goal, start, max_steps=1000):
             if kind == "route":
                 local[:] = msg.route.local
                 print(f"  [{msg.goal_seq}] route: {len(msg.route.local)} local poses,"
-                      f" targets {list(getattr(msg.route, 'global').target_ids)}")
+                      f" targets {list(msg.route.global_route.target_ids)}")
             elif kind == "event":
                 print(f"  [{msg.goal_seq}] event {planner.EventKind.Name(msg.event.kind)}")
             else:  # feedback, result or rejected: the last answer to this request

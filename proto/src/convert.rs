@@ -58,7 +58,9 @@ mod model {
     use crate::v1;
 
     fn required<'a, T>(value: &'a Option<T>, path: &str, field: &str) -> WireResult<&'a T> {
-        value.as_ref().ok_or_else(|| WireError::missing(join(path, field)))
+        value
+            .as_ref()
+            .ok_or_else(|| WireError::missing(join(path, field)))
     }
 
     fn finite(value: f64, path: &str) -> WireResult<f64> {
@@ -118,10 +120,7 @@ mod model {
     }
 
     /// An axis-aligned box: finite corners, min <= max on every axis.
-    pub fn aabb_from_wire(
-        aabb: &Option<v1::Aabb>,
-        path: &str,
-    ) -> WireResult<([f64; 3], [f64; 3])> {
+    pub fn aabb_from_wire(aabb: &Option<v1::Aabb>, path: &str) -> WireResult<([f64; 3], [f64; 3])> {
         let aabb = required(aabb, "", path)?;
         let min = required_point(&aabb.min, &join(path, "min"))?;
         let max = required_point(&aabb.max, &join(path, "max"))?;
@@ -248,7 +247,7 @@ mod model {
             optional_id(id).ok_or_else(|| WireError::new(join(path, field), "must be > 0"))
         };
         match inner {
-            v1::scope::Scope::Global(_) => Ok(m::Scope::Global),
+            v1::scope::Scope::GlobalGraph(_) => Ok(m::Scope::Global),
             v1::scope::Scope::WithinId(node) => Ok(m::Scope::Within(id(*node, "within_id")?)),
             v1::scope::Scope::Between(between) => Ok(m::Scope::between(
                 id(between.a_id, "between.a_id")?,
@@ -260,7 +259,7 @@ mod model {
     /// A wire scope.
     pub fn scope_to_wire(scope: m::Scope) -> v1::Scope {
         let inner = match scope {
-            m::Scope::Global => v1::scope::Scope::Global(v1::Global {}),
+            m::Scope::Global => v1::scope::Scope::GlobalGraph(v1::Global {}),
             m::Scope::Within(node) => v1::scope::Scope::WithinId(node.0),
             m::Scope::Between(a, b) => v1::scope::Scope::Between(v1::Between {
                 a_id: a.0,
@@ -506,7 +505,7 @@ mod model {
             terminal_target_id: route.terminal.target.0,
             terminal_level_id: route.terminal.level.0,
             terminal_pose_id: route.terminal.pose.map_or(0, |pose| pose.0),
-            global: Some(global_route_to_wire(&route.targets, route.global_cost_m)),
+            global_route: Some(global_route_to_wire(&route.targets, route.global_cost_m)),
             alternatives: route
                 .alternatives
                 .iter()
@@ -636,7 +635,10 @@ mod model {
         path: &str,
     ) -> WireResult<nav::Obstruction> {
         let Some(obstruction) = &report.obstruction else {
-            return Err(WireError::new(path, "required: one of box, points, edge_id"));
+            return Err(WireError::new(
+                path,
+                "required: one of box, points, edge_id",
+            ));
         };
         Ok(match obstruction {
             v1::obstruction_report::Obstruction::Box(aabb) => {

@@ -8,14 +8,24 @@
 pub mod convert;
 
 /// The generated `spade.v1` package.
-#[allow(clippy::all, clippy::unwrap_used, clippy::wildcard_enum_match_arm, missing_docs)]
+#[allow(
+    clippy::all,
+    clippy::unwrap_used,
+    clippy::wildcard_enum_match_arm,
+    missing_docs
+)]
 pub mod v1 {
     tonic::include_proto!("spade.v1");
 }
 
 /// The standard rich error model (`google.rpc.Status`), whose `details` carry a
 /// [`v1::PlanFailure`].
-#[allow(clippy::all, clippy::unwrap_used, clippy::wildcard_enum_match_arm, missing_docs)]
+#[allow(
+    clippy::all,
+    clippy::unwrap_used,
+    clippy::wildcard_enum_match_arm,
+    missing_docs
+)]
 pub mod rpc {
     tonic::include_proto!("google.rpc");
 }

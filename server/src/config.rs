@@ -154,7 +154,10 @@ impl Limits {
         let as_u64 = |value: usize| u64::try_from(value).unwrap_or(u64::MAX);
         positive("max_message_bytes", as_u64(self.max_message_bytes))?;
         positive("max_batch_ops", as_u64(self.max_batch_ops))?;
-        positive("max_concurrent_streams", u64::from(self.max_concurrent_streams))?;
+        positive(
+            "max_concurrent_streams",
+            u64::from(self.max_concurrent_streams),
+        )?;
         positive("max_navigations", as_u64(self.max_navigations))?;
         positive("max_points_per_report", as_u64(self.max_points_per_report))?;
         positive("default_timeout_ms", self.default_timeout_ms)?;

@@ -135,7 +135,9 @@ pub async fn serve(
     health
         .set_serving::<ObstructionsServer<obstructions::ObstructionsService>>()
         .await;
-    health.set_serving::<TasksServer<tasks::TasksService>>().await;
+    health
+        .set_serving::<TasksServer<tasks::TasksService>>()
+        .await;
     health
         .set_serving::<StoreServer<store_service::StoreService>>()
         .await;

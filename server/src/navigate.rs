@@ -108,7 +108,8 @@ async fn run(
         }
         let seq = last_seq;
         let worker = state.clone();
-        let handled = tokio::task::spawn_blocking(move || handle(&worker, goal, request, seq)).await;
+        let handled =
+            tokio::task::spawn_blocking(move || handle(&worker, goal, request, seq)).await;
         let handled = match handled {
             Ok(handled) => handled,
             Err(error) => {
@@ -148,7 +149,11 @@ fn rejected(goal_seq: u64, field: &str, reason: &str) -> v1::NavigateResponse {
     )
 }
 
-fn result(goal_seq: u64, code: v1::ResultCode, failure: Option<v1::PlanFailure>) -> v1::NavigateResponse {
+fn result(
+    goal_seq: u64,
+    code: v1::ResultCode,
+    failure: Option<v1::PlanFailure>,
+) -> v1::NavigateResponse {
     message(
         goal_seq,
         Out::Result(v1::NavigationResult {
@@ -234,18 +239,18 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
         In::Obstruction(report) => with_goal(goal, seq, "obstruction", |goal| {
             let obstruction = obstruction_from_wire(&report, "obstruction")
                 .map_err(|error| Box::new(rejected(goal.seq, &error.field, &error.reason)))?;
-            if let spade_navigation::Obstruction::Points(points) = &obstruction {
-                if points.len() > state.limits.max_points_per_report {
-                    return Err(Box::new(rejected(
-                        goal.seq,
-                        "obstruction.points",
-                        &format!(
-                            "{} points, more than this server's limit of {}",
-                            points.len(),
-                            state.limits.max_points_per_report
-                        ),
-                    )));
-                }
+            if let spade_navigation::Obstruction::Points(points) = &obstruction
+                && points.len() > state.limits.max_points_per_report
+            {
+                return Err(Box::new(rejected(
+                    goal.seq,
+                    "obstruction.points",
+                    &format!(
+                        "{} points, more than this server's limit of {}",
+                        points.len(),
+                        state.limits.max_points_per_report
+                    ),
+                )));
             }
             let mut scene = state.scene();
             let outcome = goal
@@ -332,7 +337,10 @@ fn start(state: &State, request: &v1::NavigateGoal, seq: u64) -> Handled {
     let or_default = |value: f64, default: f64| if value == 0.0 { default } else { value };
     let speed_m_per_s = or_default(request.speed_m_per_s, DEFAULT_SPEED_M_PER_S);
     if !(speed_m_per_s.is_finite() && speed_m_per_s > 0.0) {
-        return invalid("speed_m_per_s", format!("must be finite and > 0, got {speed_m_per_s}"));
+        return invalid(
+            "speed_m_per_s",
+            format!("must be finite and > 0, got {speed_m_per_s}"),
+        );
     }
     let radius_m = or_default(request.robot_radius_m, DEFAULT_RADIUS_M);
     let height_m = or_default(request.robot_height_m, DEFAULT_HEIGHT_M.max(2.0 * radius_m));
@@ -385,7 +393,10 @@ fn report(mut goal: Goal, mut messages: Vec<v1::NavigateResponse>) -> Handled {
     goal.sent = events.len();
     let ended = goal.navigation.outcome().cloned();
     if route_changed && ended.is_none() {
-        messages.push(message(goal.seq, Out::Route(route_update(&goal.navigation))));
+        messages.push(message(
+            goal.seq,
+            Out::Route(route_update(&goal.navigation)),
+        ));
     }
     if ended.is_none() {
         messages.push(message(goal.seq, Out::Feedback(progress(&goal))));
@@ -432,7 +443,7 @@ fn route_update(navigation: &Navigation) -> v1::RouteUpdate {
     let remaining: &[RoutePose] = navigation.remaining_poses();
     let (targets, cost_m) = navigation.global_route();
     v1::RouteUpdate {
-        global: Some(global_route_to_wire(targets, cost_m)),
+        global_route: Some(global_route_to_wire(targets, cost_m)),
         local: remaining.iter().map(route_pose_to_wire).collect(),
         waypoints: navigation
             .waypoints_m()
@@ -446,7 +457,9 @@ fn polyline_length_m(points: &[[f64; 3]]) -> f64 {
     points
         .windows(2)
         .map(|pair| match pair {
-            [a, b] => ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
+            [a, b] => {
+                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+            }
             _ => 0.0,
         })
         .sum()

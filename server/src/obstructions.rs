@@ -11,9 +11,7 @@ use std::sync::Arc;
 use spade_geometry::{MapConfig, OccupancyMap, Robot};
 use spade_model::{EdgeId, Layer, Relation, TraversalStatus};
 use spade_proto::convert::{aabb_from_wire, points_from_wire, status_from_wire};
-use spade_proto::v1::{
-    self, obstructions_server::Obstructions, report_obstacle_request::Obstacle,
-};
+use spade_proto::v1::{self, obstructions_server::Obstructions, report_obstacle_request::Obstacle};
 use spade_storage::{STATUS_SESSION, WriteBatch};
 use tonic::{Request, Response, Status};
 
@@ -91,7 +89,11 @@ fn edges_meeting(
     let (min, max) = shape.bounds();
     let centre = [0, 1, 2].map(|axis| 0.5 * (min[axis] + max[axis]));
     let half = [0, 1, 2].map(|axis| 0.5 * (max[axis] - min[axis]));
-    let reach = robot.half_extents_m().iter().fold(0.0_f64, |a, b| a.max(*b)) + RESOLUTION_M;
+    let reach = robot
+        .half_extents_m()
+        .iter()
+        .fold(0.0_f64, |a, b| a.max(*b))
+        + RESOLUTION_M;
     let config = MapConfig {
         resolution_m: RESOLUTION_M,
         half_extents_m: half.map(|half| half + reach + 1.0),
@@ -151,7 +153,7 @@ fn write_statuses(
     let mut ids: Vec<EdgeId> = Vec::new();
     for mut edge in edges {
         if let Relation::Traversable { status, .. } = &mut edge.relation {
-            *status = status_to.clone();
+            *status = status_to;
         }
         ids.push(edge.id);
         batch.upsert_edge(edge);
@@ -201,7 +203,11 @@ impl Obstructions for ObstructionsService {
         let request = request.into_inner();
         let shape = match &request.obstacle {
             None => {
-                return Err(status::invalid(MESSAGE, "obstacle", "required: box or points"));
+                return Err(status::invalid(
+                    MESSAGE,
+                    "obstacle",
+                    "required: box or points",
+                ));
             }
             Some(Obstacle::Box(aabb)) => {
                 let (min, max) = aabb_from_wire(&Some(*aabb), "box")

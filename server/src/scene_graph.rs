@@ -86,8 +86,7 @@ fn batch_from_wire(request: &v1::ApplyBatchRequest, max_ops: usize) -> Result<Wr
 
 fn changes_nodes(batch: &WriteBatch) -> bool {
     batch.ops().iter().any(|op| match op {
-        spade_storage::Op::UpsertNode(_)
-        | spade_storage::Op::DeleteNode { .. } => true,
+        spade_storage::Op::UpsertNode(_) | spade_storage::Op::DeleteNode { .. } => true,
         spade_storage::Op::UpsertEdge(_) | spade_storage::Op::DeleteEdge { .. } => false,
     })
 }
@@ -187,10 +186,10 @@ impl SceneGraph for SceneGraphService {
             .map_err(|error| status::wire("ListChildrenRequest", error))?;
         let state = self.state.clone();
         let list = blocking(move || {
-            if let Scope::Within(parent) = scope {
-                if state.store.node(parent).map_err(status::store)?.is_none() {
-                    return Err(Status::not_found(format!("node {parent} not found")));
-                }
+            if let Scope::Within(parent) = scope
+                && state.store.node(parent).map_err(status::store)?.is_none()
+            {
+                return Err(Status::not_found(format!("node {parent} not found")));
             }
             if let Scope::Between(..) = scope {
                 return Err(status::invalid(
@@ -247,8 +246,8 @@ impl SceneGraph for SceneGraphService {
                 .filter(|node| node.0 > request.after_id)
                 .collect();
             let more = ids.len() > limit;
-            let mut list = node_list(&state.store, ids.get(..limit).unwrap_or(&ids))
-                .map_err(status::store)?;
+            let mut list =
+                node_list(&state.store, ids.get(..limit).unwrap_or(&ids)).map_err(status::store)?;
             if more {
                 list.next_after_id = list.nodes.last().map_or(0, |last| last.id);
             }
@@ -292,9 +291,9 @@ impl SceneGraph for SceneGraphService {
         }
         let layer: Option<Layer> = match request.layer {
             0 => None,
-            layer => {
-                Some(layer_from_wire(layer, "layer").map_err(|error| status::wire(MESSAGE, error))?)
-            }
+            layer => Some(
+                layer_from_wire(layer, "layer").map_err(|error| status::wire(MESSAGE, error))?,
+            ),
         };
         let limit = page_size(request.limit, MESSAGE)?;
         let state = self.state.clone();

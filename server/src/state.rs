@@ -43,7 +43,11 @@ impl State {
     ///
     /// # Errors
     /// As [`PoseIndex::build`].
-    pub fn new(store: Store, limits: Limits, shutdown: watch::Receiver<bool>) -> Result<State, PlanError> {
+    pub fn new(
+        store: Store,
+        limits: Limits,
+        shutdown: watch::Receiver<bool>,
+    ) -> Result<State, PlanError> {
         let index = Arc::new(PoseIndex::build(&SharedScene(&store))?);
         Ok(State {
             store,

@@ -60,7 +60,9 @@ impl StoreRpc for StoreService {
         let state = self.state.clone();
         let record = blocking(move || state.store.change(revision).map_err(status::store)).await?;
         let Some(record) = record else {
-            return Err(Status::not_found(format!("no revision {revision} in the store")));
+            return Err(Status::not_found(format!(
+                "no revision {revision} in the store"
+            )));
         };
         Ok(Response::new(v1::ChangeRecord {
             revision: record.revision,

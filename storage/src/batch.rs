@@ -509,20 +509,20 @@ impl<'s> Stage<'s> {
             });
         }
         staged_names.insert((scope, node.name.clone()), node.id);
-        if let Some(owner) = self.store.child_by_name(scope, &node.name)? {
-            if owner != node.id {
-                self.load_node(owner)?;
-                let still_named = self
-                    .node(owner)
-                    .is_some_and(|other| other.name == node.name);
-                if still_named {
-                    return Err(Error::DuplicateSiblingName {
-                        node_id: node.id,
-                        name: node.name.clone(),
-                        other_id: owner,
-                        scope,
-                    });
-                }
+        if let Some(owner) = self.store.child_by_name(scope, &node.name)?
+            && owner != node.id
+        {
+            self.load_node(owner)?;
+            let still_named = self
+                .node(owner)
+                .is_some_and(|other| other.name == node.name);
+            if still_named {
+                return Err(Error::DuplicateSiblingName {
+                    node_id: node.id,
+                    name: node.name.clone(),
+                    other_id: owner,
+                    scope,
+                });
             }
         }
 
@@ -562,13 +562,12 @@ impl<'s> Stage<'s> {
                 transition_level: Some(level_id),
                 ..
             }) = self.node(target_id).map(|target| &target.fields)
+                && *level_id == node_id
             {
-                if *level_id == node_id {
-                    return Err(Error::TransitionLevelDeleted {
-                        target_id,
-                        level_id: node_id,
-                    });
-                }
+                return Err(Error::TransitionLevelDeleted {
+                    target_id,
+                    level_id: node_id,
+                });
             }
         }
         Ok(())

@@ -84,10 +84,10 @@ fn recompute(store: &Store) -> Result<Expected> {
         node_index_entries(&node).into_iter().for_each(&mut push);
     }
     for (&node_id, parent) in &parents {
-        if let Some(parent) = parent {
-            if !parents.contains_key(parent) {
-                problems.push(format!("node {node_id}: parent {parent} does not exist"));
-            }
+        if let Some(parent) = parent
+            && !parents.contains_key(parent)
+        {
+            problems.push(format!("node {node_id}: parent {parent} does not exist"));
         }
     }
     let ancestry =

@@ -387,10 +387,10 @@ impl Store {
             }
             let graph = std::sync::Arc::make_mut(graph);
             for (arc, id) in graph.edge_ids.iter().enumerate() {
-                if *id == edge_id.0 {
-                    if let Some(slot) = graph.status.get_mut(arc) {
-                        *slot = code;
-                    }
+                if *id == edge_id.0
+                    && let Some(slot) = graph.status.get_mut(arc)
+                {
+                    *slot = code;
                 }
             }
             graph.revision = revision;
@@ -495,7 +495,10 @@ impl Store {
         let range = match start {
             Some(start) => self.trees.nodes.range(start..),
             // Nothing comes after u64::MAX: an empty range.
-            None => self.trees.nodes.range(keys::id(u64::MAX)..keys::id(u64::MAX)),
+            None => self
+                .trees
+                .nodes
+                .range(keys::id(u64::MAX)..keys::id(u64::MAX)),
         };
         range.map(|entry| {
             let (key, value) = entry?;

@@ -150,10 +150,10 @@ impl Store {
                 .graph_cache()
                 .read()
                 .unwrap_or_else(std::sync::PoisonError::into_inner);
-            if let Some(graph) = cache.get(&key) {
-                if graph.revision >= touched {
-                    return Ok(graph.clone());
-                }
+            if let Some(graph) = cache.get(&key)
+                && graph.revision >= touched
+            {
+                return Ok(graph.clone());
             }
         }
         let snapshot = self.snapshot_shared(scope, mode)?;

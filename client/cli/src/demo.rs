@@ -98,7 +98,10 @@ pub fn run(config: &DemoConfig) -> Result<()> {
         .clone()
         .unwrap_or_else(|| temporary.path().join("spade-demo-city"));
 
-    eprintln!("[1/4] generating a city of {} targets (seed {})", config.targets, config.seed);
+    eprintln!(
+        "[1/4] generating a city of {} targets (seed {})",
+        config.targets, config.seed
+    );
     let city = City::generate(&CityConfig {
         targets: config.targets,
         seed: config.seed,
@@ -108,7 +111,10 @@ pub fn run(config: &DemoConfig) -> Result<()> {
         let store = spade_migrations::open(&db)
             .with_context(|| format!("cannot open store {}", db.display()))?;
         if store.revision()? > 0 {
-            bail!("store {} already holds a map; give an empty folder", db.display());
+            bail!(
+                "store {} already holds a map; give an empty folder",
+                db.display()
+            );
         }
         let report = load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
         eprintln!(
@@ -231,7 +237,13 @@ async fn exchange(
                 }
                 eprintln!(
                     "      goal {} event {:>3} {:<16} edges exposed {:>7}  {:>7} µs  at ({:.0}, {:.0})",
-                    message.goal_seq, event.step, name, event.edges_exposed, event.micros, robot_m[0], robot_m[1]
+                    message.goal_seq,
+                    event.step,
+                    name,
+                    event.edges_exposed,
+                    event.micros,
+                    robot_m[0],
+                    robot_m[1]
                 );
             }
             Some(Out::Route(update)) => {
@@ -259,12 +271,18 @@ async fn exchange(
                     | v1::ResultCode::Failed => mission.unreachable += 1,
                 }
                 let code = result.code().as_str_name();
-                let why = result.failure.map(|failure| failure.message).unwrap_or_default();
+                let why = result
+                    .failure
+                    .map(|failure| failure.message)
+                    .unwrap_or_default();
                 eprintln!("      goal {} ended: {code} {why}", message.goal_seq);
                 return Ok(true);
             }
             Some(Out::Rejected(rejected)) => {
-                let why = rejected.failure.map(|failure| failure.message).unwrap_or_default();
+                let why = rejected
+                    .failure
+                    .map(|failure| failure.message)
+                    .unwrap_or_default();
                 bail!("the server rejected a request: {why}");
             }
             None => {}
@@ -429,7 +447,10 @@ fn print_summary(mission: &Mission, obstructions: &[HiddenObstruction], started:
         mission.distance_m,
         mission.trajectory_m.len().saturating_sub(1)
     );
-    println!("  wall time        {:.1} s", started.elapsed().as_secs_f64());
+    println!(
+        "  wall time        {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
 }
 
 /// The SVG: streets (ground-level traversable pose edges), targets, obstructions (perceived ones
@@ -443,8 +464,11 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
         .iter()
         .map(|node| (node.id, node.position))
         .collect();
-    let layer_of: BTreeMap<NodeId, Layer> =
-        city.nodes.iter().map(|node| (node.id, node.layer())).collect();
+    let layer_of: BTreeMap<NodeId, Layer> = city
+        .nodes
+        .iter()
+        .map(|node| (node.id, node.layer()))
+        .collect();
     let (mut min_x, mut min_y, mut max_x, mut max_y) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for node in &city.nodes {
         min_x = min_x.min(node.position[0]);
@@ -469,7 +493,12 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
         .set("width", 1000)
         .set("height", (1000.0 * height / width).round())
         .set("font-family", "sans-serif")
-        .add(Rectangle::new().set("width", width).set("height", height).set("fill", "#fbfbf8"));
+        .add(
+            Rectangle::new()
+                .set("width", width)
+                .set("height", height)
+                .set("fill", "#fbfbf8"),
+        );
 
     for edge in &city.edges {
         let Relation::Traversable { .. } = edge.relation else {
@@ -492,7 +521,11 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
                 .set("stroke-width", stroke),
         );
     }
-    for node in city.nodes.iter().filter(|node| node.layer() == Layer::Target) {
+    for node in city
+        .nodes
+        .iter()
+        .filter(|node| node.layer() == Layer::Target)
+    {
         let goal = mission.goal_targets.contains(&node.id);
         document = document.add(
             Rectangle::new()
@@ -510,8 +543,14 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
             Rectangle::new()
                 .set("x", sx(obstruction.min_m[0]))
                 .set("y", sy(obstruction.max_m[1]))
-                .set("width", (obstruction.max_m[0] - obstruction.min_m[0]).max(0.5))
-                .set("height", (obstruction.max_m[1] - obstruction.min_m[1]).max(0.5))
+                .set(
+                    "width",
+                    (obstruction.max_m[0] - obstruction.min_m[0]).max(0.5),
+                )
+                .set(
+                    "height",
+                    (obstruction.max_m[1] - obstruction.min_m[1]).max(0.5),
+                )
                 .set("fill", if seen { "#d62728" } else { "none" })
                 .set("stroke", "#d62728")
                 .set("stroke-width", stroke),
@@ -563,18 +602,17 @@ fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> S
         "red boxes: obstructions perceived (outline: never seen) · dots: geometric detour \
          (orange), local replan (purple), global replan (red), goal reached (green)",
     ];
-    document = document
-        .add(
-            Text::new(format!(
-                "SPADE demo: {} targets, {} goals reached of {}",
-                city.config.targets,
-                mission.reached,
-                mission.goal_targets.len()
-            ))
-            .set("x", margin)
-            .set("y", 1.2 * font)
-            .set("font-size", 1.2 * font),
-        );
+    document = document.add(
+        Text::new(format!(
+            "SPADE demo: {} targets, {} goals reached of {}",
+            city.config.targets,
+            mission.reached,
+            mission.goal_targets.len()
+        ))
+        .set("x", margin)
+        .set("y", 1.2 * font)
+        .set("font-size", 1.2 * font),
+    );
     for (line, text) in legend.iter().enumerate() {
         document = document.add(
             Text::new(*text)

@@ -16,8 +16,8 @@ use spade_sim::{City, CityConfig};
 use spade_storage::{Stats, Store};
 
 pub mod bench;
-pub mod ingest;
 pub mod demo;
+pub mod ingest;
 pub mod plan;
 pub mod remote;
 pub mod simulate;

@@ -123,8 +123,15 @@ pub fn plan(addr: &str, request: v1::PlanRequest, json: bool) -> Result<()> {
             return print_json(&response);
         }
         let route = response.route.unwrap_or_default();
-        let targets = route.global.as_ref().map_or(0, |global| global.target_ids.len());
-        let poses: usize = route.segments.iter().map(|segment| segment.poses.len()).sum();
+        let targets = route
+            .global_route
+            .as_ref()
+            .map_or(0, |global| global.target_ids.len());
+        let poses: usize = route
+            .segments
+            .iter()
+            .map(|segment| segment.poses.len())
+            .sum();
         let stats = route.stats.unwrap_or_default();
         println!(
             "route over {targets} targets, {poses} poses, cost {:.1} m (revision {}); {} edges \
@@ -225,7 +232,7 @@ pub fn clear(
 /// The server's refusal.
 pub fn subsample(addr: &str, scope: spade_model::Scope, mode: spade_model::TaskMode) -> Result<()> {
     let scope = match scope {
-        spade_model::Scope::Global => v1::scope::Scope::Global(v1::Global {}),
+        spade_model::Scope::Global => v1::scope::Scope::GlobalGraph(v1::Global {}),
         spade_model::Scope::Within(node) => v1::scope::Scope::WithinId(node.0),
         spade_model::Scope::Between(a, b) => v1::scope::Scope::Between(v1::Between {
             a_id: a.0,

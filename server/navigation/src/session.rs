@@ -261,7 +261,12 @@ impl Navigation {
         let positions: Vec<[f64; 3]> = targets
             .iter()
             .skip_while(|target| **target != self.segment.to_target)
-            .filter_map(|target| self.planner.index().target(*target).map(|entry| entry.position))
+            .filter_map(|target| {
+                self.planner
+                    .index()
+                    .target(*target)
+                    .map(|entry| entry.position)
+            })
             .collect();
         positions
             .windows(2)
@@ -341,12 +346,10 @@ impl Navigation {
         let entered_next = self.segment.from_target != self.segment.to_target
             && at.target == self.segment.to_target;
         self.at = at;
-        if !entered_next {
-            if let Some(index) = on_route {
-                self.progress = index;
-                self.check_reached(started);
-                return Ok(());
-            }
+        if !entered_next && let Some(index) = on_route {
+            self.progress = index;
+            self.check_reached(started);
+            return Ok(());
         }
         // Into the next target (the paper's "localised within the local layers of T_i+1"),
         // or off the route: plan on from here.
@@ -402,14 +405,13 @@ impl Navigation {
         self.map.clear_box(min_m, max_m)?;
         let mut free = Vec::new();
         for blocked in self.blocked.values() {
-            if let Some((from_m, to_m)) = blocked.stretch_m {
-                if self
+            if let Some((from_m, to_m)) = blocked.stretch_m
+                && self
                     .map
                     .check_route(&self.config.robot, &[from_m, to_m])?
                     .is_free()
-                {
-                    free.push(blocked.edge_id);
-                }
+            {
+                free.push(blocked.edge_id);
             }
         }
         let caused: Vec<EdgeId> = self

@@ -531,16 +531,16 @@ impl PoseIndex {
                 keep(feature.position, feature.id);
             }
         }
-        if wants(Layer::Pose) {
-            if let Some(tree) = &self.tree {
-                for hit in tree.within_unsorted::<SquaredEuclidean>(&point, radius_sq) {
-                    let slot = usize::try_from(hit.item).ok();
-                    let pose = slot
-                        .and_then(|item| self.tree_slots.get(item))
-                        .and_then(|slot| self.poses.get(*slot));
-                    if let Some(pose) = pose {
-                        hits.push((hit.distance, pose.id));
-                    }
+        if wants(Layer::Pose)
+            && let Some(tree) = &self.tree
+        {
+            for hit in tree.within_unsorted::<SquaredEuclidean>(&point, radius_sq) {
+                let slot = usize::try_from(hit.item).ok();
+                let pose = slot
+                    .and_then(|item| self.tree_slots.get(item))
+                    .and_then(|slot| self.poses.get(*slot));
+                if let Some(pose) = pose {
+                    hits.push((hit.distance, pose.id));
                 }
             }
         }

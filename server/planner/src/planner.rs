@@ -521,17 +521,17 @@ fn split_by_target(poses: &[RoutePose], terminal_target: NodeId) -> Vec<Segment>
     let mut segments: Vec<Segment> = Vec::new();
     let mut current: Vec<RoutePose> = Vec::new();
     for pose in poses {
-        if let Some(last) = current.last().copied() {
-            if last.target != pose.target {
-                current.push(*pose);
-                segments.push(segment_of(last.target, pose.target, current));
-                current = vec![RoutePose {
-                    via_edge: None,
-                    edge_cost_m: 0.0,
-                    ..*pose
-                }];
-                continue;
-            }
+        if let Some(last) = current.last().copied()
+            && last.target != pose.target
+        {
+            current.push(*pose);
+            segments.push(segment_of(last.target, pose.target, current));
+            current = vec![RoutePose {
+                via_edge: None,
+                edge_cost_m: 0.0,
+                ..*pose
+            }];
+            continue;
         }
         current.push(*pose);
     }

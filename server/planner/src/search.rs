@@ -389,10 +389,10 @@ impl Search {
 /// Bans every edge between the nodes at CSR indexes `from` and `to`.
 pub(crate) fn ban_between(graph: &CsrGraph, from: u32, to: u32, bans: &mut Bans) {
     for arc in graph.arcs(from as usize) {
-        if graph.targets.get(arc) == Some(&to) {
-            if let Some(edge) = graph.edge_ids.get(arc) {
-                bans.edges.insert(*edge);
-            }
+        if graph.targets.get(arc) == Some(&to)
+            && let Some(edge) = graph.edge_ids.get(arc)
+        {
+            bans.edges.insert(*edge);
         }
     }
 }

@@ -237,10 +237,10 @@ impl Model {
     fn is_valid_after(&self, before: &Model) -> bool {
         let mut names = BTreeSet::new();
         for node in self.nodes.values() {
-            if let Some(old) = before.nodes.get(&node.id) {
-                if old.parent != node.parent {
-                    return false;
-                }
+            if let Some(old) = before.nodes.get(&node.id)
+                && old.parent != node.parent
+            {
+                return false;
             }
             if let Some(parent) = node.parent {
                 match self.nodes.get(&parent) {

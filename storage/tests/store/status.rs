@@ -1,6 +1,5 @@
 //! Status writes through `SceneWrite`: durable, versioned, with their reason.
 
-use spade_model::read::SceneWrite;
 use spade_model::{EdgeId, Relation, Scope, TaskMode, TraversalStatus};
 use spade_storage::{Error, STATUS_SESSION};
 

@@ -180,10 +180,10 @@ impl City {
             let (col, row) = target.cell;
             // Right and up neighbours: every row is a chain, every column too, and the last
             // (partial) row hangs off the full row below it, so the targets are connected.
-            if col + 1 < side {
-                if let Some(right) = placed.get(index + 1) {
-                    builder.join_targets(target, right);
-                }
+            if col + 1 < side
+                && let Some(right) = placed.get(index + 1)
+            {
+                builder.join_targets(target, right);
             }
             if let Some(up) = placed.get(index + side) {
                 builder.join_targets(target, up);

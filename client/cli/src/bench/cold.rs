@@ -269,10 +269,9 @@ impl SceneRead for RecordsScene<'_> {
             .read()
             .unwrap_or_else(PoisonError::into_inner)
             .get(&(scope, mode))
+            && graph.revision >= touched
         {
-            if graph.revision >= touched {
-                return Ok(graph.clone());
-            }
+            return Ok(graph.clone());
         }
         let projection = self.store.project(scope, mode)?;
         let edges: Vec<Edge> = projection.edges;

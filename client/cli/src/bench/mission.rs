@@ -224,26 +224,26 @@ pub(super) fn bench_mission(config: &CityConfig, block_every: usize) -> Result<M
     let mut rebuilds = Vec::new();
     for (step, name) in order.iter().enumerate() {
         let goal = format!("GoTo {name}");
-        if block_every > 0 && step % block_every == block_every - 1 {
-            if let Some(spade) = planners.first_mut() {
-                if let Ok(route) = spade.plan(&scene, start, &goal, &options) {
-                    let edges: Vec<_> = route
-                        .poses()
-                        .iter()
-                        .filter_map(|pose| pose.via_edge)
-                        .collect();
-                    if let Some(edge) = edges.get(edges.len() / 2) {
-                        scene
-                            .set_edge_status(*edge, TraversalStatus::Blocked, "bench obstruction")
-                            .context("blocking an edge")?;
-                        blocked += 1;
-                        for planner in planners.iter_mut().skip(1) {
-                            let started = Instant::now();
-                            *planner = Planner::with_index(&scene, index.clone(), planner.kind())?;
-                            if planner.kind() == PlannerKind::Flat {
-                                rebuilds.push(started.elapsed());
-                            }
-                        }
+        if block_every > 0
+            && step % block_every == block_every - 1
+            && let Some(spade) = planners.first_mut()
+            && let Ok(route) = spade.plan(&scene, start, &goal, &options)
+        {
+            let edges: Vec<_> = route
+                .poses()
+                .iter()
+                .filter_map(|pose| pose.via_edge)
+                .collect();
+            if let Some(edge) = edges.get(edges.len() / 2) {
+                scene
+                    .set_edge_status(*edge, TraversalStatus::Blocked, "bench obstruction")
+                    .context("blocking an edge")?;
+                blocked += 1;
+                for planner in planners.iter_mut().skip(1) {
+                    let started = Instant::now();
+                    *planner = Planner::with_index(&scene, index.clone(), planner.kind())?;
+                    if planner.kind() == PlannerKind::Flat {
+                        rebuilds.push(started.elapsed());
                     }
                 }
             }

@@ -114,10 +114,10 @@ pub fn oracle_cost(scene: &MemoryScene, start: NodeId, goals: &[NodeId]) -> Opti
             let (Some(&a), Some(&b)) = (at.get(&edge.src), at.get(&edge.dst)) else {
                 return;
             };
-            if let Relation::Traversable { cost, status } = edge.relation {
-                if status != TraversalStatus::Blocked {
-                    graph.add_edge(a, b, cost);
-                }
+            if let Relation::Traversable { cost, status } = edge.relation
+                && status != TraversalStatus::Blocked
+            {
+                graph.add_edge(a, b, cost);
             }
         })
         .expect("infallible");

@@ -36,7 +36,10 @@ fn target(id: u64, name: &str, x: f64) -> v1::Node {
 fn assert_refused(error: &ClientError, code: Code, names: &str) {
     assert_eq!(error.code(), code, "{error}");
     let message = error.to_string();
-    assert!(message.contains(names), "{message:?} does not name {names:?}");
+    assert!(
+        message.contains(names),
+        "{message:?} does not name {names:?}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -63,7 +66,10 @@ async fn bad_input_gets_its_status_naming_the_field_and_changes_nothing() {
         z: 0.0,
     });
     let refused = client
-        .apply(batch(vec![upsert(target(free_id + 1, "fine", 5.0)), upsert(nan)]))
+        .apply(batch(vec![
+            upsert(target(free_id + 1, "fine", 5.0)),
+            upsert(nan),
+        ]))
         .await
         .expect_err("a NaN position is refused");
     assert_refused(&refused, Code::InvalidArgument, "position[1]");
@@ -91,7 +97,11 @@ async fn bad_input_gets_its_status_naming_the_field_and_changes_nothing() {
         .apply(batch(vec![dangling]))
         .await
         .expect_err("a dangling edge is refused");
-    assert_refused(&refused, Code::InvalidArgument, &format!("{}", free_id + 50));
+    assert_refused(
+        &refused,
+        Code::InvalidArgument,
+        &format!("{}", free_id + 50),
+    );
 
     let refused = client
         .plan(

@@ -44,10 +44,13 @@ fn events(messages: &[v1::NavigateResponse]) -> Vec<v1::EventKind> {
 }
 
 fn route(messages: &[v1::NavigateResponse]) -> Option<v1::RouteUpdate> {
-    messages.iter().rev().find_map(|message| match &message.response {
-        Some(Out::Route(update)) => Some(update.clone()),
-        _ => None,
-    })
+    messages
+        .iter()
+        .rev()
+        .find_map(|message| match &message.response {
+            Some(Out::Route(update)) => Some(update.clone()),
+            _ => None,
+        })
 }
 
 fn last(messages: &[v1::NavigateResponse]) -> &Out {
@@ -117,7 +120,10 @@ async fn ingest_plan_obstruct_and_replan_through_the_navigate_stream() {
     for _ in 0..10_000 {
         let at = local.iter().position(|pose| pose.pose_id == current);
         let next = at.and_then(|at| local.get(at + 1)).expect("a next pose");
-        assert_ne!(next.via_edge_id, door, "the route never takes the Blocked edge");
+        assert_ne!(
+            next.via_edge_id, door,
+            "the route never takes the Blocked edge"
+        );
         let answer = exchange(
             &mut navigator,
             In::RobotState(v1::RobotPose {
@@ -141,7 +147,9 @@ async fn ingest_plan_obstruct_and_replan_through_the_navigate_stream() {
                 server.stop().await;
                 return;
             }
-            other => panic!("unexpected {other:?}"),
+            other @ (Out::Route(_) | Out::Event(_) | Out::Rejected(_)) => {
+                panic!("unexpected {other:?}")
+            }
         }
     }
     panic!("the robot never reached the goal");
@@ -200,7 +208,11 @@ async fn a_goal_that_names_nothing_fails_with_its_candidates() {
     assert_eq!(failure.reason(), v1::FailureReason::GoalUnknown);
     assert!(failure.candidates.contains(&names[1]), "{failure:?}");
     // Too far from the map to be localised.
-    let far = exchange(&mut navigator, goal(&format!("GoTo {}", names[1]), [1e5, 1e5, 0.0])).await;
+    let far = exchange(
+        &mut navigator,
+        goal(&format!("GoTo {}", names[1]), [1e5, 1e5, 0.0]),
+    )
+    .await;
     let Out::Result(result) = last(&far) else {
         panic!("no result: {far:?}");
     };

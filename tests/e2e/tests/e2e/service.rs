@@ -37,7 +37,11 @@ async fn health_is_serving_for_the_server_and_every_service() {
             .await
             .expect("health answers")
             .into_inner();
-        assert_eq!(answer.status(), ServingStatus::Serving, "service {service:?}");
+        assert_eq!(
+            answer.status(),
+            ServingStatus::Serving,
+            "service {service:?}"
+        );
     }
     server.stop().await;
 }
@@ -68,7 +72,11 @@ async fn reflection_lists_every_service() {
     let Some(MessageResponse::ListServicesResponse(list)) = answer.message_response else {
         panic!("not a service list: {answer:?}");
     };
-    let mut names: Vec<String> = list.service.into_iter().map(|service| service.name).collect();
+    let mut names: Vec<String> = list
+        .service
+        .into_iter()
+        .map(|service| service.name)
+        .collect();
     names.sort();
     assert_eq!(
         names,
@@ -106,9 +114,12 @@ async fn a_city_ingested_over_grpc_is_planned_on_and_survives_a_restart() {
         .plan(pose(start), &format!("GoTo {last}"))
         .await
         .expect("a route");
-    let global = route.global.clone().expect("a global route");
+    let global = route.global_route.clone().expect("a global route");
     assert!(global.target_ids.len() >= 2, "{global:?}");
-    assert_eq!(route.terminal_target_id, *global.target_ids.last().expect("a target"));
+    assert_eq!(
+        route.terminal_target_id,
+        *global.target_ids.last().expect("a target")
+    );
     assert!(route.cost_m > 0.0);
     // The route is a chain of poses joined by the edges it names.
     let poses: Vec<&v1::RoutePose> = route.segments.iter().flat_map(|s| &s.poses).collect();
@@ -126,7 +137,10 @@ async fn a_city_ingested_over_grpc_is_planned_on_and_survives_a_restart() {
             .expect("the edge of the route exists")
             .into_inner();
         let ends = [edge.src_id, edge.dst_id];
-        assert!(ends.contains(&from.pose_id) && ends.contains(&to.pose_id), "{edge:?}");
+        assert!(
+            ends.contains(&from.pose_id) && ends.contains(&to.pose_id),
+            "{edge:?}"
+        );
     }
 
     // Graceful shutdown flushes; a new server over the same folder has the same map.
@@ -178,7 +192,11 @@ async fn thirty_two_clients_plan_correctly_while_another_writes() {
                                 parent_id: parent,
                                 name: format!("added-{id}"),
                                 semantic_class: "sticker".to_owned(),
-                                position: Some(v1::Vec3 { x: 0.0, y: 0.0, z: 0.0 }),
+                                position: Some(v1::Vec3 {
+                                    x: 0.0,
+                                    y: 0.0,
+                                    z: 0.0,
+                                }),
                                 fields: Some(v1::node::Fields::Feature(v1::FeatureFields {})),
                                 attributes: Default::default(),
                             })),
@@ -212,7 +230,7 @@ async fn thirty_two_clients_plan_correctly_while_another_writes() {
     for planner in planners {
         for route in planner.await.expect("a planner ends") {
             assert_eq!(route.segments, expected.segments);
-            assert_eq!(route.global, expected.global);
+            assert_eq!(route.global_route, expected.global_route);
         }
     }
     let stats = client.stats().await.expect("stats");
@@ -241,7 +259,7 @@ async fn subsample_streams_one_modes_edges_of_a_scope_in_chunks() {
         .tasks
         .subsample(v1::SubsampleRequest {
             scope: Some(v1::Scope {
-                scope: Some(v1::scope::Scope::Global(v1::Global {})),
+                scope: Some(v1::scope::Scope::GlobalGraph(v1::Global {})),
             }),
             mode: v1::TaskMode::PathFinding.into(),
             chunk_edges: 3,
@@ -260,10 +278,11 @@ async fn subsample_streams_one_modes_edges_of_a_scope_in_chunks() {
     }
     assert_eq!(edges.len(), expected);
     assert!(revisions.windows(2).all(|pair| pair[0] == pair[1]));
-    assert!(edges.iter().all(|edge| matches!(
-        edge.relation,
-        Some(v1::edge::Relation::Traversable(_))
-    )));
+    assert!(
+        edges
+            .iter()
+            .all(|edge| matches!(edge.relation, Some(v1::edge::Relation::Traversable(_))))
+    );
     server.stop().await;
 }
 
@@ -278,7 +297,11 @@ async fn an_obstacle_reported_outside_a_navigation_blocks_the_edges_it_meets_unt
     let goal = format!("GoTo {}", names[names.len() - 1]);
     let route = client.plan(pose(start), &goal).await.expect("a route");
     // A box around the route's second pose: the edges into and out of it are met.
-    let poses: Vec<v1::RoutePose> = route.segments.iter().flat_map(|s| s.poses.clone()).collect();
+    let poses: Vec<v1::RoutePose> = route
+        .segments
+        .iter()
+        .flat_map(|s| s.poses.clone())
+        .collect();
     let second = poses[1].position.expect("a position");
     let aabb = v1::Aabb {
         min: Some(v1::Vec3 {
@@ -302,7 +325,10 @@ async fn an_obstacle_reported_outside_a_navigation_blocks_the_edges_it_meets_unt
         .await
         .expect("the obstacle is reported")
         .into_inner();
-    assert!(blocked.edge_ids.contains(&poses[1].via_edge_id), "{blocked:?}");
+    assert!(
+        blocked.edge_ids.contains(&poses[1].via_edge_id),
+        "{blocked:?}"
+    );
     let record = client
         .store
         .get_change(v1::GetChangeRequest {
@@ -313,7 +339,10 @@ async fn an_obstacle_reported_outside_a_navigation_blocks_the_edges_it_meets_unt
         .into_inner();
     assert_eq!(record.reason, "a pallet");
     assert_eq!(record.edge_ids, blocked.edge_ids);
-    let detour = client.plan(pose(start), &goal).await.expect("a route around");
+    let detour = client
+        .plan(pose(start), &goal)
+        .await
+        .expect("a route around");
     let used: Vec<u64> = detour
         .segments
         .iter()
@@ -332,7 +361,10 @@ async fn an_obstacle_reported_outside_a_navigation_blocks_the_edges_it_meets_unt
         .expect("the region is cleared")
         .into_inner();
     assert_eq!(cleared.edge_ids, blocked.edge_ids);
-    let back = client.plan(pose(start), &goal).await.expect("the route again");
+    let back = client
+        .plan(pose(start), &goal)
+        .await
+        .expect("the route again");
     assert_eq!(back.segments, route.segments);
     tokio::time::sleep(Duration::from_millis(1)).await;
     server.stop().await;
