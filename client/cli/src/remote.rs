@@ -127,11 +127,13 @@ pub fn plan(addr: &str, request: v1::PlanRequest, json: bool) -> Result<()> {
             .global_route
             .as_ref()
             .map_or(0, |global| global.target_ids.len());
+        // Consecutive segments share the pose where one ends and the next starts.
         let poses: usize = route
             .segments
             .iter()
-            .map(|segment| segment.poses.len())
-            .sum();
+            .map(|segment| segment.poses.len().saturating_sub(1))
+            .sum::<usize>()
+            + 1;
         let stats = route.stats.unwrap_or_default();
         println!(
             "route over {targets} targets, {poses} poses, cost {:.1} m (revision {}); {} edges \
