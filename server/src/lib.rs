@@ -160,6 +160,8 @@ pub async fn serve(
         let _ = stop.send(true);
     };
     tonic::transport::Server::builder()
+        // A span per call: every event a handler logs carries the method.
+        .trace_fn(|request| tracing::debug_span!("rpc", method = %request.uri().path()))
         .max_concurrent_streams(Some(config.limits.max_concurrent_streams))
         .add_service(health_service)
         .add_service(reflection)
