@@ -54,7 +54,7 @@ pub struct Limits {
     /// The longest pose edge an obstacle report considers, metres: edges are found from the poses
     /// within this distance of the obstacle.
     pub max_pose_edge_m: f64,
-    /// The time a unary call may take when the client set no deadline, milliseconds.
+    /// The time a plan may take when the client set no deadline, milliseconds.
     pub default_timeout_ms: u64,
 }
 
@@ -110,7 +110,7 @@ impl Config {
                     reason: format!("cannot read {}: {error}", path.display()),
                 })?;
                 toml::from_str(&text).map_err(|error| ServerError::Config {
-                    reason: format!("{}: {error}", path.display()),
+                    reason: format!("{}: {}", path.display(), one_line(&text, &error)),
                 })?
             }
         };
@@ -133,6 +133,24 @@ impl Config {
         };
         config.limits.validate()?;
         Ok(config)
+    }
+}
+
+/// A TOML error on one line: its message and where (`line 3, column 1`).
+fn one_line(text: &str, error: &toml::de::Error) -> String {
+    let message = error
+        .message()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    match error.span() {
+        Some(span) => {
+            let before = text.get(..span.start).unwrap_or(text);
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |at| at + 1) + 1;
+            format!("{message} (line {line}, column {column})")
+        }
+        None => message,
     }
 }
 
@@ -172,5 +190,55 @@ impl Limits {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_address_is_loopback() {
+        let config = Config::new(Path::new("db"));
+        assert!(config.addr.ip().is_loopback());
+        assert_eq!(config.addr.to_string(), DEFAULT_ADDR);
+    }
+
+    #[test]
+    fn a_config_file_is_read_and_its_typos_are_refused_on_one_line() {
+        let dir = std::env::temp_dir().join(format!("spade-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("a folder");
+        let good = dir.join("good.toml");
+        std::fs::write(
+            &good,
+            "addr = \"127.0.0.1:6000\"\n[limits]\nmax_batch_ops = 5\n",
+        )
+        .expect("written");
+        let config = Config::load(Some(&good), Some(Path::new("db")), None).expect("loads");
+        assert_eq!(config.addr.port(), 6000);
+        assert_eq!(config.limits.max_batch_ops, 5);
+        assert_eq!(
+            config.limits.max_navigations,
+            Limits::default().max_navigations
+        );
+
+        let typo = dir.join("typo.toml");
+        std::fs::write(&typo, "[limits]\nmax_batch_opz = 5\n").expect("written");
+        let error = Config::load(Some(&typo), Some(Path::new("db")), None)
+            .expect_err("a typo is refused")
+            .to_string();
+        assert!(
+            error.contains("max_batch_opz") && error.contains("line 2"),
+            "{error}"
+        );
+        assert!(!error.contains('\n'), "{error:?}");
+
+        let zero = dir.join("zero.toml");
+        std::fs::write(&zero, "[limits]\nmax_navigations = 0\n").expect("written");
+        let error = Config::load(Some(&zero), Some(Path::new("db")), None)
+            .expect_err("a zero limit is refused")
+            .to_string();
+        assert!(error.contains("limits.max_navigations"), "{error}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

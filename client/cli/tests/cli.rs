@@ -474,3 +474,56 @@ fn simulate_refuses_an_unknown_strategy_on_one_line() {
         "no SPADE store",
     );
 }
+
+#[test]
+fn demo_runs_a_mission_over_grpc_and_writes_its_svg() {
+    let dir = tempfile::tempdir().expect("temporary folder");
+    let svg = dir.path().join("mission.svg");
+    let svg_arg = svg.to_str().expect("utf-8 path");
+    let output = spade(&[
+        "demo",
+        "--targets",
+        "30",
+        "--goals",
+        "2",
+        "--obstructions",
+        "10",
+        "--out",
+        svg_arg,
+    ]);
+    assert!(
+        output.status.success(),
+        "demo failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("2 reached, 0 unreachable, of 2"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("SVG of the mission:"), "{stdout}");
+    let drawing = std::fs::read_to_string(&svg).expect("the SVG is written");
+    assert!(
+        drawing.starts_with("<svg") && drawing.contains("<polyline"),
+        "{drawing:.200}"
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("event") && stderr.contains("reached"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn remote_commands_without_a_server_are_one_line_errors() {
+    let output = spade(&["stats", "--addr", "127.0.0.1:1"]);
+    assert_one_line_error(&output, "cannot connect to 127.0.0.1:1");
+    let output = spade(&["plan", "--addr", "127.0.0.1:1", "--from", "0,0,0", "GoTo x"]);
+    assert_one_line_error(&output, "cannot connect");
+    let output = spade(&["obstruct", "--addr", "127.0.0.1:1", "--box", "1,2,3"]);
+    assert_one_line_error(&output, "six numbers");
+    let output = spade(&["plan", "--from", "0,0,0", "GoTo x"]);
+    assert_one_line_error(&output, "--db");
+    let output = spade(&["serve", "--addr", "not-an-address", "--db", "x"]);
+    assert_one_line_error(&output, "not an address");
+}
