@@ -15,6 +15,7 @@
 //! Timings are medians over repetitions in one process; ratios compare figures from the same
 //! run. Only `--release` builds give meaningful numbers.
 
+mod grpc;
 mod planner;
 
 use std::path::{Path, PathBuf};
@@ -139,6 +140,8 @@ pub enum Suite {
     Planner,
     /// Both.
     All,
+    /// `Plan` over gRPC on loopback vs. in-process ([`grpc`]); only run when asked for.
+    Grpc,
 }
 
 /// Runs every storage benchmark and prints the JSON report (also to `out`).
@@ -154,6 +157,9 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
     let temp = tempfile::tempdir().context("cannot create a temporary folder")?;
     let work: PathBuf = work_dir.map_or_else(|| temp.path().to_owned(), Path::to_owned);
     std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    if suite == Suite::Grpc {
+        return grpc::run(quick, SEED, &work, out);
+    }
     let plan = Plan::new(quick);
     let mut report = Report {
         quick,

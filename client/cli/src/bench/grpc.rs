@@ -1,0 +1,454 @@
+//! The service benchmark (issue 5): `Plan` over gRPC on loopback vs. the same plan in-process.
+//!
+//! Per city size (K = 2 extra edges) the city is generated and loaded into a store in the work
+//! folder with the ingest helpers, then, in one process:
+//!
+//! 1. **in-process, before**: the store opened, the pose index built, and a spade [`Planner`]
+//!    per client (thread) planning the queries back to back over the [`Store`];
+//! 2. **gRPC**: the store closed (the server holds sled's lock) and served by
+//!    [`spade_server::serve`] on `127.0.0.1:0` in its own runtime; each client is its own
+//!    [`Client`] connection (real TCP over loopback) in a second runtime, planning back to back;
+//! 3. **in-process, after**: the store reopened and step 1 again, so that drift of the shared
+//!    machine between the steps shows (the in-process figures pool both runs).
+//!
+//! Queries are the planner suite's cross-city `GoTo <target>` queries, request `i` of client `c`
+//! asking query `(c + i) mod n`. Every client first plans every query once (warm-up: caches,
+//! connections, allocator), then issues a fixed number of requests; the time of a request is the
+//! wall clock around the call (`Client::plan`; `Planner::plan`). Throughput is the requests of
+//! all clients over the wall time from the first request to the last answer.
+//!
+//! The gRPC time includes what the server does per request beyond the plan (the revision read,
+//! the planner built over the current index, the route's conversion), the spawn_blocking hop, the
+//! HTTP/2 framing and protobuf coding on both sides, and loopback TCP.
+
+use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::{Arc, Barrier};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, ensure};
+use serde::Serialize;
+use spade_client::Client;
+use spade_planner::{PlanOptions, Planner, PlannerKind, PoseIndex};
+use spade_sim::{City, CityConfig};
+use spade_storage::Store;
+
+use super::planner::{Query, cross_city_queries};
+use crate::ingest::{DEFAULT_BATCH_RECORDS, load_city};
+use crate::remote::robot_pose;
+
+/// Extra non-traversable edges per traversable edge in every city of this suite.
+const EXTRA_EDGES: u32 = 2;
+
+/// The numbers of concurrent clients measured.
+const CLIENTS: [usize; 2] = [1, 16];
+
+/// Two plans of the same query must cost the same, whichever path they took (metres).
+const COST_TOLERANCE_M: f64 = 1e-6;
+
+/// Sizes of the run.
+struct Sizes {
+    targets: Vec<usize>,
+    queries: usize,
+    /// Requests measured with one client.
+    requests_one_client: usize,
+    /// Requests measured per client when several run at once.
+    requests_per_client: usize,
+}
+
+impl Sizes {
+    fn new(quick: bool) -> Sizes {
+        if quick {
+            Sizes {
+                targets: vec![100],
+                queries: 5,
+                requests_one_client: 200,
+                requests_per_client: 20,
+            }
+        } else {
+            Sizes {
+                targets: vec![1_000, 10_000],
+                queries: 15,
+                requests_one_client: 2_000,
+                requests_per_client: 200,
+            }
+        }
+    }
+}
+
+/// One row of the table: one city size and number of clients, both paths.
+#[derive(Debug, Serialize)]
+pub struct GrpcRow {
+    /// Targets in the city.
+    pub targets: usize,
+    /// Extra non-traversable edges per traversable edge.
+    pub extra_edges: u32,
+    /// Concurrent clients (gRPC: connections; in-process: threads with their own planner).
+    pub clients: usize,
+    /// Requests measured per path (gRPC; in-process before; in-process after).
+    pub requests: usize,
+    /// gRPC: median request time, microseconds.
+    pub grpc_p50_us: f64,
+    /// gRPC: 99th percentile request time, microseconds.
+    pub grpc_p99_us: f64,
+    /// gRPC: plans answered per second over all clients.
+    pub grpc_plans_per_s: f64,
+    /// In-process, both runs pooled: median plan time, microseconds.
+    pub in_process_p50_us: f64,
+    /// In-process, both runs pooled: 99th percentile plan time, microseconds.
+    pub in_process_p99_us: f64,
+    /// In-process: plans per second over all threads, mean of the two runs.
+    pub in_process_plans_per_s: f64,
+    /// In-process before serving: median, microseconds.
+    pub in_process_before_p50_us: f64,
+    /// In-process after serving: median, microseconds.
+    pub in_process_after_p50_us: f64,
+    /// gRPC median minus in-process median, microseconds.
+    pub overhead_p50_us: f64,
+}
+
+/// The suite's JSON document.
+#[derive(Debug, Serialize)]
+struct Report {
+    quick: bool,
+    seed: u64,
+    suite: &'static str,
+    /// Hardware threads the process may use (the server, the clients and the planners share
+    /// them).
+    available_parallelism: usize,
+    grpc: Vec<GrpcRow>,
+}
+
+/// The request times of one measurement and its wall time.
+struct Samples {
+    times: Vec<Duration>,
+    wall: Duration,
+}
+
+impl Samples {
+    fn plans_per_s(&self) -> f64 {
+        self.times.len() as f64 / self.wall.as_secs_f64().max(f64::MIN_POSITIVE)
+    }
+}
+
+/// Runs the suite and prints its JSON report (also to `out`).
+///
+/// # Errors
+/// If a store cannot be written or read, the server fails, or a plan fails.
+pub(super) fn run(quick: bool, seed: u64, work: &Path, out: Option<&Path>) -> Result<()> {
+    let sizes = Sizes::new(quick);
+    let mut rows = Vec::new();
+    for &targets in &sizes.targets {
+        let config = CityConfig {
+            targets,
+            seed,
+            extra_edges: EXTRA_EDGES,
+        };
+        rows.extend(bench_city(&config, &sizes, work)?);
+    }
+    let report = Report {
+        quick,
+        seed,
+        suite: "grpc",
+        available_parallelism: std::thread::available_parallelism().map_or(1, usize::from),
+        grpc: rows,
+    };
+    let json = serde_json::to_string_pretty(&report)?;
+    println!("{json}");
+    if let Some(out) = out {
+        std::fs::write(out, &json).with_context(|| format!("cannot write {}", out.display()))?;
+    }
+    Ok(())
+}
+
+fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<GrpcRow>> {
+    let targets = config.targets;
+    let dir = work.join(format!("grpc-{targets}"));
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir)
+            .with_context(|| format!("cannot remove {}", dir.display()))?;
+    }
+    let started = Instant::now();
+    let queries = {
+        let city = City::generate(config);
+        let queries = cross_city_queries(&city, sizes.queries)?;
+        let store = spade_migrations::open(&dir)?;
+        load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
+        queries
+    };
+    ensure!(!queries.is_empty(), "no queries");
+    eprintln!(
+        "grpc {targets} targets: store generated in {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    let requests = |clients: usize| {
+        if clients == 1 {
+            sizes.requests_one_client
+        } else {
+            sizes.requests_per_client
+        }
+    };
+
+    let (before, costs) = {
+        let store = spade_migrations::open(&dir)?;
+        let index = Arc::new(PoseIndex::build(&store)?);
+        let costs = reference_costs(&store, &index, &queries)?;
+        let before = CLIENTS
+            .iter()
+            .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients)))
+            .collect::<Result<Vec<_>>>()?;
+        (before, costs)
+    };
+    let grpc = serve_and_measure(&dir, &queries, &costs, requests)?;
+    let after = {
+        let store = spade_migrations::open(&dir)?;
+        let index = Arc::new(PoseIndex::build(&store)?);
+        CLIENTS
+            .iter()
+            .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients)))
+            .collect::<Result<Vec<_>>>()?
+    };
+    std::fs::remove_dir_all(&dir).ok();
+
+    let mut rows = Vec::new();
+    for (((clients, grpc), before), after) in CLIENTS.iter().zip(grpc).zip(before).zip(after) {
+        let mut pooled: Vec<Duration> = before.times.iter().chain(&after.times).copied().collect();
+        pooled.sort_unstable();
+        let grpc_sorted = sorted(&grpc.times);
+        let row = GrpcRow {
+            targets,
+            extra_edges: config.extra_edges,
+            clients: *clients,
+            requests: grpc.times.len(),
+            grpc_p50_us: us(percentile(&grpc_sorted, 50)),
+            grpc_p99_us: us(percentile(&grpc_sorted, 99)),
+            grpc_plans_per_s: grpc.plans_per_s(),
+            in_process_p50_us: us(percentile(&pooled, 50)),
+            in_process_p99_us: us(percentile(&pooled, 99)),
+            in_process_plans_per_s: (before.plans_per_s() + after.plans_per_s()) / 2.0,
+            in_process_before_p50_us: us(percentile(&sorted(&before.times), 50)),
+            in_process_after_p50_us: us(percentile(&sorted(&after.times), 50)),
+            overhead_p50_us: us(percentile(&grpc_sorted, 50)) - us(percentile(&pooled, 50)),
+        };
+        eprintln!(
+            "grpc {targets} targets, {clients} clients: p50 {:.0} us (in-process {:.0}), \
+             overhead {:.0} us, {:.0} plans/s",
+            row.grpc_p50_us, row.in_process_p50_us, row.overhead_p50_us, row.grpc_plans_per_s
+        );
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// The cost of each query's route, planned in-process: the gRPC answers must match.
+fn reference_costs(store: &Store, index: &Arc<PoseIndex>, queries: &[Query]) -> Result<Vec<f64>> {
+    let mut planner = Planner::with_index(store, index.clone(), PlannerKind::Spade)?;
+    let options = PlanOptions::default();
+    queries
+        .iter()
+        .map(|query| {
+            let route = planner
+                .plan(store, query.start, &query.goal, &options)
+                .with_context(|| format!("in-process plan of {:?}", query.goal))?;
+            Ok(route.cost_m)
+        })
+        .collect()
+}
+
+/// `clients` threads, each with its own spade planner over `store`, each planning every query
+/// once and then `requests` of them back to back.
+fn in_process(
+    store: &Store,
+    index: &Arc<PoseIndex>,
+    queries: &[Query],
+    clients: usize,
+    requests: usize,
+) -> Result<Samples> {
+    let options = PlanOptions::default();
+    let start_line = Barrier::new(clients + 1);
+    let (per_thread, wall) = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..clients)
+            .map(|client| {
+                let start_line = &start_line;
+                let options = &options;
+                scope.spawn(move || -> Result<Vec<Duration>> {
+                    let warmed = warm_planner(store, index, queries, options);
+                    // Reach the start line even after a failure, or the others wait forever.
+                    start_line.wait();
+                    let mut planner = warmed?;
+                    let mut times = Vec::with_capacity(requests);
+                    for i in 0..requests {
+                        let query = &queries[(client + i) % queries.len()];
+                        let started = Instant::now();
+                        planner.plan(store, query.start, &query.goal, options)?;
+                        times.push(started.elapsed());
+                    }
+                    Ok(times)
+                })
+            })
+            .collect();
+        start_line.wait();
+        let started = Instant::now();
+        let per_thread: Vec<_> = workers
+            .into_iter()
+            .map(|worker| {
+                worker
+                    .join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a planning thread panicked")))
+            })
+            .collect();
+        (per_thread, started.elapsed())
+    });
+    let mut times = Vec::with_capacity(clients * requests);
+    for thread_times in per_thread {
+        times.extend(thread_times?);
+    }
+    Ok(Samples { times, wall })
+}
+
+/// A spade planner over `store` that has planned every query once.
+fn warm_planner(
+    store: &Store,
+    index: &Arc<PoseIndex>,
+    queries: &[Query],
+    options: &PlanOptions,
+) -> Result<Planner> {
+    let mut planner = Planner::with_index(store, index.clone(), PlannerKind::Spade)?;
+    for query in queries {
+        planner.plan(store, query.start, &query.goal, options)?;
+    }
+    Ok(planner)
+}
+
+/// Serves the store at `dir` on `127.0.0.1:0` and measures every number of clients against it;
+/// then shuts the server down (it flushes and releases the store).
+fn serve_and_measure(
+    dir: &Path,
+    queries: &[Query],
+    costs: &[f64],
+    requests: impl Fn(usize) -> usize,
+) -> Result<Vec<Samples>> {
+    // The server in a runtime of its own, as `spade serve` runs it; the clients in another.
+    let server_runtime = crate::remote::runtime()?;
+    let client_runtime = crate::remote::runtime()?;
+    let listener = server_runtime
+        .block_on(tokio::net::TcpListener::bind(SocketAddr::from((
+            [127, 0, 0, 1],
+            0,
+        ))))
+        .context("cannot listen on 127.0.0.1")?;
+    let addr = listener.local_addr()?;
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let config = spade_server::Config::new(dir);
+    let server = server_runtime.spawn(spade_server::serve(config, listener, async {
+        let _ = stopped.await;
+    }));
+
+    let measured = client_runtime.block_on(async {
+        let most = CLIENTS.iter().copied().max().unwrap_or(1);
+        let mut clients = Vec::with_capacity(most);
+        for _ in 0..most {
+            clients.push(
+                Client::connect(&format!("http://{addr}"))
+                    .await
+                    .context("cannot connect to the benchmark server")?,
+            );
+        }
+        // Warm-up, and the check that the service plans what the planner plans.
+        for client in &mut clients {
+            for (query, cost_m) in queries.iter().zip(costs) {
+                let route = client
+                    .plan(robot_pose(query.start), &query.goal)
+                    .await
+                    .with_context(|| format!("gRPC plan of {:?}", query.goal))?;
+                ensure!(
+                    (route.cost_m - cost_m).abs() <= COST_TOLERANCE_M,
+                    "gRPC plan of {:?} costs {} m, in-process {} m",
+                    query.goal,
+                    route.cost_m,
+                    cost_m
+                );
+            }
+        }
+        let mut measured = Vec::new();
+        for &count in &CLIENTS {
+            measured.push(over_grpc(&clients[..count], queries, requests(count)).await?);
+        }
+        anyhow::Ok(measured)
+    });
+    let _ = stop.send(());
+    let served = server_runtime.block_on(server);
+    let measured = measured?;
+    served
+        .context("the benchmark server panicked")?
+        .context("the benchmark server failed")?;
+    Ok(measured)
+}
+
+/// Every client (its own connection) issuing `requests` plans back to back, all at once.
+async fn over_grpc(clients: &[Client], queries: &[Query], requests: usize) -> Result<Samples> {
+    let queries: Arc<Vec<(spade_client::v1::RobotPose, String)>> = Arc::new(
+        queries
+            .iter()
+            .map(|query| (robot_pose(query.start), query.goal.clone()))
+            .collect(),
+    );
+    let start_line = Arc::new(tokio::sync::Barrier::new(clients.len() + 1));
+    let mut tasks = Vec::with_capacity(clients.len());
+    for (index, client) in clients.iter().enumerate() {
+        let mut client = client.clone();
+        let queries = queries.clone();
+        let start_line = start_line.clone();
+        tasks.push(tokio::spawn(async move {
+            start_line.wait().await;
+            let mut times = Vec::with_capacity(requests);
+            for i in 0..requests {
+                let (start, goal) = &queries[(index + i) % queries.len()];
+                let started = Instant::now();
+                client.plan(*start, goal).await?;
+                times.push(started.elapsed());
+            }
+            anyhow::Ok(times)
+        }));
+    }
+    start_line.wait().await;
+    let started = Instant::now();
+    let mut times = Vec::with_capacity(clients.len() * requests);
+    for task in tasks {
+        times.extend(task.await.context("a client task panicked")??);
+    }
+    Ok(Samples {
+        times,
+        wall: started.elapsed(),
+    })
+}
+
+fn sorted(times: &[Duration]) -> Vec<Duration> {
+    let mut sorted = times.to_vec();
+    sorted.sort_unstable();
+    sorted
+}
+
+/// The `percent`th percentile of sorted samples (nearest rank).
+fn percentile(sorted: &[Duration], percent: usize) -> Duration {
+    let rank = (sorted.len() * percent).div_ceil(100).max(1);
+    sorted.get(rank - 1).copied().unwrap_or_default()
+}
+
+fn us(duration: Duration) -> f64 {
+    duration.as_secs_f64() * 1e6
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_are_nearest_rank() {
+        let times: Vec<Duration> = (1..=100).map(Duration::from_micros).collect();
+        assert_eq!(percentile(&times, 50), Duration::from_micros(50));
+        assert_eq!(percentile(&times, 99), Duration::from_micros(99));
+        assert_eq!(percentile(&times[..1], 99), Duration::from_micros(1));
+        assert_eq!(percentile(&[], 50), Duration::ZERO);
+    }
+}
