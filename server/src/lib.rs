@@ -39,8 +39,8 @@ use spade_proto::v1::{
 };
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::Status;
+use tonic::transport::server::TcpIncoming;
 
 pub mod config;
 mod navigate;
@@ -98,6 +98,14 @@ where
     tokio::task::spawn_blocking(work)
         .await
         .map_err(status::join)?
+}
+
+/// The connections of `listener`, with `TCP_NODELAY` set on each. `Server::tcp_nodelay` does not
+/// apply to a listener given to `serve_with_incoming`, and with Nagle's algorithm on, a response
+/// written in more than one piece waited for the client's delayed ACK: every unary call took
+/// about 44 ms on loopback (`spade bench --suite grpc`, BENCHMARKS.md).
+fn incoming(listener: TcpListener) -> TcpIncoming {
+    TcpIncoming::from(listener).with_nodelay(Some(true))
 }
 
 /// Serves the store of `config` on `listener` until `shutdown` resolves; then finishes the calls
@@ -180,7 +188,7 @@ pub async fn serve(
         .add_service(sized!(StoreServer::new(store_service::StoreService {
             state: state.clone()
         })))
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), signal)
+        .serve_with_incoming_shutdown(incoming(listener), signal)
         .await?;
 
     if tokio::time::timeout(WRITE_DRAIN, state.writes_finished())
