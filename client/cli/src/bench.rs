@@ -22,6 +22,7 @@
 //! meaningful numbers.
 
 mod cold;
+mod grpc;
 mod kernel;
 mod mission;
 mod peers;
@@ -207,6 +208,8 @@ pub enum Suite {
     /// Internal: one cold-start measurement building graphs from records.
     #[value(hide = true)]
     ColdChildRecords,
+    /// `Plan` over gRPC on loopback vs. in-process ([`grpc`]; not part of `all`).
+    Grpc,
 }
 
 impl Suite {
@@ -238,6 +241,7 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
         | Suite::Peers
         | Suite::Cold
         | Suite::Replanning
+        | Suite::Grpc
         | Suite::All => {}
     }
     if cfg!(debug_assertions) {
@@ -248,6 +252,17 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
     let temp = tempfile::tempdir().context("cannot create a temporary folder")?;
     let work: PathBuf = work_dir.map_or_else(|| temp.path().to_owned(), Path::to_owned);
     std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    if suite == Suite::Grpc {
+        let file = match out {
+            Some(out) => {
+                std::fs::create_dir_all(out)
+                    .with_context(|| format!("cannot create {}", out.display()))?;
+                Some(out.join("grpc.json"))
+            }
+            None => None,
+        };
+        return grpc::run(quick, SEED, &work, file.as_deref());
+    }
     if suite == Suite::Replanning {
         let json = serde_json::to_string_pretty(&replanning::run(quick, &work)?)?;
         println!("{json}");
