@@ -3,6 +3,7 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::fmt;
+use std::sync::{Arc, Mutex, PoisonError};
 
 use crate::collision::{CheckStats, Scratch, distance, norm, sub};
 use crate::error::{GeometryError, Result, finite_box, finite_point};
@@ -19,6 +20,12 @@ const STENCIL_SLACK_M: f64 = 1e-3;
 pub const MAX_STENCIL_VOXELS: u64 = 200_000;
 /// Tolerance of the bounds tests, metres.
 const BOUNDS_TOLERANCE_M: f64 = 1e-9;
+/// How close to the start, metres, the lattice's anchor counts as the start itself (no first
+/// link to check).
+const SAME_POINT_M: f64 = 1e-12;
+/// How many search setups (stencil and steps, per robot, resolution, connectivity and anchor
+/// offset) the process keeps. A robot that keeps to a few heights needs a few.
+const SETUP_CACHE_ENTRIES: usize = 16;
 
 /// Which lattice neighbours a search step may reach.
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]
@@ -219,24 +226,105 @@ struct NodeState {
     closed: bool,
 }
 
-/// The search's lattice: nodes at `from + resolution * k`, so every node sits at the same
+/// What a search needs of the robot before it reads the map: the stencil of voxel offsets the
+/// robot standing on a node comes near, and the lattice steps. A pure function of the robot,
+/// the resolution, the connectivity, the anchor's offset within its voxel and the axes along
+/// which the lattice is one node thick (no step moves along those).
+struct Setup {
+    stencil: Vec<[i32; 3]>,
+    steps: Vec<Step>,
+}
+
+/// What a [`Setup`] is computed from. Floats compare by their bits: a different rounding of
+/// the same offset only costs a second entry.
+#[derive(PartialEq)]
+struct SetupKey {
+    robot: Robot,
+    resolution_bits: u64,
+    connectivity: Connectivity,
+    within_bits: [u64; 3],
+    flat: [bool; 3],
+}
+
+/// The setups computed so far, least recently used first; at most [`SETUP_CACHE_ENTRIES`].
+/// Process-wide rather than per map: a navigation session builds a map per goal, and a setup
+/// does not depend on the map's voxels.
+static SETUPS: Mutex<Vec<(SetupKey, Arc<Setup>)>> = Mutex::new(Vec::new());
+
+/// The setup for `robot` at resolution `r` with the anchor at `within` (relative to its
+/// voxel's centre), for a lattice one node thick along the `flat` axes: from the cache, or
+/// computed (outside the lock) and cached.
+fn setup(
+    robot: &Robot,
+    shape: &ParryShape,
+    r: f64,
+    within: [f64; 3],
+    connectivity: Connectivity,
+    flat: [bool; 3],
+) -> Result<Arc<Setup>> {
+    let key = SetupKey {
+        robot: *robot,
+        resolution_bits: r.to_bits(),
+        connectivity,
+        within_bits: within.map(f64::to_bits),
+        flat,
+    };
+    {
+        // A poisoned lock only means another search panicked: the entries are still whole.
+        let mut cache = SETUPS.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some(index) = cache.iter().position(|(k, _)| *k == key) {
+            let entry = cache.remove(index);
+            let found = Arc::clone(&entry.1);
+            cache.push(entry);
+            return Ok(found);
+        }
+    }
+    let stencil = stencil(robot, shape, r, within)?;
+    let steps = steps(robot, shape, r, within, &stencil, connectivity, flat)?;
+    let computed = Arc::new(Setup { stencil, steps });
+    let mut cache = SETUPS.lock().unwrap_or_else(PoisonError::into_inner);
+    if !cache.iter().any(|(k, _)| *k == key) {
+        if cache.len() >= SETUP_CACHE_ENTRIES {
+            cache.remove(0);
+        }
+        cache.push((key, Arc::clone(&computed)));
+    }
+    Ok(computed)
+}
+
+/// The search's lattice: nodes at `anchor + resolution * k`, so every node sits at the same
 /// offset within its voxel and one stencil serves them all.
 struct Lattice<'a> {
     map: &'a OccupancyMap,
-    from: [f64; 3],
+    anchor: [f64; 3],
     resolution_m: f64,
     origin_voxel: VoxelKey,
     lo: [i32; 3],
     hi: [i32; 3],
-    stencil: Vec<[i32; 3]>,
+    setup: Arc<Setup>,
     free: KeyMap<VoxelKey, bool>,
     cache: Option<(VoxelKey, Option<[u64; 8]>)>,
+}
+
+/// The lattice nodes within `bounds` of a lattice anchored at `anchor`: the lowest and the
+/// highest node index along each axis (the anchor, node 0, always included).
+fn extent(anchor: [f64; 3], bounds: &Bounds, r: f64) -> ([i32; 3], [i32; 3]) {
+    let mut lo = [0_i32; 3];
+    let mut hi = [0_i32; 3];
+    for axis in 0..3 {
+        // Bounded by the window's width, at most 4096 voxels.
+        let below = ((bounds.min_m[axis] - anchor[axis]) / r - BOUNDS_TOLERANCE_M).ceil();
+        let above = ((bounds.max_m[axis] - anchor[axis]) / r + BOUNDS_TOLERANCE_M).floor();
+        lo[axis] = (below as i32).min(0);
+        hi[axis] = (above as i32).max(0);
+    }
+    (lo, hi)
 }
 
 impl Lattice<'_> {
     fn point(&self, node: VoxelKey) -> [f64; 3] {
         let k = node.to_array();
-        [0, 1, 2].map(|a| self.from[a] + f64::from(k[a]) * self.resolution_m)
+        [0, 1, 2].map(|a| self.anchor[a] + f64::from(k[a]) * self.resolution_m)
     }
 
     fn in_bounds(&self, node: VoxelKey) -> bool {
@@ -256,8 +344,8 @@ impl Lattice<'_> {
         }
         stats.nodes_tested += 1;
         let mut free = true;
-        for index in 0..self.stencil.len() {
-            let Some(offset) = self.stencil.get(index).copied() else {
+        for index in 0..self.setup.stencil.len() {
+            let Some(offset) = self.setup.stencil.get(index).copied() else {
                 break;
             };
             if self.occupied(node, offset) {
@@ -280,13 +368,24 @@ impl OccupancyMap {
     /// voxels, inside the window and `options.bounds_m`.
     ///
     /// The direct segment is tried first. Otherwise A* runs on a lattice of the map's
-    /// resolution anchored at `from_m`, with a Euclidean heuristic. Clearance is exact for the
-    /// robot's shape: a node is free if the shape standing on it keeps its margin from every
-    /// occupied voxel, and a step if the shape swept along it does, both tested through a
-    /// stencil of voxel offsets computed once per search with parry (all nodes sit at the same
-    /// offset within their voxels, so one stencil fits all). The path is then shortened by
-    /// line-of-sight shortcuts, each one verified by the collision check, so every segment of
-    /// a returned detour passes [`check_route`](Self::check_route).
+    /// resolution with a Euclidean heuristic. Clearance is exact for the robot's shape: a node
+    /// is free if the shape standing on it keeps its margin from every occupied voxel, and a
+    /// step if the shape swept along it does, both tested through a stencil of voxel offsets
+    /// computed with parry (all nodes sit at the same offset within their voxels, so one
+    /// stencil fits all). The path is then shortened by line-of-sight shortcuts, each one
+    /// verified by the collision check, so every segment of a returned detour passes
+    /// [`check_route`](Self::check_route).
+    ///
+    /// The lattice is anchored at the centre of the voxel holding `from_m`, moved into the
+    /// bounds on any axis where it lies outside them (a one-layer search keeps the start's
+    /// height), so the stencil and steps depend only on the robot, the resolution, the
+    /// connectivity and that pinned offset: they are computed once and kept in a small
+    /// process-wide cache, and a repeated search pays no setup. The first link, from `from_m`
+    /// to the anchor (under half a voxel per axis), is checked like any segment. If the robot
+    /// cannot stand on the anchor or that link is blocked, the search falls back to a lattice
+    /// anchored at `from_m` itself, as without the cache, so a start close to an obstacle
+    /// loses no detour, and [`NoDetourReason::StartBlocked`] keeps its meaning: the robot
+    /// standing at `from_m` touches an occupied voxel.
     ///
     /// # Errors
     ///
@@ -340,40 +439,58 @@ impl OccupancyMap {
             }));
         }
 
+        // The lattice's anchor: the start voxel's centre (kept inside the bounds), or, failing
+        // that, the start itself.
         let origin_voxel = self.voxel_at(from_m)?;
         let origin_centre = self.voxel_centre_m(origin_voxel);
-        let within = sub(from_m, origin_centre);
-        let stencil = stencil(robot, &shape, r, within)?;
-        stats.stencil_voxels = stencil.len() as u64;
-        let steps = steps(robot, &shape, r, within, &stencil, options.connectivity)?;
-        let mut lo = [0_i32; 3];
-        let mut hi = [0_i32; 3];
-        for axis in 0..3 {
-            // Bounded by the window's width, at most 4096 voxels.
-            let below = ((bounds.min_m[axis] - from_m[axis]) / r - BOUNDS_TOLERANCE_M).ceil();
-            let above = ((bounds.max_m[axis] - from_m[axis]) / r + BOUNDS_TOLERANCE_M).floor();
-            lo[axis] = (below as i32).min(0);
-            hi[axis] = (above as i32).max(0);
+        let centred = [0, 1, 2].map(|a| {
+            origin_centre[a]
+                .max(bounds.min_m[a].min(from_m[a]))
+                .min(bounds.max_m[a].max(from_m[a]))
+        });
+        let mut anchors = vec![centred];
+        if distance(centred, from_m) > SAME_POINT_M {
+            anchors.push(from_m);
         }
-        let mut lattice = Lattice {
-            map: self,
-            from: from_m,
-            resolution_m: r,
-            origin_voxel,
-            lo,
-            hi,
-            stencil,
-            free: KeyMap::default(),
-            cache: None,
-        };
         let start = VoxelKey::new(0, 0, 0);
-        if !lattice.is_free(start, &mut stats) {
-            return not_found(NoDetourReason::StartBlocked, stats);
+        let mut chosen = None;
+        for anchor in anchors {
+            let within = sub(anchor, origin_centre);
+            let (lo, hi) = extent(anchor, &bounds, r);
+            let flat = [0, 1, 2].map(|a| lo[a] == 0 && hi[a] == 0);
+            let setup = setup(robot, &shape, r, within, options.connectivity, flat)?;
+            stats.stencil_voxels = setup.stencil.len() as u64;
+            let mut lattice = Lattice {
+                map: self,
+                anchor,
+                resolution_m: r,
+                origin_voxel,
+                lo,
+                hi,
+                setup,
+                free: KeyMap::default(),
+                cache: None,
+            };
+            if !lattice.is_free(start, &mut stats) {
+                continue;
+            }
+            let linked =
+                distance(anchor, from_m) <= SAME_POINT_M || check(from_m, anchor, &mut stats);
+            if linked {
+                chosen = Some(lattice);
+                break;
+            }
         }
+        let Some(mut lattice) = chosen else {
+            return not_found(NoDetourReason::StartBlocked, stats);
+        };
+        let anchor = lattice.anchor;
+        // The start, when the lattice does not begin on it: its link to the anchor is checked.
+        let lead = (distance(anchor, from_m) > SAME_POINT_M).then_some(from_m);
 
         // The goal: the free nodes at the corners of the lattice cell holding the end, each
         // with a free link to the end.
-        let cell = sub(to_m, from_m).map(|d| (d / r).floor() as i32);
+        let cell = sub(to_m, anchor).map(|d| (d / r).floor() as i32);
         let mut goals = KeySet::default();
         for corner in 0..8 {
             let node = VoxelKey::new(cell[0] + (corner & 1), cell[1] + ((corner >> 1) & 1), {
@@ -390,15 +507,24 @@ impl OccupancyMap {
             return not_found(NoDetourReason::GoalBlocked, stats);
         }
 
-        let nodes = match a_star(&mut lattice, &steps, &goals, to_m, options, &mut stats) {
+        let setup = Arc::clone(&lattice.setup);
+        let nodes = match a_star(
+            &mut lattice,
+            &setup.steps,
+            &goals,
+            to_m,
+            options,
+            &mut stats,
+        ) {
             Ok(nodes) => nodes,
             Err(reason) => return not_found(reason, stats),
         };
 
         stats.lattice_waypoints = nodes.len() as u64;
-        let mut lattice_path: Vec<[f64; 3]> = nodes.iter().map(|n| lattice.point(*n)).collect();
+        let mut lattice_path: Vec<[f64; 3]> = lead.into_iter().collect();
+        lattice_path.extend(nodes.iter().map(|n| lattice.point(*n)));
         // Keep the nodes where the direction turns: a straight run is one sweep.
-        let mut turns: Vec<[f64; 3]> = Vec::new();
+        let mut turns: Vec<[f64; 3]> = lead.into_iter().collect();
         for (index, node) in nodes.iter().enumerate() {
             let turn = match (
                 index.checked_sub(1).and_then(|i| nodes.get(i)),
@@ -612,7 +738,8 @@ fn stencil(robot: &Robot, shape: &ParryShape, r: f64, within: [f64; 3]) -> Resul
         .collect())
 }
 
-/// The lattice steps with, for each, the voxels its sweep touches beyond its two nodes'.
+/// The lattice steps with, for each, the voxels its sweep touches beyond its two nodes'; none
+/// that moves along a `flat` axis.
 fn steps(
     robot: &Robot,
     shape: &ParryShape,
@@ -620,6 +747,7 @@ fn steps(
     within: [f64; 3],
     stencil: &[[i32; 3]],
     connectivity: Connectivity,
+    flat: [bool; 3],
 ) -> Result<Vec<Step>> {
     let in_stencil: KeySet<VoxelKey> = stencil.iter().map(|d| VoxelKey::from_array(*d)).collect();
     let reach = robot.reach_m().map(|m| m + STENCIL_SLACK_M);
@@ -634,7 +762,8 @@ fn steps(
                     Connectivity::Six => moves == 1,
                     Connectivity::TwentySix => moves >= 1,
                 };
-                if !allowed {
+                // A step along a flat axis would leave the lattice: not swept.
+                if !allowed || (0..3).any(|a| flat[a] && offset[a] != 0) {
                     continue;
                 }
                 let motion = offset.map(|o| f64::from(o) * r);

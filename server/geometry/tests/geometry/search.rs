@@ -237,3 +237,63 @@ fn bad_search_input_is_a_typed_error() -> TestResult {
     ));
     Ok(())
 }
+
+#[test]
+fn the_lattice_starts_at_the_start_voxels_centre_after_a_checked_first_link() -> TestResult {
+    let mut map = map(0.2, 10.0, [0.0; 3]);
+    wall(&mut map, 0.0, Some((3.0, 4.2)));
+    let robot = capsule();
+    // Starts at different offsets within their voxels: each detour begins at its own start,
+    // then runs on the lattice of voxel centres (x and y), at the start's height (z).
+    for from in [FROM, [-4.03, 0.07, 1.0], [-3.91, -0.19, 1.0]] {
+        let outcome = map.find_detour(&robot, from, TO, &planar(&map, 1.0))?;
+        let detour = outcome.found().ok_or("a way through the gap")?;
+        assert_eq!(detour.waypoints_m.first(), Some(&from));
+        assert_eq!(detour.lattice_path_m.first(), Some(&from));
+        let anchor = detour.lattice_path_m.get(1).ok_or("a lattice node")?;
+        let voxel = map.voxel_at(from)?;
+        let centre = map.voxel_centre_m(voxel);
+        assert!(
+            (anchor[0] - centre[0]).abs() < 1e-9,
+            "{anchor:?} {centre:?}"
+        );
+        assert!(
+            (anchor[1] - centre[1]).abs() < 1e-9,
+            "{anchor:?} {centre:?}"
+        );
+        assert_eq!(anchor[2], 1.0);
+        assert!(map.check_route(&robot, &detour.waypoints_m)?.is_free());
+        assert!(map.check_route(&robot, &detour.lattice_path_m)?.is_free());
+    }
+    Ok(())
+}
+
+#[test]
+fn a_start_whose_voxel_centre_is_blocked_searches_from_the_start_itself() -> TestResult {
+    let mut map = map(0.2, 10.0, [0.0; 3]);
+    // A post in front of the start: the robot (0.35 m radius) at the start voxel's centre
+    // (x = -4.1 m, y = 0.1 m) overlaps it, at the start (x = -4.19 m, y = 0) it does not.
+    map.insert_box([-3.8, -0.2, 0.0], [-3.6, 0.2, 3.0])?;
+    let robot = Robot::capsule(0.35, 1.2)?;
+    let from = [-4.19, 0.0, 1.0];
+    let to = [-2.0, 0.0, 1.0];
+    let centre = map.voxel_centre_m(map.voxel_at(from)?);
+    assert!((centre[0] + 4.1).abs() < 1e-9 && (centre[1] - 0.1).abs() < 1e-9);
+    assert!(!map.check_route(&robot, &[centre, centre])?.is_free());
+    assert!(!map.check_route(&robot, &[from, to])?.is_free());
+    let outcome = map.find_detour(&robot, from, to, &planar(&map, 1.0))?;
+    let detour = outcome.found().ok_or("round the post")?;
+    assert_eq!(detour.waypoints_m.first(), Some(&from));
+    assert_eq!(detour.waypoints_m.last(), Some(&to));
+    assert!(map.check_route(&robot, &detour.waypoints_m)?.is_free());
+    assert!(map.check_route(&robot, &detour.lattice_path_m)?.is_free());
+    // The lattice is the start's own: its nodes sit a whole number of voxels from it.
+    let nodes = &detour.lattice_path_m[..detour.lattice_path_m.len() - 1];
+    for node in nodes {
+        for axis in 0..2 {
+            let steps = (node[axis] - from[axis]) / 0.2;
+            assert!((steps - steps.round()).abs() < 1e-6, "{node:?}");
+        }
+    }
+    Ok(())
+}

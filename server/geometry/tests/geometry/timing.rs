@@ -69,12 +69,13 @@ fn timing_of_a_check_and_a_detour_on_a_40_m_window() -> Result<(), Box<dyn std::
 #[ignore = "a timing, not a test: run it in release"]
 fn timing_of_a_failed_detour_by_budget() -> Result<(), Box<dyn std::error::Error>> {
     // A street-wide wall without a gap: every search fails, after its setup (the stencil and
-    // the lattice steps, swept with parry) and as many expansions as its budget allows.
+    // the lattice steps, swept with parry, once per robot and start height: later searches
+    // take them from the cache) and as many expansions as its budget allows.
     let mut map = map(0.2, 30.0, [0.0, 0.0, 1.0]);
     wall(&mut map, 0.0, None);
     let robot = Robot::capsule(0.3, 1.2)?;
     let (from, to) = ([-15.0, 0.0, 1.0], [15.0, 0.0, 1.0]);
-    // Warm up once, so the first budget does not pay for page faults.
+    // Warm up once, so the first budget does not pay for page faults or the setup.
     map.find_detour(&robot, from, to, &planar(&map, 1.0))?;
     for budget in [1_u64, 10, 100, 2_000] {
         let mut options = planar(&map, 1.0);
@@ -95,5 +96,18 @@ fn timing_of_a_failed_detour_by_budget() -> Result<(), Box<dyn std::error::Error
             started.elapsed().as_micros() / runs
         );
     }
+    // The same with a robot not seen before at each search: every one computes its setup.
+    let mut options = planar(&map, 1.0);
+    options.max_expansions = 1;
+    let runs = 20_u32;
+    let started = Instant::now();
+    for run in 0..runs {
+        let fresh = Robot::capsule(0.3 + 1e-6 * f64::from(run + 1), 1.2)?;
+        map.find_detour(&fresh, from, to, &options)?;
+    }
+    println!(
+        "failed detour, budget 1, setup computed: {} us",
+        started.elapsed().as_micros() / u128::from(runs)
+    );
     Ok(())
 }
