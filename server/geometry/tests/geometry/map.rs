@@ -197,3 +197,12 @@ fn a_box_of_absurdly_many_voxels_is_refused_before_anything_is_allocated() -> Te
     );
     Ok(())
 }
+
+#[test]
+fn the_map_can_be_shared_between_threads() {
+    // The detour search's setup cache is process-wide, not in the map: the map stays plain
+    // data, `Send` and `Sync`, and searches on one map from several threads share the cache.
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<OccupancyMap>();
+    send_sync::<spade_geometry::DetourOutcome>();
+}

@@ -297,3 +297,30 @@ fn a_start_whose_voxel_centre_is_blocked_searches_from_the_start_itself() -> Tes
     }
     Ok(())
 }
+
+#[test]
+fn searches_on_several_threads_share_the_setup_and_agree() -> TestResult {
+    let mut map = map(0.2, 10.0, [0.0; 3]);
+    wall(&mut map, 0.0, Some((3.0, 4.2)));
+    let robot = Robot::capsule(0.25, 1.0)?;
+    let options = planar(&map, 1.0);
+    let alone = map.find_detour(&robot, FROM, TO, &options)?;
+    alone.found().ok_or("a way through the gap")?;
+    let outcomes = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..4)
+            .map(|_| scope.spawn(|| map.find_detour(&robot, FROM, TO, &options)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|handle| handle.join().map_err(|_| "a search thread panicked"))
+            .collect::<Result<Vec<_>, _>>()
+    })?;
+    for outcome in outcomes {
+        let outcome = outcome?;
+        assert_eq!(
+            outcome.found().map(|d| &d.waypoints_m),
+            alone.found().map(|d| &d.waypoints_m)
+        );
+    }
+    Ok(())
+}
