@@ -24,6 +24,7 @@ pub mod frozen;
 mod step_0001_initial;
 mod step_0002_projection_index;
 mod step_0003_change_reasons;
+mod step_0004_nodes_revision;
 
 /// One schema step.
 pub struct Step {
@@ -51,6 +52,11 @@ pub const STEPS: &[Step] = &[
         version: 3,
         name: step_0003_change_reasons::NAME,
         apply: step_0003_change_reasons::apply,
+    },
+    Step {
+        version: 4,
+        name: step_0004_nodes_revision::NAME,
+        apply: step_0004_nodes_revision::apply,
     },
 ];
 

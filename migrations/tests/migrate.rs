@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use spade_migrations::frozen::v2;
 use spade_model::{Edge, EdgeId, Node, NodeId, Relation, Scope, SymbolicKind, TaskMode};
-use spade_storage::keys::tree;
+use spade_storage::keys::{meta, tree};
 use spade_storage::{Error, RawStore, Store, WriteBatch};
 
 /// Two targets with a level and two poses each, joined at pose level: edges of every relation
@@ -131,10 +131,22 @@ fn downgrade_changes_to_v2(raw: &RawStore) {
     changes.apply(rewritten).expect("rewrite");
 }
 
-/// Turns a current store into exactly what schema version 2 wrote: change records without a
-/// reason; every other tree is unchanged.
+/// Turns a current store into exactly what schema version 3 wrote: no nodes revision and no
+/// derived data.
+fn downgrade_to_v3(raw: &RawStore) {
+    raw.tree(tree::META)
+        .expect("meta")
+        .remove(meta::NODES_REVISION)
+        .expect("remove");
+    raw.drop_tree(tree::DERIVED).expect("drop");
+    raw.set_schema_version(3).expect("set version");
+}
+
+/// Turns a current store into exactly what schema version 2 wrote: as version 3, and change
+/// records without a reason; every other tree is unchanged.
 fn downgrade_to_v2(path: &std::path::Path) {
     let raw = RawStore::open(path).expect("raw open");
+    downgrade_to_v3(&raw);
     downgrade_changes_to_v2(&raw);
     raw.set_schema_version(2).expect("set version");
 }
@@ -143,6 +155,7 @@ fn downgrade_to_v2(path: &std::path::Path) {
 /// the projection index, the scope stamps and the snapshots.
 fn downgrade_to_v1(path: &std::path::Path) {
     let raw = RawStore::open(path).expect("raw open");
+    downgrade_to_v3(&raw);
     downgrade_changes_to_v2(&raw);
     for name in [tree::PROJECTION, tree::SCOPE_REV, tree::SNAPSHOTS] {
         raw.drop_tree(name).expect("drop");
@@ -160,14 +173,14 @@ fn a_new_store_runs_every_step() {
     let raw = RawStore::open(dir.path()).expect("open");
     let applied =
         spade_migrations::migrate_to(&raw, spade_migrations::latest_version()).expect("migrate");
-    assert_eq!(applied, [1, 2, 3]);
+    assert_eq!(applied, [1, 2, 3, 4]);
     assert_eq!(
         raw.schema_version().expect("version"),
         Some(spade_storage::SCHEMA_VERSION)
     );
     // and none the second time
     assert!(
-        spade_migrations::migrate_to(&raw, 3)
+        spade_migrations::migrate_to(&raw, spade_storage::SCHEMA_VERSION)
             .expect("migrate")
             .is_empty()
     );
@@ -190,7 +203,7 @@ fn a_version_1_store_gets_its_projection_index_at_open() {
             error,
             Error::SchemaOutdated {
                 found: 1,
-                current: 3
+                current: spade_storage::SCHEMA_VERSION
             }
         ),
         "{error}"
@@ -198,7 +211,10 @@ fn a_version_1_store_gets_its_projection_index_at_open() {
 
     // ... and migrates it at open.
     let store = spade_migrations::open(dir.path()).expect("migrate at open");
-    assert_eq!(store.stats().expect("stats").schema_version, 3);
+    assert_eq!(
+        store.stats().expect("stats").schema_version,
+        spade_storage::SCHEMA_VERSION
+    );
     let report = store.check_consistency().expect("check");
     assert!(report.is_consistent(), "{report:#?}");
     assert_eq!(projections(&store), expected);
@@ -250,7 +266,7 @@ fn a_store_from_newer_code_is_left_untouched() {
             error,
             Error::SchemaTooNew {
                 found: 9,
-                supported: 3
+                supported: spade_storage::SCHEMA_VERSION
             }
         ),
         "{error}"
@@ -363,4 +379,60 @@ fn step_3_resumes_after_the_last_chunk_it_wrote() {
     assert!(store.change(1).expect("record 1").is_some());
     assert!(store.change(2).expect("record 2").is_some());
     assert!(store.check_consistency().expect("check").is_consistent());
+}
+
+#[test]
+fn a_version_3_store_gets_its_nodes_revision_at_open() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+        let mut batch = WriteBatch::new("edges only");
+        batch.delete_edge(EdgeId(102));
+        store.apply(&batch).expect("write");
+        store.put_derived("ids", 1, &vec![1u64]).expect("put");
+        store.flush().expect("flush");
+    }
+    {
+        let raw = RawStore::open(dir.path()).expect("raw open");
+        downgrade_to_v3(&raw);
+    }
+    let error = Store::open(dir.path()).err().expect("outdated");
+    assert!(
+        matches!(error, Error::SchemaOutdated { found: 3, .. }),
+        "{error}"
+    );
+
+    let store = spade_migrations::open(dir.path()).expect("migrate at open");
+    // Version 3 did not record which revision changed a node last: the current revision is
+    // the one that is known to be no earlier.
+    assert_eq!(store.nodes_revision().expect("stamp"), 2);
+    assert_eq!(store.get_derived::<Vec<u64>>("ids").expect("get"), None);
+    assert!(store.check_consistency().expect("check").is_consistent());
+    let mut batch = WriteBatch::new("a node");
+    batch.upsert_node(Node::pose(
+        NodeId(50),
+        NodeId(2),
+        "pose-9",
+        [0.0, 3.0, 1.5],
+        0.0,
+    ));
+    assert_eq!(store.apply(&batch).expect("write").revision, 3);
+    assert_eq!(store.nodes_revision().expect("stamp"), 3);
+}
+
+#[test]
+fn step_4_is_idempotent() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+    }
+    let raw = RawStore::open(dir.path()).expect("open");
+    downgrade_to_v3(&raw);
+    spade_migrations::migrate_to(&raw, 4).expect("first run");
+    let once = dump(&raw);
+    raw.set_schema_version(3).expect("rewind");
+    spade_migrations::migrate_to(&raw, 4).expect("second run");
+    assert_eq!(dump(&raw), once);
 }

@@ -708,6 +708,15 @@ impl<'s> Stage<'s> {
             revision.to_be_bytes().to_vec(),
         );
         writes.insert(tree::META, meta::COUNTS.to_vec(), counts.to_bytes());
+        if !record.nodes.is_empty() {
+            // What tells a cache derived from the nodes (the planner's pose index) that it is
+            // stale; status-only and other edge batches leave it, and such caches, alone.
+            writes.insert(
+                tree::META,
+                meta::NODES_REVISION.to_vec(),
+                revision.to_be_bytes().to_vec(),
+            );
+        }
         writes.insert(
             tree::CHANGES,
             keys::id(revision).to_vec(),

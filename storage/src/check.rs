@@ -204,7 +204,11 @@ impl Store {
         meta_tree.insert(meta::REBUILDING, &[1])?;
         self.raw().flush()?;
         let expected = recompute(self)?;
-        for index in INDEX_TREES.into_iter().chain([tree::SNAPSHOTS]) {
+        // Caches go too: whatever damage made a rebuild necessary may have reached them.
+        for index in INDEX_TREES
+            .into_iter()
+            .chain([tree::SNAPSHOTS, tree::DERIVED])
+        {
             self.raw().tree(index)?.clear()?;
         }
         for (index, entries) in expected.entries {

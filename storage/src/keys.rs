@@ -17,6 +17,7 @@
 //! | `scope_rev`  | scope                                 | last revision that touched its edges |
 //! | `snapshots`  | scope, task-mode code                 | rkyv `CsrGraph`            |
 //! | `changes`    | revision                              | rkyv `ChangeRecord`        |
+//! | `derived`    | a derived value's name, UTF-8         | stamp (u64), rkyv value    |
 //!
 //! (`changes` also holds migration progress markers under keys that are not 8 bytes long;
 //! whoever iterates it takes only 8-byte keys.)
@@ -50,6 +51,9 @@ pub mod tree {
     pub const SNAPSHOTS: &str = "snapshots";
     /// Change records by revision.
     pub const CHANGES: &str = "changes";
+    /// Caches of data derived from the nodes (the planner's pose index parts), by name, each
+    /// stamped with the nodes revision it reflects. Created when first opened; may be empty.
+    pub const DERIVED: &str = "derived";
 }
 
 /// Names of the `meta` tree's entries.
@@ -64,6 +68,9 @@ pub mod meta {
     pub const COUNTS: &[u8] = b"counts";
     /// Present while an index rebuild runs; a store opened with it set rebuilds again.
     pub const REBUILDING: &[u8] = b"rebuilding";
+    /// The last revision whose batch changed a node, u64 (added in schema version 4; absent
+    /// until a store has one).
+    pub const NODES_REVISION: &[u8] = b"nodes_revision";
 }
 
 const SCOPE_GLOBAL: u8 = 0;
@@ -180,6 +187,24 @@ pub fn snapshot(scope_of: Scope, mode: TaskMode) -> Vec<u8> {
     let mut key = scope(scope_of);
     key.push(mode.code());
     key
+}
+
+/// `derived`: the value cached under `name`, with its stamp in front.
+pub fn derived(name: &str) -> Vec<u8> {
+    name.as_bytes().to_vec()
+}
+
+/// A `derived` value: the stamp, big-endian, then the value's bytes.
+pub fn derived_value(stamp: u64, value: &[u8]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(8 + value.len());
+    bytes.extend_from_slice(&stamp.to_be_bytes());
+    bytes.extend_from_slice(value);
+    bytes
+}
+
+/// Splits a `derived` value into its stamp and the value's bytes.
+pub fn split_derived_value(bytes: &[u8]) -> Option<(u64, &[u8])> {
+    Some((read_u64(bytes)?, bytes.get(8..)?))
 }
 
 #[cfg(test)]

@@ -10,6 +10,9 @@
 //!   another relation.
 //! * **Layer snapshots** ([`Store::snapshot`]): a projected local graph as an rkyv-archived CSR,
 //!   stamped with the revision it reflects and rebuilt when a later write touched its scope.
+//! * **Derived data** ([`Store::put_derived`], [`Store::get_derived`]): caches of what a reader
+//!   computes from every node (the planner's pose index parts), stamped with the
+//!   [`Store::nodes_revision`] they reflect, which every batch that changes a node moves.
 //!
 //! Stores are opened through `spade_migrations::open`, which brings an older schema up to
 //! date first; [`Store::open`] refuses any store whose schema is not [`SCHEMA_VERSION`].
@@ -51,6 +54,7 @@ use spade_model::{Edge, EdgeId, Layer, Node, NodeId, RelationKind, Scope, TaskMo
 mod batch;
 mod check;
 pub mod codec;
+mod derived;
 mod error;
 pub mod keys;
 pub mod raw;
@@ -69,7 +73,7 @@ use crate::codec::decode;
 use crate::keys::{meta, tree};
 
 /// The schema version this build reads and writes.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// Node counts per layer and edge counts per relation, kept in `meta` by every batch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -198,6 +202,7 @@ pub(crate) struct Trees {
     pub scope_rev: sled::Tree,
     pub snapshots: sled::Tree,
     pub changes: sled::Tree,
+    pub derived: sled::Tree,
 }
 
 impl Trees {
@@ -214,6 +219,7 @@ impl Trees {
             scope_rev: db.open_tree(tree::SCOPE_REV)?,
             snapshots: db.open_tree(tree::SNAPSHOTS)?,
             changes: db.open_tree(tree::CHANGES)?,
+            derived: db.open_tree(tree::DERIVED)?,
         })
     }
 

@@ -2,6 +2,7 @@
 
 mod atomicity;
 mod concurrency;
+mod derived;
 mod fixtures;
 mod model_based;
 mod projection;

@@ -381,6 +381,10 @@ proptest! {
         let dir = tempfile::tempdir().expect("tempdir");
         let mut store = spade_migrations::open(dir.path()).expect("open");
         let mut model = Model::default();
+        // The revision and the nodes revision the store must report, and a value derived from
+        // the nodes (their ids) that is kept as a derived cache: whenever its stamp equals the
+        // nodes revision it must be the value of the current nodes.
+        let (mut revision, mut nodes_revision) = (0u64, 0u64);
         let mut accepted = 0;
         let seed = (seed_batch(), false);
         for (ops, reopen) in std::iter::once(seed).chain(batches) {
@@ -392,6 +396,12 @@ proptest! {
             let result = store.apply(&batch);
             match (&expected, &result) {
                 (Some(next), Ok(_)) => {
+                    if next.nodes != model.nodes || next.edges != model.edges {
+                        revision += 1;
+                    }
+                    if next.nodes != model.nodes {
+                        nodes_revision = revision;
+                    }
                     model = next.clone();
                     accepted += 1;
                 }
@@ -404,6 +414,15 @@ proptest! {
                 store = spade_migrations::open(dir.path()).expect("reopen");
             }
             assert_store_matches(&store, &model);
+            assert_eq!(store.revision().expect("revision"), revision);
+            assert_eq!(store.nodes_revision().expect("nodes revision"), nodes_revision);
+            let ids: Vec<u64> = model.nodes.keys().map(|id| id.0).collect();
+            match store.get_derived::<Vec<u64>>("node-ids").expect("derived") {
+                Some((stamp, stored)) if stamp == nodes_revision => assert_eq!(stored, ids),
+                Some(_) | None => store
+                    .put_derived("node-ids", nodes_revision, &ids)
+                    .expect("put derived"),
+            }
         }
         if std::env::var_os("SPADE_PROPTEST_VERBOSE").is_some() {
             eprintln!("accepted {accepted} batches");
