@@ -6,6 +6,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::num::NonZero;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rkyv::{Archive, Deserialize, Serialize};
 use spade_model::read::SceneRead;
 use spade_model::{AttrValue, Layer, LayerFields, Node, NodeId};
 
@@ -97,8 +98,8 @@ pub struct FeatureEntry {
 }
 
 /// The planner's index of one map revision. Build it once per revision with
-/// [`PoseIndex::build`] and rebuild it when nodes are added or removed (edge status changes
-/// do not touch it).
+/// [`PoseIndex::build`] (or [`PoseIndex::from_parts`] from a stored [`PoseIndexParts`]) and
+/// rebuild it when nodes are added or removed (edge status changes do not touch it).
 #[derive(Debug)]
 pub struct PoseIndex {
     tree: Option<ImmutableKdTree<f64, 3>>,
@@ -114,13 +115,146 @@ pub struct PoseIndex {
     targets_by_class: BTreeMap<String, Vec<NodeId>>,
 }
 
-/// What the index keeps of a pose node while it is built.
-struct PoseNode {
-    id: NodeId,
-    parent: Option<NodeId>,
-    default_name: bool,
-    position: [f64; 3],
-    yaw_rad: f64,
+/// What [`PoseIndex`] needs of the map's nodes, as plain data: read from a scene by
+/// [`PoseIndexParts::from_scene`] and turned into the index by [`PoseIndex::from_parts`].
+/// Reading it is what costs at 1M nodes (every node decoded); it archives with rkyv, so a store
+/// can keep a copy stamped with the revision it reflects and a process can skip the read.
+///
+/// Each list is in the scene's node order (by id). Bump [`POSE_INDEX_PARTS_VERSION`] whenever
+/// a field changes, so that an archive of the old layout is never read as the new one.
+#[derive(Archive, Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct PoseIndexParts {
+    /// Every Target node.
+    pub targets: Vec<TargetPart>,
+    /// Every Level node.
+    pub levels: Vec<LevelPart>,
+    /// Every Pose node.
+    pub poses: Vec<PosePart>,
+    /// Every Feature node that has a parent pose.
+    pub features: Vec<FeaturePart>,
+}
+
+/// The layout version of [`PoseIndexParts`]: part of the name a stored copy is kept under.
+pub const POSE_INDEX_PARTS_VERSION: u32 = 1;
+
+/// What the index keeps of a Target node.
+#[derive(Archive, Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct TargetPart {
+    /// Target id.
+    pub id: NodeId,
+    /// Name.
+    pub name: String,
+    /// Semantic class.
+    pub class: String,
+    /// Position, metres, map frame.
+    pub position: [f64; 3],
+    /// The designated transition level (`LayerFields::Target::transition_level`).
+    pub transition_level: Option<NodeId>,
+}
+
+/// What the index keeps of a Level node.
+#[derive(Archive, Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct LevelPart {
+    /// Level id.
+    pub id: NodeId,
+    /// Its target (the node's parent).
+    pub target: Option<NodeId>,
+    /// Name.
+    pub name: String,
+    /// Level index (0 = ground).
+    pub index: i32,
+    /// Position, metres, map frame.
+    pub position: [f64; 3],
+    /// The pose its [`TRANSITION_POSE_ATTRIBUTE`] designates, if that is a non-negative `Int`.
+    pub designated_pose: Option<NodeId>,
+}
+
+/// What the index keeps of a Pose node.
+#[derive(Archive, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct PosePart {
+    /// Pose id.
+    pub id: NodeId,
+    /// Its level (the node's parent).
+    pub level: Option<NodeId>,
+    /// Position, metres, map frame.
+    pub position: [f64; 3],
+    /// Heading, radians.
+    pub yaw_rad: f64,
+    /// Whether it is named [`DEFAULT_TRANSITION_POSE_NAME`].
+    pub default_name: bool,
+}
+
+/// What the index keeps of a Feature node.
+#[derive(Archive, Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct FeaturePart {
+    /// Feature id.
+    pub id: NodeId,
+    /// The pose that observes it (its parent).
+    pub pose: NodeId,
+    /// Semantic class.
+    pub class: String,
+    /// Position, metres, map frame.
+    pub position: [f64; 3],
+}
+
+impl PoseIndexParts {
+    /// Reads every node of `scene` once and keeps what the index needs.
+    ///
+    /// # Errors
+    /// [`PlanError::Scene`] if the scene cannot be read.
+    pub fn from_scene<S: SceneRead>(scene: &S) -> Result<PoseIndexParts> {
+        let mut parts = PoseIndexParts::default();
+        scene
+            .for_each_node(&mut |node| match &node.fields {
+                LayerFields::Target {
+                    transition_level, ..
+                } => parts.targets.push(TargetPart {
+                    id: node.id,
+                    name: node.name.clone(),
+                    class: node.class.clone(),
+                    position: node.position,
+                    transition_level: *transition_level,
+                }),
+                LayerFields::Level { index } => parts.levels.push(LevelPart {
+                    id: node.id,
+                    target: node.parent,
+                    name: node.name.clone(),
+                    index: *index,
+                    position: node.position,
+                    designated_pose: designated_pose(node),
+                }),
+                LayerFields::Pose { yaw_rad } => parts.poses.push(PosePart {
+                    id: node.id,
+                    level: node.parent,
+                    position: node.position,
+                    yaw_rad: *yaw_rad,
+                    default_name: node.name == DEFAULT_TRANSITION_POSE_NAME,
+                }),
+                LayerFields::Feature => {
+                    if let Some(pose) = node.parent {
+                        parts.features.push(FeaturePart {
+                            id: node.id,
+                            pose,
+                            class: node.class.clone(),
+                            position: node.position,
+                        });
+                    }
+                }
+            })
+            .map_err(scene_error)?;
+        Ok(parts)
+    }
+}
+
+/// The pose a level's [`TRANSITION_POSE_ATTRIBUTE`] designates.
+fn designated_pose(node: &Node) -> Option<NodeId> {
+    match node.attributes.get(TRANSITION_POSE_ATTRIBUTE) {
+        Some(AttrValue::Int(id)) => u64::try_from(*id).ok().map(NodeId),
+        Some(
+            AttrValue::Bool(_) | AttrValue::Float(_) | AttrValue::Text(_) | AttrValue::Vector(_),
+        )
+        | None => None,
+    }
 }
 
 /// How many poses the localisation looks at to break a distance tie by heading.
@@ -145,75 +279,71 @@ fn heading_gap(a: f64, b: f64) -> f64 {
 }
 
 impl PoseIndex {
-    /// Reads every node once and builds the index.
+    /// Reads every node once and builds the index: [`PoseIndexParts::from_scene`], then
+    /// [`PoseIndex::from_parts`].
     ///
     /// # Errors
     /// [`PlanError::Scene`] if the scene cannot be read; [`PlanError::Inconsistent`] if a
     /// pose's level or a level's target is missing.
     pub fn build<S: SceneRead>(scene: &S) -> Result<PoseIndex> {
-        // Targets and levels are few and kept whole; poses and features are many, so only
-        // what the index needs is copied out of them.
-        let mut target_nodes: Vec<Node> = Vec::new();
-        let mut level_nodes: Vec<Node> = Vec::new();
-        let mut pose_nodes: Vec<PoseNode> = Vec::new();
+        PoseIndex::from_parts(PoseIndexParts::from_scene(scene)?)
+    }
+
+    /// Builds the index from the node data it needs (read from a scene, or a stored copy of
+    /// it): the k-d trees, the transition poses and levels, the name and class tables.
+    ///
+    /// # Errors
+    /// [`PlanError::Inconsistent`] if a pose's level or a level's target is missing (the first
+    /// such level, else the first such pose, in the parts' order).
+    pub fn from_parts(parts: PoseIndexParts) -> Result<PoseIndex> {
+        let PoseIndexParts {
+            targets: target_parts,
+            levels: level_parts,
+            poses: pose_parts,
+            features: feature_parts,
+        } = parts;
+
         let mut features_by_class: BTreeMap<String, Vec<FeatureEntry>> = BTreeMap::new();
-        scene
-            .for_each_node(&mut |node| match &node.fields {
-                LayerFields::Target { .. } => target_nodes.push(node.clone()),
-                LayerFields::Level { .. } => level_nodes.push(node.clone()),
-                LayerFields::Pose { yaw_rad } => pose_nodes.push(PoseNode {
-                    id: node.id,
-                    parent: node.parent,
-                    default_name: node.name == DEFAULT_TRANSITION_POSE_NAME,
-                    position: node.position,
-                    yaw_rad: *yaw_rad,
-                }),
-                LayerFields::Feature => {
-                    let Some(pose) = node.parent.filter(|_| finite(node.position)) else {
-                        return;
-                    };
-                    let entry = FeatureEntry {
-                        id: node.id,
-                        pose,
-                        position: node.position,
-                    };
-                    match features_by_class.get_mut(node.class.as_str()) {
-                        Some(entries) => entries.push(entry),
-                        None => {
-                            features_by_class.insert(node.class.clone(), vec![entry]);
-                        }
-                    }
+        for feature in feature_parts {
+            if !finite(feature.position) {
+                continue;
+            }
+            let entry = FeatureEntry {
+                id: feature.id,
+                pose: feature.pose,
+                position: feature.position,
+            };
+            match features_by_class.get_mut(feature.class.as_str()) {
+                Some(entries) => entries.push(entry),
+                None => {
+                    features_by_class.insert(feature.class, vec![entry]);
                 }
-            })
-            .map_err(scene_error)?;
+            }
+        }
 
         let mut targets = BTreeMap::new();
         let mut target_names: BTreeMap<String, Vec<NodeId>> = BTreeMap::new();
         let mut targets_by_class: BTreeMap<String, Vec<NodeId>> = BTreeMap::new();
         let mut designated = HashMap::new();
-        for node in target_nodes {
-            if let LayerFields::Target {
-                transition_level: Some(level),
-                ..
-            } = node.fields
-            {
-                designated.insert(node.id, level);
+        for part in target_parts {
+            if let Some(level) = part.transition_level {
+                designated.insert(part.id, level);
             }
             target_names
-                .entry(node.name.clone())
+                .entry(part.name.clone())
                 .or_default()
-                .push(node.id);
+                .push(part.id);
             targets_by_class
-                .entry(node.class.clone())
+                .entry(part.class.clone())
                 .or_default()
-                .push(node.id);
+                .push(part.id);
             targets.insert(
-                node.id,
+                part.id,
                 TargetEntry {
-                    id: node.id,
-                    name: node.name,
-                    class: node.class,
-                    position: node.position,
+                    id: part.id,
+                    name: part.name,
+                    class: part.class,
+                    position: part.position,
                     transition_level: None,
                     levels: Vec::new(),
                 },
@@ -222,39 +352,25 @@ impl PoseIndex {
 
         let mut levels = HashMap::new();
         let mut level_attrs: HashMap<NodeId, Option<NodeId>> = HashMap::new();
-        for node in level_nodes {
-            let Some(target) = node.parent.filter(|id| targets.contains_key(id)) else {
+        for part in level_parts {
+            let Some(target) = part.target.filter(|id| targets.contains_key(id)) else {
                 return Err(PlanError::Inconsistent {
-                    node_id: node.id,
+                    node_id: part.id,
                     reason: "a level whose target is not in the map".to_owned(),
                 });
             };
-            let index = match node.fields {
-                LayerFields::Level { index } => index,
-                LayerFields::Target { .. } | LayerFields::Pose { .. } | LayerFields::Feature => 0,
-            };
-            let designated_pose = match node.attributes.get(TRANSITION_POSE_ATTRIBUTE) {
-                Some(AttrValue::Int(id)) => u64::try_from(*id).ok().map(NodeId),
-                Some(
-                    AttrValue::Bool(_)
-                    | AttrValue::Float(_)
-                    | AttrValue::Text(_)
-                    | AttrValue::Vector(_),
-                )
-                | None => None,
-            };
-            level_attrs.insert(node.id, designated_pose);
+            level_attrs.insert(part.id, part.designated_pose);
             if let Some(entry) = targets.get_mut(&target) {
-                entry.levels.push(node.id);
+                entry.levels.push(part.id);
             }
             levels.insert(
-                node.id,
+                part.id,
                 LevelEntry {
-                    id: node.id,
+                    id: part.id,
                     target,
-                    name: node.name,
-                    index,
-                    position: node.position,
+                    name: part.name,
+                    index: part.index,
+                    position: part.position,
                     transition_pose: None,
                     poses: Vec::new(),
                     tree: None,
@@ -262,25 +378,25 @@ impl PoseIndex {
             );
         }
 
-        let mut poses = Vec::with_capacity(pose_nodes.len());
+        let mut poses = Vec::with_capacity(pose_parts.len());
         let mut default_named: HashSet<NodeId> = HashSet::new();
-        for node in pose_nodes {
-            let Some(level) = node.parent.and_then(|id| levels.get_mut(&id)) else {
+        for part in pose_parts {
+            let Some(level) = part.level.and_then(|id| levels.get_mut(&id)) else {
                 return Err(PlanError::Inconsistent {
-                    node_id: node.id,
+                    node_id: part.id,
                     reason: "a pose whose level is not in the map".to_owned(),
                 });
             };
-            level.poses.push(node.id);
-            if node.default_name {
-                default_named.insert(node.id);
+            level.poses.push(part.id);
+            if part.default_name {
+                default_named.insert(part.id);
             }
             poses.push(PoseEntry {
-                id: node.id,
+                id: part.id,
                 level: level.id,
                 target: level.target,
-                position: node.position,
-                yaw_rad: node.yaw_rad,
+                position: part.position,
+                yaw_rad: part.yaw_rad,
             });
         }
 

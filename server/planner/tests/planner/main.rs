@@ -2,6 +2,7 @@
 
 mod grammar;
 mod localize;
+mod parts;
 mod props;
 mod regressions;
 mod replanning;
