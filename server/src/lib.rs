@@ -1,7 +1,7 @@
 //! SPADE's gRPC service over one store.
 //!
-//! [`serve`] opens the store (migrating it if it is of an older schema), builds the planner's
-//! index, and answers the `spade.v1` services on a bound listener until `shutdown` resolves:
+//! [`serve`] opens the store (migrating it if it is of an older schema), gets the planner's
+//! index (from its stored parts when they are current: [`pose_index::load_or_build_index`]), and answers the `spade.v1` services on a bound listener until `shutdown` resolves:
 //!
 //! * `SceneGraph`: batch upserts and deletes (the store's validation), node and edge reads,
 //!   children, find by name, class or layer, nodes within a radius.
@@ -46,6 +46,7 @@ pub mod config;
 mod navigate;
 mod obstructions;
 mod planning;
+pub mod pose_index;
 mod scene_graph;
 mod state;
 mod status;

@@ -11,6 +11,7 @@ use spade_storage::Store;
 use tokio::sync::{Notify, watch};
 
 use crate::config::Limits;
+use crate::pose_index::load_or_build_index;
 
 /// The planner's index of the map's nodes, and the node generation it was built at.
 struct IndexEntry {
@@ -39,16 +40,19 @@ pub(crate) struct State {
 }
 
 impl State {
-    /// The state over an open store, with its index built.
+    /// The state over an open store, with its index loaded from the store's current copy of
+    /// its parts, or built (and the copy written).
     ///
     /// # Errors
-    /// As [`PoseIndex::build`].
+    /// As [`load_or_build_index`].
     pub fn new(
         store: Store,
         limits: Limits,
         shutdown: watch::Receiver<bool>,
     ) -> Result<State, PlanError> {
-        let index = Arc::new(PoseIndex::build(&SharedScene(&store))?);
+        let (index, source) = load_or_build_index(&store)?;
+        tracing::info!(?source, poses = index.pose_count(), "pose index ready");
+        let index = Arc::new(index);
         Ok(State {
             store,
             limits,

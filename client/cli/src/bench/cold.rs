@@ -1,6 +1,8 @@
 //! Cold start and memory: a fresh process opens a generated store and answers a first plan,
-//! with the store's rkyv layer snapshots vs. building each local graph by deserialising its
-//! edge records (the projection index scan, then a CSR built from the edges); then the
+//! with the store's rkyv snapshots (the layer graphs, and the planner's pose index parts:
+//! `spade_server::pose_index::load_or_build_index`) vs. without them (every node read to build
+//! the pose index, each local graph built by deserialising its edge records: the projection
+//! index scan, then a CSR built from the edges); then the
 //! resident memory of that process (VmRSS and VmHWM of /proc/self/status) with the planner's
 //! caches warm.
 //!
@@ -19,7 +21,8 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use spade_model::read::SceneRead;
 use spade_model::{CsrGraph, Edge, Node, NodeId, Scope, TaskMode};
-use spade_planner::{PlanOptions, Planner, PlannerKind};
+use spade_planner::{PlanOptions, Planner, PlannerKind, PoseIndex};
+use spade_server::pose_index::{IndexSource, load_or_build_index};
 use spade_sim::{City, CityConfig};
 use spade_storage::Store;
 
@@ -34,9 +37,11 @@ const GOAL_VAR: &str = "SPADE_BENCH_COLD_GOAL";
 /// How a child builds local graphs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum GraphSource {
-    /// The store's rkyv layer snapshots (`Store::local_graph`).
+    /// The store's rkyv snapshots: layer graphs (`Store::local_graph`) and the pose index
+    /// parts (`load_or_build_index`).
     Snapshots,
-    /// The projection index scanned and its edge records deserialised into a CSR.
+    /// Every node read for the pose index; the projection index scanned and its edge records
+    /// deserialised into a CSR.
     Records,
 }
 
@@ -47,8 +52,11 @@ pub struct ColdRun {
     pub source: GraphSource,
     /// Opening the store (migrations check included), milliseconds.
     pub open_ms: f64,
-    /// Building the planner (its pose index: every node read), milliseconds.
+    /// Building the planner (its pose index: from the stored parts with snapshots, every node
+    /// read without), milliseconds.
     pub planner_build_ms: f64,
+    /// Whether the pose index came from the stored parts.
+    pub index_stored: bool,
     /// The first plan (every local graph on its way loaded), milliseconds.
     pub first_plan_ms: f64,
     /// Open + planner build + first plan, milliseconds.
@@ -98,8 +106,10 @@ pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport>
         let store = spade_migrations::open(&dir)?;
         let report = load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
         drop(city);
-        // One plan writes the layer snapshots of every local graph on the route.
-        let mut planner = Planner::new(&store, PlannerKind::Spade)?;
+        // The pose index parts are written as a server's first open writes them, and one plan
+        // writes the layer snapshots of every local graph on the route.
+        let (index, _) = load_or_build_index(&store)?;
+        let mut planner = Planner::with_index(&store, Arc::new(index), PlannerKind::Spade)?;
         planner.plan(&store, query.start, &query.goal, &PlanOptions::default())?;
         store.flush()?;
         report
@@ -130,6 +140,16 @@ pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport>
             }
             let run: ColdRun = serde_json::from_slice(&output.stdout)
                 .context("the cold-start child printed no report")?;
+            if run.index_stored != (source == GraphSource::Snapshots) {
+                bail!(
+                    "cold-start child ({source:?}) {} the stored pose index parts",
+                    if run.index_stored {
+                        "used"
+                    } else {
+                        "did not use"
+                    }
+                );
+            }
             last = Some(run);
         }
         runs.extend(last);
@@ -164,17 +184,32 @@ pub(super) fn child(dir: &Path, source: GraphSource) -> Result<()> {
     let started = Instant::now();
     let store = spade_migrations::open(dir)?;
     let open = started.elapsed();
-    let (planner_build, first_plan, graphs_loaded, warm) = match source {
-        GraphSource::Snapshots => plan_cold(&store, [x, y, z, 0.0], &goal, &options)?,
+    let start = [x, y, z, 0.0];
+    let (cold, index_stored) = match source {
+        GraphSource::Snapshots => {
+            let mut stored = false;
+            let cold = plan_cold(&store, start, &goal, &options, || {
+                let (index, from) = load_or_build_index(&store)?;
+                stored = from == IndexSource::Stored;
+                Ok(index)
+            })?;
+            (cold, stored)
+        }
         GraphSource::Records => {
-            plan_cold(&RecordsScene::new(&store), [x, y, z, 0.0], &goal, &options)?
+            let scene = RecordsScene::new(&store);
+            let cold = plan_cold(&scene, start, &goal, &options, || {
+                Ok(PoseIndex::build(&scene)?)
+            })?;
+            (cold, false)
         }
     };
+    let (planner_build, first_plan, graphs_loaded, warm) = cold;
     let (rss, hwm) = memory_mib();
     let run = ColdRun {
         source,
         open_ms: ms(open),
         planner_build_ms: ms(planner_build),
+        index_stored,
         first_plan_ms: ms(first_plan),
         open_to_first_plan_ms: ms(open + planner_build + first_plan),
         warm_plan_ms: ms(warm),
@@ -186,14 +221,17 @@ pub(super) fn child(dir: &Path, source: GraphSource) -> Result<()> {
     Ok(())
 }
 
+/// Gets the pose index with `index` and builds the planner, plans once cold, then 21 times warm:
+/// (planner build, first plan, graphs the first plan loaded, median warm plan).
 fn plan_cold<S: SceneRead>(
     scene: &S,
     start: [f64; 4],
     goal: &str,
     options: &PlanOptions,
+    index: impl FnOnce() -> Result<PoseIndex>,
 ) -> Result<(Duration, Duration, u64, Duration)> {
     let started = Instant::now();
-    let mut planner = Planner::new(scene, PlannerKind::Spade)?;
+    let mut planner = Planner::with_index(scene, Arc::new(index()?), PlannerKind::Spade)?;
     let build = started.elapsed();
     let started = Instant::now();
     let route = planner.plan(scene, start, goal, options)?;
