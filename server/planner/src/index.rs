@@ -2,11 +2,14 @@
 //! one per level for the transition-pose search, and the small hierarchy tables (targets,
 //! levels, feature positions by class) that localisation and goal resolution need.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::BTreeMap;
 use std::num::NonZero;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rkyv::{Archive, Deserialize, Serialize};
+// Ids are not attacker-chosen keys here, and at 1M nodes the index's maps are a good part of
+// building it: the Fx hash rather than SipHash.
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 use spade_model::read::SceneRead;
 use spade_model::{AttrValue, Layer, LayerFields, Node, NodeId};
 
@@ -130,12 +133,14 @@ pub struct PoseIndexParts {
     pub levels: Vec<LevelPart>,
     /// Every Pose node.
     pub poses: Vec<PosePart>,
-    /// Every Feature node that has a parent pose.
-    pub features: Vec<FeaturePart>,
+    /// Every Feature node that has a parent pose, grouped by class (sorted by class): a city
+    /// has several features per pose, and one class string per group rather than per feature
+    /// keeps the archive small and its reading free of a string allocation per feature.
+    pub features: Vec<FeatureClassPart>,
 }
 
 /// The layout version of [`PoseIndexParts`]: part of the name a stored copy is kept under.
-pub const POSE_INDEX_PARTS_VERSION: u32 = 1;
+pub const POSE_INDEX_PARTS_VERSION: u32 = 2;
 
 /// What the index keeps of a Target node.
 #[derive(Archive, Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -184,15 +189,22 @@ pub struct PosePart {
     pub default_name: bool,
 }
 
-/// What the index keeps of a Feature node.
+/// The Feature nodes of one semantic class, in the scene's node order.
 #[derive(Archive, Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct FeatureClassPart {
+    /// Semantic class.
+    pub class: String,
+    /// Its features.
+    pub features: Vec<FeaturePart>,
+}
+
+/// What the index keeps of a Feature node (its class is its group's).
+#[derive(Archive, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 pub struct FeaturePart {
     /// Feature id.
     pub id: NodeId,
     /// The pose that observes it (its parent).
     pub pose: NodeId,
-    /// Semantic class.
-    pub class: String,
     /// Position, metres, map frame.
     pub position: [f64; 3],
 }
@@ -204,6 +216,7 @@ impl PoseIndexParts {
     /// [`PlanError::Scene`] if the scene cannot be read.
     pub fn from_scene<S: SceneRead>(scene: &S) -> Result<PoseIndexParts> {
         let mut parts = PoseIndexParts::default();
+        let mut features: BTreeMap<String, Vec<FeaturePart>> = BTreeMap::new();
         scene
             .for_each_node(&mut |node| match &node.fields {
                 LayerFields::Target {
@@ -231,17 +244,27 @@ impl PoseIndexParts {
                     default_name: node.name == DEFAULT_TRANSITION_POSE_NAME,
                 }),
                 LayerFields::Feature => {
-                    if let Some(pose) = node.parent {
-                        parts.features.push(FeaturePart {
-                            id: node.id,
-                            pose,
-                            class: node.class.clone(),
-                            position: node.position,
-                        });
+                    let Some(pose) = node.parent else {
+                        return;
+                    };
+                    let feature = FeaturePart {
+                        id: node.id,
+                        pose,
+                        position: node.position,
+                    };
+                    match features.get_mut(node.class.as_str()) {
+                        Some(group) => group.push(feature),
+                        None => {
+                            features.insert(node.class.clone(), vec![feature]);
+                        }
                     }
                 }
             })
             .map_err(scene_error)?;
+        parts.features = features
+            .into_iter()
+            .map(|(class, features)| FeatureClassPart { class, features })
+            .collect();
         Ok(parts)
     }
 }
@@ -304,27 +327,30 @@ impl PoseIndex {
         } = parts;
 
         let mut features_by_class: BTreeMap<String, Vec<FeatureEntry>> = BTreeMap::new();
-        for feature in feature_parts {
-            if !finite(feature.position) {
-                continue;
-            }
-            let entry = FeatureEntry {
-                id: feature.id,
-                pose: feature.pose,
-                position: feature.position,
-            };
-            match features_by_class.get_mut(feature.class.as_str()) {
-                Some(entries) => entries.push(entry),
-                None => {
-                    features_by_class.insert(feature.class, vec![entry]);
-                }
+        for group in feature_parts {
+            let entries = group
+                .features
+                .into_iter()
+                .filter(|feature| finite(feature.position))
+                .map(|feature| FeatureEntry {
+                    id: feature.id,
+                    pose: feature.pose,
+                    position: feature.position,
+                });
+            // A class is listed once it has a feature the index keeps.
+            let mut entries = entries.peekable();
+            if entries.peek().is_some() {
+                features_by_class
+                    .entry(group.class)
+                    .or_default()
+                    .extend(entries);
             }
         }
 
         let mut targets = BTreeMap::new();
         let mut target_names: BTreeMap<String, Vec<NodeId>> = BTreeMap::new();
         let mut targets_by_class: BTreeMap<String, Vec<NodeId>> = BTreeMap::new();
-        let mut designated = HashMap::new();
+        let mut designated = HashMap::default();
         for part in target_parts {
             if let Some(level) = part.transition_level {
                 designated.insert(part.id, level);
@@ -350,8 +376,8 @@ impl PoseIndex {
             );
         }
 
-        let mut levels = HashMap::new();
-        let mut level_attrs: HashMap<NodeId, Option<NodeId>> = HashMap::new();
+        let mut levels = HashMap::default();
+        let mut level_attrs: HashMap<NodeId, Option<NodeId>> = HashMap::default();
         for part in level_parts {
             let Some(target) = part.target.filter(|id| targets.contains_key(id)) else {
                 return Err(PlanError::Inconsistent {
@@ -379,7 +405,7 @@ impl PoseIndex {
         }
 
         let mut poses = Vec::with_capacity(pose_parts.len());
-        let mut default_named: HashSet<NodeId> = HashSet::new();
+        let mut default_named: HashSet<NodeId> = HashSet::default();
         for part in pose_parts {
             let Some(level) = part.level.and_then(|id| levels.get_mut(&id)) else {
                 return Err(PlanError::Inconsistent {

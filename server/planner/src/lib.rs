@@ -112,9 +112,9 @@ mod spade;
 pub use flat::FlatGraph;
 pub use goal::{Goal, GoalParseError, MAX_GOAL_BYTES, parse_goal};
 pub use index::{
-    DEFAULT_TRANSITION_POSE_NAME, FeatureEntry, FeaturePart, LevelEntry, LevelPart, Localized,
-    POSE_INDEX_PARTS_VERSION, PoseEntry, PoseIndex, PoseIndexParts, PosePart,
-    TRANSITION_POSE_ATTRIBUTE, TargetEntry, TargetPart,
+    ArchivedPoseIndexParts, DEFAULT_TRANSITION_POSE_NAME, FeatureClassPart, FeatureEntry,
+    FeaturePart, LevelEntry, LevelPart, Localized, POSE_INDEX_PARTS_VERSION, PoseEntry, PoseIndex,
+    PoseIndexParts, PosePart, TRANSITION_POSE_ATTRIBUTE, TargetEntry, TargetPart,
 };
 pub use memory::{MemoryScene, MemorySceneError, StatusChange};
 pub use planner::{MAX_ALTERNATIVES, PlanOptions, Planner, PlannerKind, UnknownPlanner};
