@@ -252,6 +252,38 @@ impl Navigator {
         Ok(self.responses.message().await?)
     }
 
+    /// Sends `request` and reads the messages it caused, through the one that ends them: a
+    /// feedback (the goal goes on), a result (it ended) or a rejection. A pre-empted goal's result
+    /// comes before the new goal's messages and ends nothing (the proto's lockstep rule).
+    ///
+    /// # Errors
+    /// As [`Navigator::send`] and [`Navigator::next`]; CANCELLED if the server ends the stream
+    /// before the answer is complete.
+    pub async fn exchange(
+        &mut self,
+        request: v1::navigate_request::Request,
+    ) -> Result<Vec<v1::NavigateResponse>> {
+        use v1::navigate_response::Response as Out;
+        self.send(request).await?;
+        let mut messages = Vec::new();
+        loop {
+            let Some(message) = self.next().await? else {
+                return Err(ClientError::Rpc(Status::cancelled(
+                    "the server ended the navigation stream mid-answer",
+                )));
+            };
+            let last = match &message.response {
+                Some(Out::Result(result)) => result.code() != v1::ResultCode::Preempted,
+                Some(Out::Feedback(_) | Out::Rejected(_)) => true,
+                Some(Out::Event(_) | Out::Route(_)) | None => false,
+            };
+            messages.push(message);
+            if last {
+                return Ok(messages);
+            }
+        }
+    }
+
     /// Closes the sending side: the server ends the session.
     pub fn close(self) -> Streaming<v1::NavigateResponse> {
         self.responses

@@ -178,6 +178,15 @@ mod model {
         }
     }
 
+    /// A wire task mode.
+    pub fn mode_to_wire(mode: m::TaskMode) -> v1::TaskMode {
+        match mode {
+            m::TaskMode::PathFinding => v1::TaskMode::PathFinding,
+            m::TaskMode::AnomalyDetection => v1::TaskMode::AnomalyDetection,
+            m::TaskMode::SceneUnderstanding => v1::TaskMode::SceneUnderstanding,
+        }
+    }
+
     /// A traversal status; UNSPECIFIED reads as `unspecified`.
     pub fn status_from_wire(
         status: i32,
@@ -227,7 +236,8 @@ mod model {
         }
     }
 
-    fn planner_to_wire(kind: p::PlannerKind) -> v1::PlannerKind {
+    /// A wire planner kind.
+    pub fn planner_to_wire(kind: p::PlannerKind) -> v1::PlannerKind {
         match kind {
             p::PlannerKind::Spade => v1::PlannerKind::Spade,
             p::PlannerKind::Flat => v1::PlannerKind::Flat,

@@ -201,8 +201,8 @@ fn pick_goals(index: &PoseIndex, goals: usize, seed: u64) -> Result<(Vec<NodeId>
     Ok((chosen, start_m))
 }
 
-/// Sends one request and reads the messages it caused, up to the one that ends them (feedback,
-/// result, or rejection). Answers whether the goal ended.
+/// Sends one request and takes in the messages it caused ([`Navigator::exchange`]). Answers
+/// whether the goal ended.
 async fn exchange(
     navigator: &mut Navigator,
     request: In,
@@ -212,11 +212,8 @@ async fn exchange(
     waypoints: &mut Vec<[f64; 3]>,
     current_pose: &mut u64,
 ) -> Result<bool> {
-    navigator.send(request).await?;
-    loop {
-        let Some(message) = navigator.next().await? else {
-            bail!("the server ended the navigation stream");
-        };
+    let mut ended = false;
+    for message in navigator.exchange(request).await? {
         match message.response {
             Some(Out::Event(event)) => {
                 let kind = event.kind();
@@ -257,10 +254,7 @@ async fn exchange(
                     *current_pose = first.pose_id;
                 }
             }
-            Some(Out::Feedback(feedback)) => {
-                *current_pose = feedback.current_pose_id;
-                return Ok(false);
-            }
+            Some(Out::Feedback(feedback)) => *current_pose = feedback.current_pose_id,
             Some(Out::Result(result)) => {
                 match result.code() {
                     v1::ResultCode::Reached => mission.reached += 1,
@@ -276,7 +270,7 @@ async fn exchange(
                     .map(|failure| failure.message)
                     .unwrap_or_default();
                 eprintln!("      goal {} ended: {code} {why}", message.goal_seq);
-                return Ok(true);
+                ended = true;
             }
             Some(Out::Rejected(rejected)) => {
                 let why = rejected
@@ -288,6 +282,7 @@ async fn exchange(
             None => {}
         }
     }
+    Ok(ended)
 }
 
 fn wire(point: [f64; 3]) -> v1::Vec3 {

@@ -194,11 +194,7 @@ pub fn request(
     max_distance_m: f64,
 ) -> spade_client::v1::PlanRequest {
     use spade_client::v1;
-    let planner = match kind {
-        PlannerKind::Spade => v1::PlannerKind::Spade,
-        PlannerKind::Flat => v1::PlannerKind::Flat,
-        PlannerKind::FlatSubsampled => v1::PlannerKind::FlatSubsampled,
-    };
+    let planner = spade_proto::convert::planner_to_wire(kind);
     v1::PlanRequest {
         start: Some(crate::remote::robot_pose(start)),
         goal: goal.to_owned(),

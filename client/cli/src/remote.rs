@@ -152,7 +152,8 @@ pub fn stats(addr: &str) -> Result<()> {
     block_on(async move { print_json(&connect(addr).await?.stats().await?) })
 }
 
-/// `spade obstruct --addr`: an obstacle box, or one edge marked Blocked.
+/// `spade obstruct --addr`: an obstacle box (the edges it meets become Blocked), or one edge
+/// marked Blocked.
 ///
 /// # Errors
 /// The server's refusal.
@@ -163,34 +164,18 @@ pub fn obstruct(
     radius_m: f64,
     reason: &str,
 ) -> Result<()> {
-    block_on(async move {
-        let mut client = connect(addr).await?;
-        let change = match (aabb, edge) {
-            (Some(aabb), None) => client
-                .obstructions
-                .report_obstacle(v1::ReportObstacleRequest {
-                    obstacle: Some(v1::report_obstacle_request::Obstacle::Box(aabb)),
-                    robot_radius_m: radius_m,
-                    reason: reason.to_owned(),
-                })
-                .await
-                .map_err(spade_client::ClientError::from)?,
-            (None, Some(edge_id)) => client
-                .obstructions
-                .set_edge_status(v1::SetEdgeStatusRequest {
-                    edge_id,
-                    status: v1::TraversalStatus::Blocked.into(),
-                    reason: reason.to_owned(),
-                })
-                .await
-                .map_err(spade_client::ClientError::from)?,
-            _ => bail!("give exactly one of --box or --edge"),
-        };
-        print_json(&change.into_inner())
-    })
+    change_status(
+        addr,
+        aabb,
+        edge,
+        radius_m,
+        reason,
+        v1::TraversalStatus::Blocked,
+    )
 }
 
-/// `spade clear --addr`: a region seen free, or one edge set Traversable.
+/// `spade clear --addr`: a region seen free (the Blocked edges crossing it become Traversable),
+/// or one edge set Traversable.
 ///
 /// # Errors
 /// The server's refusal.
@@ -201,29 +186,59 @@ pub fn clear(
     radius_m: f64,
     reason: &str,
 ) -> Result<()> {
+    change_status(
+        addr,
+        aabb,
+        edge,
+        radius_m,
+        reason,
+        v1::TraversalStatus::Traversable,
+    )
+}
+
+/// Sets `status` on one edge, or on the edges a box meets (ReportObstacle for Blocked,
+/// ClearRegion for Traversable), and prints the change.
+fn change_status(
+    addr: &str,
+    aabb: Option<v1::Aabb>,
+    edge: Option<u64>,
+    radius_m: f64,
+    reason: &str,
+    status: v1::TraversalStatus,
+) -> Result<()> {
     block_on(async move {
         let mut client = connect(addr).await?;
-        let change = match (aabb, edge) {
-            (Some(aabb), None) => client
-                .obstructions
-                .clear_region(v1::ClearRegionRequest {
+        let reason = reason.to_owned();
+        let change = match (aabb, edge, status) {
+            (Some(aabb), None, v1::TraversalStatus::Blocked) => {
+                let request = v1::ReportObstacleRequest {
+                    obstacle: Some(v1::report_obstacle_request::Obstacle::Box(aabb)),
+                    robot_radius_m: radius_m,
+                    reason,
+                };
+                client.obstructions.report_obstacle(request).await
+            }
+            (Some(aabb), None, _) => {
+                let request = v1::ClearRegionRequest {
                     region: Some(aabb),
                     robot_radius_m: radius_m,
-                    reason: reason.to_owned(),
-                })
-                .await
-                .map_err(spade_client::ClientError::from)?,
-            (None, Some(edge_id)) => client
-                .obstructions
-                .set_edge_status(v1::SetEdgeStatusRequest {
+                    reason,
+                };
+                client.obstructions.clear_region(request).await
+            }
+            (None, Some(edge_id), _) => {
+                let request = v1::SetEdgeStatusRequest {
                     edge_id,
-                    status: v1::TraversalStatus::Traversable.into(),
-                    reason: reason.to_owned(),
-                })
-                .await
-                .map_err(spade_client::ClientError::from)?,
-            _ => bail!("give exactly one of --box or --edge"),
+                    status: status.into(),
+                    reason,
+                };
+                client.obstructions.set_edge_status(request).await
+            }
+            (Some(_), Some(_), _) | (None, None, _) => {
+                bail!("give exactly one of --box or --edge")
+            }
         };
+        let change = change.map_err(spade_client::ClientError::from)?;
         print_json(&change.into_inner())
     })
 }
@@ -233,25 +248,14 @@ pub fn clear(
 /// # Errors
 /// The server's refusal.
 pub fn subsample(addr: &str, scope: spade_model::Scope, mode: spade_model::TaskMode) -> Result<()> {
-    let scope = match scope {
-        spade_model::Scope::Global => v1::scope::Scope::GlobalGraph(v1::Global {}),
-        spade_model::Scope::Within(node) => v1::scope::Scope::WithinId(node.0),
-        spade_model::Scope::Between(a, b) => v1::scope::Scope::Between(v1::Between {
-            a_id: a.0,
-            b_id: b.0,
-        }),
-    };
-    let mode = match mode {
-        spade_model::TaskMode::PathFinding => v1::TaskMode::PathFinding,
-        spade_model::TaskMode::AnomalyDetection => v1::TaskMode::AnomalyDetection,
-        spade_model::TaskMode::SceneUnderstanding => v1::TaskMode::SceneUnderstanding,
-    };
+    let scope = spade_proto::convert::scope_to_wire(scope);
+    let mode = spade_proto::convert::mode_to_wire(mode);
     block_on(async move {
         let mut client = connect(addr).await?;
         let mut stream = client
             .tasks
             .subsample(v1::SubsampleRequest {
-                scope: Some(v1::Scope { scope: Some(scope) }),
+                scope: Some(scope),
                 mode: mode.into(),
                 chunk_edges: 0,
             })
@@ -295,44 +299,42 @@ pub fn navigate(addr: &str, start: [f64; 4], goal: &str, max_messages: usize) ->
     block_on(async move {
         let mut client = connect(addr).await?;
         let mut navigator = client.navigate().await?;
-        navigator
-            .send(In::Goal(v1::NavigateGoal {
+        let mut answer = navigator
+            .exchange(In::Goal(v1::NavigateGoal {
                 goal: goal.to_owned(),
                 start: Some(robot_pose(start)),
                 ..v1::NavigateGoal::default()
             }))
             .await?;
         let mut local: Vec<v1::RoutePose> = Vec::new();
-        for _ in 0..max_messages {
-            let Some(message) = navigator.next().await? else {
-                bail!("the server ended the stream before the goal ended");
-            };
-            println!("{}", serde_json::to_string(&message)?);
-            match &message.response {
-                Some(Out::Route(update)) => local.clone_from(&update.local),
-                Some(Out::Result(_)) => return Ok(()),
-                Some(Out::Feedback(feedback)) => {
-                    // The robot walks on to the pose after the one it is at.
-                    let at = local
-                        .iter()
-                        .position(|pose| pose.pose_id == feedback.current_pose_id);
-                    let Some(pose) = at.and_then(|at| local.get(at + 1)) else {
-                        bail!("the route has no next pose and the goal has not ended");
-                    };
-                    let position = pose.position.unwrap_or_default();
-                    navigator
-                        .send(In::RobotState(v1::RobotPose {
-                            position: Some(position),
-                            yaw_rad: 0.0,
-                        }))
-                        .await?;
+        let mut printed = 0;
+        while printed < max_messages {
+            let mut current_pose = None;
+            for message in &answer {
+                println!("{}", serde_json::to_string(message)?);
+                printed += 1;
+                match &message.response {
+                    Some(Out::Route(update)) => local.clone_from(&update.local),
+                    Some(Out::Result(_)) => return Ok(()),
+                    Some(Out::Feedback(feedback)) => current_pose = Some(feedback.current_pose_id),
+                    Some(Out::Rejected(rejected)) => {
+                        let reason = rejected.failure.as_ref().map_or("", |f| f.message.as_str());
+                        bail!("the server rejected a request: {reason}");
+                    }
+                    Some(Out::Event(_)) | None => {}
                 }
-                Some(Out::Rejected(rejected)) => {
-                    let reason = rejected.failure.as_ref().map_or("", |f| f.message.as_str());
-                    bail!("the server rejected a request: {reason}");
-                }
-                Some(Out::Event(_)) | None => {}
             }
+            // The robot walks on to the pose after the one it is at.
+            let at = current_pose.and_then(|pose| local.iter().position(|p| p.pose_id == pose));
+            let Some(pose) = at.and_then(|at| local.get(at + 1)) else {
+                bail!("the route has no next pose and the goal has not ended");
+            };
+            answer = navigator
+                .exchange(In::RobotState(v1::RobotPose {
+                    position: pose.position,
+                    yaw_rad: 0.0,
+                }))
+                .await?;
         }
         bail!("no result after {max_messages} messages")
     })

@@ -9,28 +9,12 @@ use v1::navigate_response::Response as Out;
 
 use crate::support::{Server, city, ingest, pose, target_names, target_start};
 
-/// Sends `request` and collects the messages it caused, through the one that ends them
-/// (feedback, result or rejection; a pre-empted goal's result comes before the new goal's
-/// messages and ends nothing).
+/// [`Navigator::exchange`], within 30 s.
 async fn exchange(navigator: &mut Navigator, request: In) -> Vec<v1::NavigateResponse> {
-    navigator.send(request).await.expect("the request is sent");
-    let mut messages = Vec::new();
-    loop {
-        let message = tokio::time::timeout(Duration::from_secs(30), navigator.next())
-            .await
-            .expect("an answer within 30 s")
-            .expect("the stream goes on")
-            .expect("a message");
-        let last = match &message.response {
-            Some(Out::Result(result)) => result.code() != v1::ResultCode::Preempted,
-            Some(Out::Feedback(_) | Out::Rejected(_)) => true,
-            Some(Out::Event(_) | Out::Route(_)) | None => false,
-        };
-        messages.push(message);
-        if last {
-            return messages;
-        }
-    }
+    tokio::time::timeout(Duration::from_secs(30), navigator.exchange(request))
+        .await
+        .expect("an answer within 30 s")
+        .expect("the stream goes on")
 }
 
 fn events(messages: &[v1::NavigateResponse]) -> Vec<v1::EventKind> {
