@@ -56,6 +56,11 @@ pub struct Limits {
     pub max_pose_edge_m: f64,
     /// The time a plan may take when the client set no deadline, milliseconds.
     pub default_timeout_ms: u64,
+    /// The most spade plans that run at once on the async workers that took them rather than
+    /// on the blocking pool (two thread hand-offs fewer per plan). Unset: one fewer than the
+    /// workers, and never more than that, so one worker always stays free for I/O; 0 sends
+    /// every plan to the blocking pool.
+    pub plans_on_workers: Option<usize>,
 }
 
 impl Default for Limits {
@@ -69,6 +74,7 @@ impl Default for Limits {
             max_obstacle_extent_m: 30.0,
             max_pose_edge_m: 60.0,
             default_timeout_ms: 30_000,
+            plans_on_workers: None,
         }
     }
 }

@@ -125,9 +125,18 @@ pub async fn serve(
     let (stop, stopping) = watch::channel(false);
     let db = config.db.clone();
     let limits = config.limits.clone();
+    // Plans that may run on the async workers at once: at most all but one of them.
+    let spare_workers = tokio::runtime::Handle::current()
+        .metrics()
+        .num_workers()
+        .saturating_sub(1);
+    let inline_plans = config
+        .limits
+        .plans_on_workers
+        .map_or(spare_workers, |most| most.min(spare_workers));
     let state = tokio::task::spawn_blocking(move || -> Result<state::State> {
         let store = spade_migrations::open(&db)?;
-        Ok(state::State::new(store, limits, stopping)?)
+        Ok(state::State::new(store, limits, stopping, inline_plans)?)
     })
     .await??;
     let state = Arc::new(state);

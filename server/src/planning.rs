@@ -2,9 +2,9 @@
 
 use std::pin::Pin;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use spade_planner::{PlanOptions, PlannerKind};
+use spade_planner::{PlanOptions, Planner, PlannerKind};
 use spade_proto::convert::{planner_from_wire, robot_pose_from_wire, route_to_wire};
 use spade_proto::v1::{self, planner_server::Planner as PlannerRpc};
 use tokio_stream::Stream;
@@ -71,6 +71,24 @@ fn timeout_status(limit: Duration) -> Status {
     )
 }
 
+/// Plans `goal` from `start` and answers with the route and the revision it was planned at.
+fn plan_with(
+    state: &State,
+    mut planner: Planner,
+    start: [f64; 4],
+    goal: &str,
+    options: &PlanOptions,
+) -> Result<v1::PlanResponse, Status> {
+    let revision = state.store.revision().map_err(status::store)?;
+    let route = planner
+        .plan(&state.scene(), start, goal, options)
+        .map_err(|error| status::plan(&error))?;
+    Ok(v1::PlanResponse {
+        route: Some(route_to_wire(&route)),
+        revision,
+    })
+}
+
 #[tonic::async_trait]
 impl PlannerRpc for PlannerService {
     async fn plan(
@@ -92,20 +110,38 @@ impl PlannerRpc for PlannerService {
                 "only the spade planner gives alternatives",
             ));
         }
+        // A plan that ends past the deadline is refused like one the deadline cut short: the
+        // client has stopped waiting.
+        let started = Instant::now();
+        let late = |answer: v1::PlanResponse| {
+            if started.elapsed() > limit {
+                Err(timeout_status(limit))
+            } else {
+                Ok(Response::new(answer))
+            }
+        };
+        if kind == PlannerKind::Spade
+            && options.alternatives == 0
+            && let Some((_slot, index)) = self.state.inline_plan()
+        {
+            // The fast path: a spade plan on this worker (see `State::inline_plan`).
+            let planner = Planner::with_index(&self.state.scene(), index, kind)
+                .map_err(|error| status::plan(&error))?;
+            return late(plan_with(
+                &self.state,
+                planner,
+                start,
+                &request.goal,
+                &options,
+            )?);
+        }
         let state = self.state.clone();
         let work = blocking(move || {
-            let revision = state.store.revision().map_err(status::store)?;
-            let mut planner = state.planner(kind).map_err(|error| status::plan(&error))?;
-            let route = planner
-                .plan(&state.scene(), start, &request.goal, &options)
-                .map_err(|error| status::plan(&error))?;
-            Ok(v1::PlanResponse {
-                route: Some(route_to_wire(&route)),
-                revision,
-            })
+            let planner = state.planner(kind).map_err(|error| status::plan(&error))?;
+            plan_with(&state, planner, start, &request.goal, &options)
         });
         match tokio::time::timeout(limit, work).await {
-            Ok(answer) => Ok(Response::new(answer?)),
+            Ok(answer) => late(answer?),
             Err(_) => Err(timeout_status(limit)),
         }
     }

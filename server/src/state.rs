@@ -35,6 +35,8 @@ pub(crate) struct State {
     writes_in_flight: AtomicUsize,
     writes_done: Notify,
     pub navigations: AtomicUsize,
+    /// How many plans may run on an async worker at once ([`State::inline_plan`]).
+    inline_plans: tokio::sync::Semaphore,
     /// Turns true when the server starts shutting down: navigation streams end.
     pub shutdown: watch::Receiver<bool>,
 }
@@ -49,6 +51,7 @@ impl State {
         store: Store,
         limits: Limits,
         shutdown: watch::Receiver<bool>,
+        inline_plans: usize,
     ) -> Result<State, PlanError> {
         let (index, source) = load_or_build_index(&store)?;
         tracing::info!(?source, poses = index.pose_count(), "pose index ready");
@@ -66,6 +69,7 @@ impl State {
             writes_in_flight: AtomicUsize::new(0),
             writes_done: Notify::new(),
             navigations: AtomicUsize::new(0),
+            inline_plans: tokio::sync::Semaphore::new(inline_plans),
             shutdown,
         })
     }
@@ -132,6 +136,22 @@ impl State {
         let planner = Planner::with_index(&self.scene(), index, kind)?;
         planners.push(planner.clone());
         Ok(planner)
+    }
+
+    /// Leave to plan with spade on the async worker that took the request, with the current
+    /// index, or `None`: every inline slot is taken, or the index must be rebuilt first (seconds
+    /// on a big map), and the plan goes to the blocking pool.
+    ///
+    /// Why plans may run inline at all: handing a plan to another thread and back costs two
+    /// thread wake-ups, and on an idle VM each wakes a halted vCPU. `spade bench --suite grpc
+    /// --quick` on a quiet machine: 427 us added at p50 with `spawn_blocking`, 90 us inline, and
+    /// 2.5x the throughput with 16 clients (BENCHMARKS.md). A spade plan is 0.03-2 ms; the slots
+    /// are one fewer than the workers, so one worker is always free for I/O, health and streams
+    /// however many plans run.
+    pub fn inline_plan(&self) -> Option<(tokio::sync::SemaphorePermit<'_>, Arc<PoseIndex>)> {
+        let permit = self.inline_plans.try_acquire().ok()?;
+        let index = self.current_index(self.node_generation.load(Ordering::SeqCst))?;
+        Some((permit, index))
     }
 
     fn current_index(&self, wanted: u64) -> Option<Arc<PoseIndex>> {

@@ -18,8 +18,10 @@
 //! all clients over the wall time from the first request to the last answer.
 //!
 //! The gRPC time includes what the server does per request beyond the plan (the revision read,
-//! the planner built over the current index, the route's conversion), the spawn_blocking hop, the
-//! HTTP/2 framing and protobuf coding on both sides, and loopback TCP.
+//! the planner built over the current index, the route's conversion), the hand-off to the
+//! blocking pool when the plan goes there, the HTTP/2 framing and protobuf coding on both sides,
+//! and loopback TCP. A near-empty call (`Store.GetRevision`) on the same connections shows the
+//! transport's own share.
 
 use std::net::SocketAddr;
 use std::path::Path;
@@ -105,6 +107,16 @@ pub struct GrpcRow {
     pub in_process_after_p50_us: f64,
     /// gRPC median minus in-process median, microseconds.
     pub overhead_p50_us: f64,
+    /// The transport alone: median of a near-empty call (`Store.GetRevision`) on the same
+    /// connections, as many clients at once, microseconds.
+    pub empty_call_p50_us: f64,
+    /// Median size of the encoded `Route` of the queries, bytes.
+    pub route_bytes_p50: usize,
+    /// The same gRPC requests with every plan sent to the blocking pool (`plans_on_workers =
+    /// 0`, as before the fast path): median, microseconds.
+    pub blocking_pool_p50_us: f64,
+    /// With every plan on the blocking pool: plans per second over all clients.
+    pub blocking_pool_plans_per_s: f64,
 }
 
 /// The suite's JSON document.
@@ -199,7 +211,8 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
             .collect::<Result<Vec<_>>>()?;
         (before, costs)
     };
-    let grpc = serve_and_measure(&dir, &queries, &costs, requests)?;
+    let served = serve_and_measure(&dir, &queries, &costs, &requests, None)?;
+    let pooled_plans = serve_and_measure(&dir, &queries, &costs, &requests, Some(0))?;
     let after = {
         let store = spade_migrations::open(&dir)?;
         let index = Arc::new(PoseIndex::build(&store)?);
@@ -211,7 +224,13 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
     std::fs::remove_dir_all(&dir).ok();
 
     let mut rows = Vec::new();
-    for (((clients, grpc), before), after) in CLIENTS.iter().zip(grpc).zip(before).zip(after) {
+    for ((((clients, (grpc, empty)), (pool, _)), before), after) in CLIENTS
+        .iter()
+        .zip(served.samples)
+        .zip(pooled_plans.samples)
+        .zip(before)
+        .zip(after)
+    {
         let mut pooled: Vec<Duration> = before.times.iter().chain(&after.times).copied().collect();
         pooled.sort_unstable();
         let grpc_sorted = sorted(&grpc.times);
@@ -229,11 +248,23 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
             in_process_before_p50_us: us(percentile(&sorted(&before.times), 50)),
             in_process_after_p50_us: us(percentile(&sorted(&after.times), 50)),
             overhead_p50_us: us(percentile(&grpc_sorted, 50)) - us(percentile(&pooled, 50)),
+            empty_call_p50_us: us(percentile(&sorted(&empty.times), 50)),
+            route_bytes_p50: served.route_bytes_p50,
+            blocking_pool_p50_us: us(percentile(&sorted(&pool.times), 50)),
+            blocking_pool_plans_per_s: pool.plans_per_s(),
         };
         eprintln!(
             "grpc {targets} targets, {clients} clients: p50 {:.0} us (in-process {:.0}), \
-             overhead {:.0} us, {:.0} plans/s",
-            row.grpc_p50_us, row.in_process_p50_us, row.overhead_p50_us, row.grpc_plans_per_s
+             overhead {:.0} us, {:.0} plans/s; empty call {:.0} us; route {} bytes; \
+             plans on the blocking pool: p50 {:.0} us, {:.0} plans/s",
+            row.grpc_p50_us,
+            row.in_process_p50_us,
+            row.overhead_p50_us,
+            row.grpc_plans_per_s,
+            row.empty_call_p50_us,
+            row.route_bytes_p50,
+            row.blocking_pool_p50_us,
+            row.blocking_pool_plans_per_s
         );
         rows.push(row);
     }
@@ -320,14 +351,23 @@ fn warm_planner(
     Ok(planner)
 }
 
-/// Serves the store at `dir` on `127.0.0.1:0` and measures every number of clients against it;
-/// then shuts the server down (it flushes and releases the store).
+/// What was measured against the server.
+struct Served {
+    /// Per number of clients: the plans, and the near-empty calls.
+    samples: Vec<(Samples, Samples)>,
+    route_bytes_p50: usize,
+}
+
+/// Serves the store at `dir` on `127.0.0.1:0` (with `plans_on_workers` as its limit) and
+/// measures every number of clients against it; then shuts the server down (it flushes and
+/// releases the store).
 fn serve_and_measure(
     dir: &Path,
     queries: &[Query],
     costs: &[f64],
-    requests: impl Fn(usize) -> usize,
-) -> Result<Vec<Samples>> {
+    requests: &impl Fn(usize) -> usize,
+    plans_on_workers: Option<usize>,
+) -> Result<Served> {
     // The server in a runtime of its own, as `spade serve` runs it; the clients in another.
     let server_runtime = crate::remote::runtime()?;
     let client_runtime = crate::remote::runtime()?;
@@ -339,7 +379,8 @@ fn serve_and_measure(
         .context("cannot listen on 127.0.0.1")?;
     let addr = listener.local_addr()?;
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let config = spade_server::Config::new(dir);
+    let mut config = spade_server::Config::new(dir);
+    config.limits.plans_on_workers = plans_on_workers;
     let server = server_runtime.spawn(spade_server::serve(config, listener, async {
         let _ = stopped.await;
     }));
@@ -355,6 +396,7 @@ fn serve_and_measure(
             );
         }
         // Warm-up, and the check that the service plans what the planner plans.
+        let mut route_bytes = Vec::new();
         for client in &mut clients {
             for (query, cost_m) in queries.iter().zip(costs) {
                 let route = client
@@ -368,13 +410,20 @@ fn serve_and_measure(
                     route.cost_m,
                     cost_m
                 );
+                route_bytes.push(prost::Message::encoded_len(&route));
             }
         }
-        let mut measured = Vec::new();
+        route_bytes.sort_unstable();
+        let mut samples = Vec::new();
         for &count in &CLIENTS {
-            measured.push(over_grpc(&clients[..count], queries, requests(count)).await?);
+            let plans = over_grpc(&clients[..count], queries, requests(count)).await?;
+            let empty = empty_calls(&clients[..count], requests(count)).await?;
+            samples.push((plans, empty));
         }
-        anyhow::Ok(measured)
+        anyhow::Ok(Served {
+            samples,
+            route_bytes_p50: route_bytes.get(route_bytes.len() / 2).copied().unwrap_or(0),
+        })
     });
     let _ = stop.send(());
     let served = server_runtime.block_on(server);
@@ -406,6 +455,40 @@ async fn over_grpc(clients: &[Client], queries: &[Query], requests: usize) -> Re
                 let (start, goal) = &queries[(index + i) % queries.len()];
                 let started = Instant::now();
                 client.plan(*start, goal).await?;
+                times.push(started.elapsed());
+            }
+            anyhow::Ok(times)
+        }));
+    }
+    start_line.wait().await;
+    let started = Instant::now();
+    let mut times = Vec::with_capacity(clients.len() * requests);
+    for task in tasks {
+        times.extend(task.await.context("a client task panicked")??);
+    }
+    Ok(Samples {
+        times,
+        wall: started.elapsed(),
+    })
+}
+
+/// Every client issuing `requests` near-empty calls (`Store.GetRevision`) back to back, all at
+/// once: what the transport and the runtimes cost without a plan.
+async fn empty_calls(clients: &[Client], requests: usize) -> Result<Samples> {
+    let start_line = Arc::new(tokio::sync::Barrier::new(clients.len() + 1));
+    let mut tasks = Vec::with_capacity(clients.len());
+    for client in clients {
+        let mut client = client.clone();
+        let start_line = start_line.clone();
+        tasks.push(tokio::spawn(async move {
+            start_line.wait().await;
+            let mut times = Vec::with_capacity(requests);
+            for _ in 0..requests {
+                let started = Instant::now();
+                client
+                    .store
+                    .get_revision(spade_client::v1::GetRevisionRequest {})
+                    .await?;
                 times.push(started.elapsed());
             }
             anyhow::Ok(times)

@@ -369,3 +369,57 @@ async fn an_obstacle_reported_outside_a_navigation_blocks_the_edges_it_meets_unt
     tokio::time::sleep(Duration::from_millis(1)).await;
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plan_past_its_deadline_fails_with_timeout_on_a_worker_and_on_the_blocking_pool() {
+    // `None`: spade plans run on an async worker; `Some(0)`: every plan on the blocking pool.
+    for plans_on_workers in [None, Some(0)] {
+        let server = Server::start(Limits {
+            plans_on_workers,
+            ..Limits::default()
+        })
+        .await;
+        let mut client = server.client().await;
+        let city = city(12);
+        ingest(&mut client, &city).await;
+        let names = target_names(&city);
+        let start = target_start(&mut client, &names[0]).await;
+        let request = |timeout: Duration| {
+            let mut request = tonic::Request::new(v1::PlanRequest {
+                start: Some(pose(start)),
+                goal: format!("GoTo {}", names[names.len() - 1]),
+                ..v1::PlanRequest::default()
+            });
+            request.set_timeout(timeout);
+            request
+        };
+        let answer = client
+            .planner
+            .plan(request(Duration::from_secs(30)))
+            .await
+            .expect("a plan within its deadline answers")
+            .into_inner();
+        assert!(answer.route.is_some(), "{plans_on_workers:?}");
+        let refused: spade_client::ClientError = client
+            .planner
+            .plan(request(Duration::from_micros(1)))
+            .await
+            .expect_err("no plan takes under a microsecond")
+            .into();
+        // tonic's transport enforces `grpc-timeout` too, and when the deadline passes before the
+        // request's body has arrived it answers CANCELLED "Timeout expired" without calling the
+        // handler; otherwise the handler answers DEADLINE_EXCEEDED with the typed failure.
+        match &refused {
+            spade_client::ClientError::Plan { code, failure } => {
+                assert_eq!(*code, tonic::Code::DeadlineExceeded, "{plans_on_workers:?}");
+                assert_eq!(failure.reason(), v1::FailureReason::Timeout);
+            }
+            other @ (spade_client::ClientError::Rpc(_)
+            | spade_client::ClientError::Connect { .. }) => {
+                assert_eq!(other.code(), tonic::Code::Cancelled, "{other:?}");
+                assert!(other.to_string().contains("Timeout expired"), "{other:?}");
+            }
+        }
+        server.stop().await;
+    }
+}
