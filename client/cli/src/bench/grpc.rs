@@ -20,8 +20,8 @@
 //! The gRPC time includes what the server does per request beyond the plan (the revision read,
 //! the planner built over the current index, the route's conversion), the hand-off to the
 //! blocking pool when the plan goes there, the HTTP/2 framing and protobuf coding on both sides,
-//! and loopback TCP. A near-empty call (`Store.GetRevision`) on the same connections shows the
-//! transport's own share.
+//! and loopback TCP. A near-empty call (a health check, no hand-off) shows the transport's own
+//! share.
 
 use std::net::SocketAddr;
 use std::path::Path;
@@ -107,8 +107,9 @@ pub struct GrpcRow {
     pub in_process_after_p50_us: f64,
     /// gRPC median minus in-process median, microseconds.
     pub overhead_p50_us: f64,
-    /// The transport alone: median of a near-empty call (`Store.GetRevision`) on the same
-    /// connections, as many clients at once, microseconds.
+    /// The transport alone: median of a near-empty call (`grpc.health.v1.Health/Check`,
+    /// answered on the server's async worker), as many clients at once, each on a connection of
+    /// its own, microseconds.
     pub empty_call_p50_us: f64,
     /// Median size of the encoded `Route` of the queries, bytes.
     pub route_bytes_p50: usize,
@@ -417,7 +418,7 @@ fn serve_and_measure(
         let mut samples = Vec::new();
         for &count in &CLIENTS {
             let plans = over_grpc(&clients[..count], queries, requests(count)).await?;
-            let empty = empty_calls(&clients[..count], requests(count)).await?;
+            let empty = empty_calls(addr, count, requests(count)).await?;
             samples.push((plans, empty));
         }
         anyhow::Ok(Served {
@@ -472,13 +473,17 @@ async fn over_grpc(clients: &[Client], queries: &[Query], requests: usize) -> Re
     })
 }
 
-/// Every client issuing `requests` near-empty calls (`Store.GetRevision`) back to back, all at
-/// once: what the transport and the runtimes cost without a plan.
-async fn empty_calls(clients: &[Client], requests: usize) -> Result<Samples> {
-    let start_line = Arc::new(tokio::sync::Barrier::new(clients.len() + 1));
-    let mut tasks = Vec::with_capacity(clients.len());
-    for client in clients {
-        let mut client = client.clone();
+/// `clients` connections each issuing `requests` health checks back to back, all at once: what
+/// the transport and the runtimes cost without a plan or a hand-off to the blocking pool.
+async fn empty_calls(addr: SocketAddr, clients: usize, requests: usize) -> Result<Samples> {
+    let start_line = Arc::new(tokio::sync::Barrier::new(clients + 1));
+    let mut tasks = Vec::with_capacity(clients);
+    for _ in 0..clients {
+        let channel = tonic::transport::Endpoint::from_shared(format!("http://{addr}"))?
+            .connect()
+            .await
+            .context("cannot connect to the benchmark server")?;
+        let mut client = tonic_health::pb::health_client::HealthClient::new(channel);
         let start_line = start_line.clone();
         tasks.push(tokio::spawn(async move {
             start_line.wait().await;
@@ -486,8 +491,7 @@ async fn empty_calls(clients: &[Client], requests: usize) -> Result<Samples> {
             for _ in 0..requests {
                 let started = Instant::now();
                 client
-                    .store
-                    .get_revision(spade_client::v1::GetRevisionRequest {})
+                    .check(tonic_health::pb::HealthCheckRequest::default())
                     .await?;
                 times.push(started.elapsed());
             }
@@ -496,7 +500,7 @@ async fn empty_calls(clients: &[Client], requests: usize) -> Result<Samples> {
     }
     start_line.wait().await;
     let started = Instant::now();
-    let mut times = Vec::with_capacity(clients.len() * requests);
+    let mut times = Vec::with_capacity(clients * requests);
     for task in tasks {
         times.extend(task.await.context("a client task panicked")??);
     }
