@@ -4,7 +4,7 @@
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 
-use spade_model::read::{SceneRead, SceneWrite};
+use spade_model::read::{SceneRead, SceneWrite, StatusWrite};
 use spade_model::{CsrGraph, Edge, EdgeId, Node, NodeId, Scope, TaskMode, TraversalStatus};
 use spade_planner::{PlanError, Planner, PlannerKind, PoseIndex};
 use spade_storage::Store;
@@ -246,5 +246,9 @@ impl SceneWrite for SharedScene<'_> {
         reason: &str,
     ) -> Result<u64, Self::WriteError> {
         self.0.set_edge_status(edge_id, status, reason)
+    }
+
+    fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64, Self::WriteError> {
+        self.0.set_edge_statuses(writes)
     }
 }

@@ -1,8 +1,8 @@
 //! [`SceneWrite`] for the store: a status change is one batch, one revision, one change record
 //! that keeps the reason.
 
-use spade_model::read::SceneWrite;
-use spade_model::{EdgeId, Relation, TraversalStatus};
+use spade_model::read::{SceneWrite, StatusWrite};
+use spade_model::{Edge, EdgeId, Relation, TraversalStatus};
 
 use crate::{Error, Result, Store, WriteBatch};
 
@@ -25,19 +25,63 @@ impl Store {
         status: TraversalStatus,
         reason: &str,
     ) -> Result<u64> {
-        let Some(mut edge) = self.edge(edge_id)? else {
-            return Err(Error::EdgeNotFound { edge_id });
+        self.set_edge_statuses(&[StatusWrite {
+            edge_id,
+            status,
+            reason,
+        }])
+    }
+
+    /// Writes the edges back with their new statuses in one batch of session
+    /// [`STATUS_SESSION`]: one revision, one change record, all or nothing. The record's reason
+    /// is the one write's reason, or for several `edge <id> <Status>: <reason>` for each edge
+    /// that changes, joined by `; `. Edges that already have their status are left out; when
+    /// none is left, nothing is written and the current revision is answered.
+    ///
+    /// # Errors
+    /// As [`Store::set_edge_status`] for any of the edges, [`Error::TooLong`] when the joined
+    /// reason is longer than [`crate::MAX_TEXT_BYTES`]; then nothing is written.
+    pub fn set_edge_statuses(&self, writes: &[StatusWrite<'_>]) -> Result<u64> {
+        let mut changed: Vec<(Edge, &StatusWrite<'_>)> = Vec::with_capacity(writes.len());
+        for write in writes {
+            let edge_id = write.edge_id;
+            let staged = changed
+                .iter_mut()
+                .find(|(edge, _)| edge.id == edge_id)
+                .map(|(edge, _)| edge.clone());
+            let mut edge = match staged {
+                Some(edge) => edge,
+                None => self.edge(edge_id)?.ok_or(Error::EdgeNotFound { edge_id })?,
+            };
+            let relation = edge.relation.kind();
+            let Relation::Traversable {
+                status: current, ..
+            } = &mut edge.relation
+            else {
+                return Err(Error::NotTraversable { edge_id, relation });
+            };
+            if *current == write.status {
+                continue;
+            }
+            *current = write.status;
+            changed.retain(|(staged, _)| staged.id != edge_id);
+            changed.push((edge, write));
+        }
+        let reason = match (writes, changed.as_slice()) {
+            ([only], _) => only.reason.to_owned(),
+            (_, [(_, only)]) => only.reason.to_owned(),
+            (_, several) => several
+                .iter()
+                .map(|(edge, write)| {
+                    format!("edge {} {:?}: {}", edge.id, write.status, write.reason)
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
         };
-        let relation = edge.relation.kind();
-        let Relation::Traversable {
-            status: current, ..
-        } = &mut edge.relation
-        else {
-            return Err(Error::NotTraversable { edge_id, relation });
-        };
-        *current = status;
-        let mut batch = WriteBatch::new(STATUS_SESSION).with_reason(reason);
-        batch.upsert_edge(edge);
+        let mut batch = WriteBatch::new(STATUS_SESSION).with_reason(&reason);
+        for (edge, _) in changed {
+            batch.upsert_edge(edge);
+        }
         Ok(self.apply(&batch)?.revision)
     }
 }
@@ -53,5 +97,10 @@ impl SceneWrite for Store {
         reason: &str,
     ) -> Result<u64> {
         Store::set_edge_status(self, edge_id, status, reason)
+    }
+
+    /// As [`Store::set_edge_statuses`].
+    fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64> {
+        Store::set_edge_statuses(self, writes)
     }
 }

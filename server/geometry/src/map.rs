@@ -437,6 +437,32 @@ impl OccupancyMap {
         visited
     }
 
+    /// Whether any voxel from `lo` to `hi` (inclusive, per axis) is occupied: chunk by chunk,
+    /// each chunk's bits masked to the range, so a search can tell a node far from every
+    /// obstacle with a few lookups instead of one per voxel of its stencil.
+    pub(crate) fn any_occupied_between(&self, lo: VoxelKey, hi: VoxelKey) -> bool {
+        let range = VoxelRange {
+            lo: lo.to_array(),
+            hi: hi.to_array(),
+        };
+        let chunks = range.chunks();
+        for z in chunks.lo[2]..=chunks.hi[2] {
+            for y in chunks.lo[1]..=chunks.hi[1] {
+                for x in chunks.lo[0]..=chunks.hi[0] {
+                    let chunk = VoxelKey::new(x, y, z);
+                    let Some(bits) = self.chunks.get(&chunk) else {
+                        continue;
+                    };
+                    let masks = chunk_masks(chunk, &range);
+                    if bits.iter().zip(masks).any(|(word, mask)| word & mask != 0) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
     /// Whether `voxel` is occupied, with `cache` remembering the last chunk looked up: a
     /// search's stencil reads neighbouring voxels, mostly of one chunk.
     pub(crate) fn is_occupied_cached(

@@ -233,6 +233,42 @@ struct NodeState {
 struct Setup {
     stencil: Vec<[i32; 3]>,
     steps: Vec<Step>,
+    /// The smallest box of voxel offsets holding the stencil and every step's extra voxels,
+    /// `(lowest, highest)` per axis: a node with no occupied voxel in it is free, and so is
+    /// every step out of it.
+    reach: ([i32; 3], [i32; 3]),
+}
+
+impl Setup {
+    fn new(stencil: Vec<[i32; 3]>, steps: Vec<Step>) -> Setup {
+        let mut lo = [0_i32; 3];
+        let mut hi = [0_i32; 3];
+        for offset in stencil
+            .iter()
+            .chain(steps.iter().flat_map(|step| step.extra.iter()))
+        {
+            for axis in 0..3 {
+                lo[axis] = lo[axis].min(offset[axis]);
+                hi[axis] = hi[axis].max(offset[axis]);
+            }
+        }
+        Setup {
+            stencil,
+            steps,
+            reach: (lo, hi),
+        }
+    }
+}
+
+/// What a search knows of a lattice node's clearance.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+enum Clearance {
+    /// The robot standing on it touches an occupied voxel.
+    Blocked,
+    /// The robot standing on it keeps clear; its steps are tested one by one.
+    Free,
+    /// No occupied voxel within the setup's reach: free, and so is every step out of it.
+    Clear,
 }
 
 /// What a [`Setup`] is computed from. Floats compare by their bits: a different rounding of
@@ -281,7 +317,7 @@ fn setup(
     }
     let stencil = stencil(robot, shape, r, within)?;
     let steps = steps(robot, shape, r, within, &stencil, connectivity, flat)?;
-    let computed = Arc::new(Setup { stencil, steps });
+    let computed = Arc::new(Setup::new(stencil, steps));
     let mut cache = SETUPS.lock().unwrap_or_else(PoisonError::into_inner);
     if !cache.iter().any(|(k, _)| *k == key) {
         if cache.len() >= SETUP_CACHE_ENTRIES {
@@ -302,7 +338,7 @@ struct Lattice<'a> {
     lo: [i32; 3],
     hi: [i32; 3],
     setup: Arc<Setup>,
-    free: KeyMap<VoxelKey, bool>,
+    clearance: KeyMap<VoxelKey, Clearance>,
     cache: Option<(VoxelKey, Option<[u64; 8]>)>,
 }
 
@@ -339,27 +375,53 @@ impl Lattice<'_> {
 
     /// Whether the robot standing on `node` keeps clear of every occupied voxel.
     fn is_free(&mut self, node: VoxelKey, stats: &mut SearchStats) -> bool {
-        if let Some(free) = self.free.get(&node) {
-            return *free;
+        self.clearance(node, stats) != Clearance::Blocked
+    }
+
+    /// What `node`'s clearance is, tested once: a box test first (no occupied voxel within
+    /// the setup's reach: [`Clearance::Clear`]), else the robot's stencil voxel by voxel.
+    fn clearance(&mut self, node: VoxelKey, stats: &mut SearchStats) -> Clearance {
+        if let Some(known) = self.clearance.get(&node) {
+            return *known;
         }
         stats.nodes_tested += 1;
-        let mut free = true;
+        let known = if self.is_clear_around(node) {
+            Clearance::Clear
+        } else if self.stencil_is_free(node) {
+            Clearance::Free
+        } else {
+            Clearance::Blocked
+        };
+        self.clearance.insert(node, known);
+        known
+    }
+
+    /// Whether no voxel within the setup's reach of `node` is occupied.
+    fn is_clear_around(&self, node: VoxelKey) -> bool {
+        let (lo, hi) = self.setup.reach;
+        let base = self.origin_voxel.offset(node.to_array());
+        !self
+            .map
+            .any_occupied_between(base.offset(lo), base.offset(hi))
+    }
+
+    /// Whether none of the voxels of the robot's stencil on `node` is occupied.
+    fn stencil_is_free(&mut self, node: VoxelKey) -> bool {
         for index in 0..self.setup.stencil.len() {
             let Some(offset) = self.setup.stencil.get(index).copied() else {
                 break;
             };
             if self.occupied(node, offset) {
-                free = false;
-                break;
+                return false;
             }
         }
-        self.free.insert(node, free);
-        free
+        true
     }
 
-    /// Whether the step from the free `node` to the free `node + step` keeps clear.
-    fn step_is_free(&mut self, node: VoxelKey, step: &Step) -> bool {
-        !step.extra.iter().any(|offset| self.occupied(node, *offset))
+    /// Whether the step from the free `node` (of clearance `from`) to the free `node + step`
+    /// keeps clear.
+    fn step_is_free(&mut self, node: VoxelKey, from: Clearance, step: &Step) -> bool {
+        from == Clearance::Clear || !step.extra.iter().any(|offset| self.occupied(node, *offset))
     }
 }
 
@@ -468,7 +530,7 @@ impl OccupancyMap {
                 lo,
                 hi,
                 setup,
-                free: KeyMap::default(),
+                clearance: KeyMap::default(),
                 cache: None,
             };
             if !lattice.is_free(start, &mut stats) {
@@ -647,6 +709,7 @@ fn a_star(
             });
         }
         stats.expansions += 1;
+        let from = lattice.clearance(node, stats);
         for step in steps {
             let next = node.offset(step.offset);
             if !lattice.in_bounds(next) {
@@ -660,7 +723,7 @@ fn a_star(
             if known.is_some_and(|s| s.g <= tentative) {
                 continue;
             }
-            if !lattice.is_free(next, stats) || !lattice.step_is_free(node, step) {
+            if !lattice.is_free(next, stats) || !lattice.step_is_free(node, from, step) {
                 continue;
             }
             nodes.insert(
@@ -791,4 +854,130 @@ fn steps(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::map::MapConfig;
+
+    /// A lattice over `map` anchored at `anchor_m`, as [`OccupancyMap::find_detour`] builds it.
+    fn lattice<'a>(
+        map: &'a OccupancyMap,
+        robot: &Robot,
+        anchor_m: [f64; 3],
+        flat: [bool; 3],
+    ) -> Lattice<'a> {
+        let r = map.resolution_m();
+        let origin_voxel = map.voxel_at(anchor_m).expect("anchor in the window");
+        let within = sub(anchor_m, map.voxel_centre_m(origin_voxel));
+        let setup = setup(
+            robot,
+            &robot.parry(),
+            r,
+            within,
+            Connectivity::TwentySix,
+            flat,
+        )
+        .expect("a setup");
+        Lattice {
+            map,
+            anchor: anchor_m,
+            resolution_m: r,
+            origin_voxel,
+            lo: [-1000; 3],
+            hi: [1000; 3],
+            setup,
+            clearance: KeyMap::default(),
+            cache: None,
+        }
+    }
+
+    fn obstacle() -> impl Strategy<Value = ([f64; 3], [f64; 3])> {
+        (
+            (-4.0..4.0_f64, -4.0..4.0_f64, 0.0..2.5_f64),
+            (0.05..3.0_f64, 0.05..3.0_f64, 0.05..1.5_f64),
+        )
+            .prop_map(|((x, y, z), (dx, dy, dz))| ([x, y, z], [x + dx, y + dy, z + dz]))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+
+        /// The box test is a shortcut, never a different answer: a node it calls clear is free
+        /// by the voxel-by-voxel stencil test and every step out of it keeps clear voxel by
+        /// voxel; every other node gets the stencil's own answer.
+        #[test]
+        fn the_clearance_box_test_agrees_with_the_stencil_on_random_obstacle_fields(
+            boxes in prop::collection::vec(obstacle(), 1..8),
+            anchor in (-0.5..0.5_f64, -0.5..0.5_f64, 0.8..1.2_f64),
+            planar in any::<bool>(),
+            nodes in prop::collection::vec((-30_i32..30, -30_i32..30, -3_i32..3), 1..80),
+        ) {
+            let config = MapConfig {
+                half_extents_m: [10.0, 10.0, 5.0],
+                ..MapConfig::default()
+            };
+            let mut map = OccupancyMap::new(config, [0.0, 0.0, 1.0]).expect("a map");
+            for (min_m, max_m) in &boxes {
+                map.insert_box(*min_m, *max_m).expect("a box");
+            }
+            let robot = Robot::capsule(0.3, 1.2).expect("a robot");
+            let flat = [false, false, planar];
+            let mut lattice = lattice(&map, &robot, [anchor.0, anchor.1, anchor.2], flat);
+            let steps = Arc::clone(&lattice.setup);
+            let mut stats = SearchStats::default();
+            for (x, y, z) in nodes {
+                let node = VoxelKey::new(x, y, if planar { 0 } else { z });
+                let full = lattice.stencil_is_free(node);
+                let known = lattice.clearance(node, &mut stats);
+                prop_assert_eq!(known != Clearance::Blocked, full, "node {:?}", node);
+                if known == Clearance::Clear {
+                    for step in &steps.steps {
+                        let swept_free = !step
+                            .extra
+                            .iter()
+                            .any(|offset| lattice.occupied(node, *offset));
+                        prop_assert!(swept_free, "step {:?} from {:?}", step.offset, node);
+                        prop_assert!(lattice.step_is_free(node, known, step));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_node_diagonal_to_a_post_is_tested_voxel_by_voxel_and_one_far_from_it_is_not() {
+        let config = MapConfig {
+            half_extents_m: [10.0, 10.0, 5.0],
+            ..MapConfig::default()
+        };
+        let mut map = OccupancyMap::new(config, [0.0, 0.0, 1.0]).expect("a map");
+        map.insert_box([1.0, 1.0, 0.0], [1.2, 1.2, 3.0])
+            .expect("a post");
+        let robot = Robot::capsule(0.3, 1.2).expect("a robot");
+        let mut lattice = lattice(&map, &robot, [0.1, 0.1, 1.1], [false, false, true]);
+        let mut stats = SearchStats::default();
+        // Walking diagonally toward the post: clear far from it; then free, but near enough
+        // for the box around the robot's round stencil to hold the post, so tested voxel by
+        // voxel; then blocked.
+        let along: Vec<Clearance> = (-20..=5)
+            .map(|k| lattice.clearance(VoxelKey::new(k, k, 0), &mut stats))
+            .collect();
+        assert_eq!(along.first(), Some(&Clearance::Clear));
+        assert_eq!(along.last(), Some(&Clearance::Blocked));
+        let first_free = along.iter().position(|c| *c == Clearance::Free);
+        let first_blocked = along.iter().position(|c| *c == Clearance::Blocked);
+        assert!(
+            first_free.is_some_and(|free| Some(free) < first_blocked),
+            "{along:?}"
+        );
+        let clear_run = first_free.unwrap_or(0);
+        assert!(
+            along[..clear_run].iter().all(|c| *c == Clearance::Clear),
+            "{along:?}"
+        );
+    }
 }

@@ -14,15 +14,23 @@
 //! 1. **Geometric detour**: [`find_detour`](spade_geometry::OccupancyMap::find_detour) for the
 //!    blocked stretch, inside the window and between the stretch's heights. Found: the detour
 //!    replaces the stretch ([`EventKind::GeometricDetour`]); the graph is unchanged.
-//! 2. **Local replan**: else the pose edge is marked Blocked (the reason names the obstruction)
-//!    and only the current segment replanned into the same next target, over that segment's
-//!    local graphs and no global route ([`Planner::plan_segment`](spade_planner::Planner::plan_segment);
-//!    [`EventKind::LocalReplan`]).
+//! 2. **Local replan**: else only the current segment is replanned into the same next
+//!    target, over that segment's local graphs and no global route, with the pose edge
+//!    treated as Blocked in memory ([`Planner::plan_segment_avoiding`](spade_planner::Planner::plan_segment_avoiding)).
+//!    Found: the pose edge is marked Blocked (the reason names the obstruction) and the new
+//!    segment taken ([`EventKind::LocalReplan`]).
 //! 3. **Global replan**: else (no local route into that target, or this is the terminal
-//!    segment) the segment's Target-Target edge is marked Blocked and the route replanned on
-//!    `G_T` from the current target to the goal; only the new route's first segment's local
-//!    graphs are loaded, the later ones as the robot advances ([`EventKind::GlobalReplan`]).
-//!    No route: [`EventKind::Unreachable`] with every edge the session blocked.
+//!    segment) the pose edge and the segment's Target-Target edge are marked Blocked together
+//!    and the route replanned on `G_T` from the current target to the goal; only the new
+//!    route's first segment's local graphs are loaded, the later ones as the robot advances
+//!    ([`EventKind::GlobalReplan`]). No route: [`EventKind::Unreachable`] with every edge the
+//!    session blocked.
+//!
+//! Each decision is one durable, versioned write ([`SceneWrite::set_edge_statuses`](spade_model::read::SceneWrite::set_edge_statuses):
+//! on a store one committed, flushed batch), made before the robot is given the new route:
+//! the pose edge alone for a local replan, both edges, each with its reason, for a global one.
+//! (The terminal segment has no Target-Target edge: its pose edge is written before its
+//! replan, which is a plan to the goal.)
 //!
 //! Every event says what its plans touched, failed ones included ([`Event::edges_exposed`]),
 //! and where its time went ([`EventTiming`]: detour searches, durable writes, plans).

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use spade_geometry::{Bounds, DetourOutcome, MapConfig, OccupancyMap, Robot, SearchOptions};
-use spade_model::read::{SceneRead, SceneWrite};
+use spade_model::read::{SceneRead, SceneWrite, StatusWrite};
 use spade_model::{EdgeId, NodeId, Scope, TaskMode, TraversalStatus};
 use spade_planner::{
     Localized, PlanError, PlanOptions, Planner, Route, RoutePose, Segment, Terminal, parse_goal,
@@ -480,14 +480,18 @@ impl Navigation {
         planned
     }
 
-    /// Plans only the current segment's local route from the robot into `to_target`, timed.
+    /// Plans only the current segment's local route from the robot into `to_target`, as if
+    /// `avoid_edges` were Blocked, timed.
     fn plan_into<S: SceneRead>(
         &mut self,
         scene: &S,
         to_target: NodeId,
+        avoid_edges: &[EdgeId],
     ) -> spade_planner::Result<Route> {
         let started = Instant::now();
-        let planned = self.planner.plan_segment(scene, &self.at, to_target);
+        let planned = self
+            .planner
+            .plan_segment_avoiding(scene, &self.at, to_target, avoid_edges);
         self.spent.plan_micros += micros_since(started);
         planned
     }
@@ -714,16 +718,13 @@ impl Navigation {
                 from.pose, to.pose
             );
             self.detours.remove(&edge_id);
-            self.block(
-                scene,
-                BlockedEdge {
-                    edge_id,
-                    reason,
-                    stretch_m: Some((from.position, to.position)),
-                    caused_by: None,
-                },
-            )?;
-            self.replan_local_then_global(scene, Some(edge_id), started)?;
+            let pose_edge = BlockedEdge {
+                edge_id,
+                reason,
+                stretch_m: Some((from.position, to.position)),
+                caused_by: None,
+            };
+            self.replan_local_then_global(scene, pose_edge, started)?;
         }
         if self.outcome.is_none() {
             let reason = format!(
@@ -736,13 +737,30 @@ impl Navigation {
     }
 
     fn block<S: SceneWrite>(&mut self, scene: &mut S, blocked: BlockedEdge) -> Result<()> {
+        self.block_all(scene, vec![blocked])
+    }
+
+    /// Marks every edge of `blocked` Blocked in one durable write (one revision), each with
+    /// its reason.
+    fn block_all<S: SceneWrite>(&mut self, scene: &mut S, blocked: Vec<BlockedEdge>) -> Result<()> {
+        let Some(first) = blocked.first().map(|edge| edge.edge_id) else {
+            return Ok(());
+        };
+        let writes: Vec<StatusWrite<'_>> = blocked
+            .iter()
+            .map(|edge| StatusWrite {
+                edge_id: edge.edge_id,
+                status: TraversalStatus::Blocked,
+                reason: &edge.reason,
+            })
+            .collect();
         let started = Instant::now();
-        let written = scene
-            .set_edge_status(blocked.edge_id, TraversalStatus::Blocked, &blocked.reason)
-            .map_err(write_error(blocked.edge_id));
+        let written = scene.set_edge_statuses(&writes).map_err(write_error(first));
         self.spent.write_micros += micros_since(started);
         written?;
-        self.blocked.insert(blocked.edge_id, blocked);
+        for edge in blocked {
+            self.blocked.insert(edge.edge_id, edge);
+        }
         Ok(())
     }
 
@@ -752,23 +770,22 @@ impl Navigation {
         let started = Instant::now();
         let target_edge = self.target_edge(scene)?;
         self.detours.remove(&edge_id);
-        self.block(
-            scene,
-            BlockedEdge {
-                edge_id,
-                reason: format!("edge {edge_id} reported blocked"),
-                stretch_m: None,
-                caused_by: None,
-            },
-        )?;
+        let reported = BlockedEdge {
+            edge_id,
+            reason: format!("edge {edge_id} reported blocked"),
+            stretch_m: None,
+            caused_by: None,
+        };
         let ahead = self
             .remaining_poses()
             .iter()
             .skip(1)
             .any(|pose| pose.via_edge == Some(edge_id));
         if ahead {
-            self.replan_local_then_global(scene, Some(edge_id), started)
-        } else if target_edge == Some(edge_id) {
+            return self.replan_local_then_global(scene, reported, started);
+        }
+        self.block(scene, reported)?;
+        if target_edge == Some(edge_id) {
             self.replan_global(scene, None, Some(edge_id), 0, started)
         } else {
             Ok(())
@@ -803,22 +820,34 @@ impl Navigation {
             .min())
     }
 
-    /// Replans the current segment into the same next target (only its local layer graphs,
-    /// no global route: [`Planner::plan_segment`]); when they have no way around, marks the
+    /// Replans the current segment into the same next target around the pose edge
+    /// `pose_edge` (only its local layer graphs, no global route: [`Planner::plan_segment_avoiding`],
+    /// the edge treated as Blocked in memory); when they have no way around, marks the
     /// Target-Target edge Blocked and replans globally. A failed local plan's work is counted
     /// in the global replan's event.
+    ///
+    /// One durable write per decision: the pose edge alone when the local replan succeeds, or
+    /// the pose edge and the Target-Target edge together (one batch, one revision, each with
+    /// its reason) when it fails, always before the new route is taken. The terminal segment
+    /// has no Target-Target edge: there the pose edge is written first and the replan is a
+    /// plan to the goal.
     fn replan_local_then_global<S: SceneWrite>(
         &mut self,
         scene: &mut S,
-        pose_edge: Option<EdgeId>,
+        pose_edge: BlockedEdge,
         started: Instant,
     ) -> Result<()> {
         let (from_target, to_target) = (self.segment.from_target, self.segment.to_target);
+        let pose_edge_id = pose_edge.edge_id;
+        let mut unwritten = Some(pose_edge);
         let planned = if self.is_terminal_segment() {
+            if let Some(pose_edge) = unwritten.take() {
+                self.block(scene, pose_edge)?;
+            }
             let terminal = self.terminal;
             self.plan_to(&*scene, &terminal)
         } else {
-            self.plan_into(&*scene, to_target)
+            self.plan_into(&*scene, to_target, &[pose_edge_id])
         };
         let edges_exposed = self.planner.last_touched().edges_exposed;
         match planned {
@@ -829,14 +858,18 @@ impl Navigation {
                     route.targets == [from_target, to_target]
                 };
                 if same_way {
-                    self.take_route(&route)?;
-                    if let Some(blocked_edge) = pose_edge {
-                        self.push(
-                            EventKind::LocalReplan { blocked_edge },
-                            edges_exposed,
-                            started,
-                        );
+                    // Durable before the robot acts on the new route.
+                    if let Some(pose_edge) = unwritten.take() {
+                        self.block(scene, pose_edge)?;
                     }
+                    self.take_route(&route)?;
+                    self.push(
+                        EventKind::LocalReplan {
+                            blocked_edge: pose_edge_id,
+                        },
+                        edges_exposed,
+                        started,
+                    );
                     self.check_reached(started);
                     return Ok(());
                 }
@@ -851,25 +884,26 @@ impl Navigation {
         }
         // 3. The local layers have no way around.
         let target_edge = self.target_edge(scene)?;
+        let mut writes: Vec<BlockedEdge> = unwritten.into_iter().collect();
         if let Some(target_edge) = target_edge {
-            let reason = match pose_edge {
-                Some(pose_edge) => format!(
-                    "pose edge {pose_edge} of segment #{from_target} -> #{to_target} is \
+            writes.push(BlockedEdge {
+                edge_id: target_edge,
+                reason: format!(
+                    "pose edge {pose_edge_id} of segment #{from_target} -> #{to_target} is \
                      blocked and the local layers have no way around"
                 ),
-                None => format!("segment #{from_target} -> #{to_target} has no way through"),
-            };
-            self.block(
-                scene,
-                BlockedEdge {
-                    edge_id: target_edge,
-                    reason,
-                    stretch_m: None,
-                    caused_by: pose_edge,
-                },
-            )?;
+                stretch_m: None,
+                caused_by: Some(pose_edge_id),
+            });
         }
-        self.replan_global(scene, pose_edge, target_edge, edges_exposed, started)
+        self.block_all(scene, writes)?;
+        self.replan_global(
+            scene,
+            Some(pose_edge_id),
+            target_edge,
+            edges_exposed,
+            started,
+        )
     }
 
     fn replan_global<S: SceneWrite>(

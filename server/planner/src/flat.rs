@@ -18,7 +18,7 @@ use spade_model::{
 };
 
 use crate::index::PoseIndex;
-use crate::search::{Counters, Goal, Path, Search};
+use crate::search::{Bans, Counters, Goal, Path, Search};
 use crate::{Result, scene_error};
 
 /// A pose-layer graph for a flat baseline.
@@ -121,12 +121,14 @@ impl FlatGraph {
         self.graph.arc_count() / 2
     }
 
-    /// The cheapest path from `start` to any of `goals`; `None` if there is none.
+    /// The cheapest path from `start` to any of `goals`, not over `avoid_edges`; `None` if there
+    /// is none.
     pub(crate) fn shortest(
         &self,
         search: &mut Search,
         start: NodeId,
         goals: &[NodeId],
+        avoid_edges: &[EdgeId],
         counters: &mut Counters,
     ) -> Option<FlatPath> {
         if goals.contains(&start) {
@@ -149,8 +151,12 @@ impl FlatGraph {
             })
             .collect();
         goal_slots.sort_unstable_by_key(|goal| goal.node);
+        let bans = Bans {
+            edges: avoid_edges.iter().map(|edge_id| edge_id.0).collect(),
+            nodes: HashSet::new(),
+        };
         let Path { nodes, arcs, .. } =
-            search.shortest(&self.graph, source, &goal_slots, None, counters)?;
+            search.shortest(&self.graph, source, &goal_slots, Some(&bans), counters)?;
         let mut poses = vec![(start, None)];
         for (step, arc) in arcs.iter().enumerate() {
             let arc = *arc as usize;

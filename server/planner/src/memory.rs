@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::convert::Infallible;
 use std::sync::{Arc, PoisonError, RwLock};
 
-use spade_model::read::{SceneRead, SceneWrite};
+use spade_model::read::{SceneRead, SceneWrite, StatusWrite};
 use spade_model::{
     CsrGraph, Edge, EdgeId, Layer, Node, NodeId, Relation, Scope, TaskMode, TraversalStatus,
 };
@@ -230,6 +230,12 @@ impl MemoryScene {
         };
         *status = new_status;
         self.revision += 1;
+        self.invalidate_scope_of(edge_id);
+        Ok(())
+    }
+
+    /// Stamps the scope of `edge_id` with the current revision and drops its cached graphs.
+    fn invalidate_scope_of(&mut self, edge_id: EdgeId) {
         if let Some(scope) = self.edge_scope.get(&edge_id).copied() {
             self.scope_revision.insert(scope, self.revision);
             self.cache
@@ -237,7 +243,20 @@ impl MemoryScene {
                 .unwrap_or_else(PoisonError::into_inner)
                 .retain(|(cached, _), _| *cached != scope);
         }
-        Ok(())
+    }
+
+    /// The status of the traversable edge `edge_id`, or why it has none.
+    fn traversal_status(&self, edge_id: EdgeId) -> Result<TraversalStatus, MemorySceneError> {
+        let edge = self
+            .edges
+            .get(&edge_id)
+            .ok_or(MemorySceneError::UnknownEdge { edge_id })?;
+        match edge.relation {
+            Relation::Traversable { status, .. } => Ok(status),
+            Relation::Symbolic { .. } | Relation::Observational { .. } => {
+                Err(MemorySceneError::NotTraversable { edge_id })
+            }
+        }
     }
 
     /// The status writes made through [`SceneWrite::set_edge_status`], oldest first (writes
@@ -359,24 +378,47 @@ impl SceneWrite for MemoryScene {
         status: TraversalStatus,
         reason: &str,
     ) -> Result<u64, MemorySceneError> {
-        let edge = self
-            .edges
-            .get(&edge_id)
-            .ok_or(MemorySceneError::UnknownEdge { edge_id })?;
-        let Relation::Traversable { status: before, .. } = edge.relation else {
-            return Err(MemorySceneError::NotTraversable { edge_id });
-        };
-        if before == status {
-            return Ok(self.revision);
-        }
-        self.set_status(edge_id, status)?;
-        self.status_log.push(StatusChange {
-            revision: self.revision,
+        self.set_edge_statuses(&[StatusWrite {
             edge_id,
-            before,
-            after: status,
-            reason: reason.to_owned(),
-        });
+            status,
+            reason,
+        }])
+    }
+
+    /// Every write checked first, then the ones that change a status applied as one revision,
+    /// each logged with its own reason ([`MemoryScene::status_log`]).
+    ///
+    /// # Errors
+    /// [`MemorySceneError::UnknownEdge`] or [`MemorySceneError::NotTraversable`] for any of the
+    /// edges; then nothing is changed.
+    fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64, MemorySceneError> {
+        for write in writes {
+            self.traversal_status(write.edge_id)?;
+        }
+        let revision = self.revision + 1;
+        for write in writes {
+            let edge_id = write.edge_id;
+            let Some(edge) = self.edges.get_mut(&edge_id) else {
+                continue;
+            };
+            let Relation::Traversable { status, .. } = &mut edge.relation else {
+                continue;
+            };
+            let before = *status;
+            if before == write.status {
+                continue;
+            }
+            *status = write.status;
+            self.revision = revision;
+            self.invalidate_scope_of(edge_id);
+            self.status_log.push(StatusChange {
+                revision,
+                edge_id,
+                before,
+                after: write.status,
+                reason: write.reason.to_owned(),
+            });
+        }
         Ok(self.revision)
     }
 }

@@ -357,7 +357,7 @@ impl Planner {
                 }
             }
             Some(flat) => {
-                let planned = self.plan_flat(&flat, start, terminal);
+                let planned = self.plan_flat(&flat, start, terminal, &[]);
                 self.last.micros = micros_since(started);
                 planned?
             }
@@ -382,6 +382,24 @@ impl Planner {
         start: &Localized,
         to_target: NodeId,
     ) -> Result<Route> {
+        self.plan_segment_avoiding(scene, start, to_target, &[])
+    }
+
+    /// [`Planner::plan_segment`] as if the edges `avoid_edges` were Blocked, without a write:
+    /// a navigation session tries the local replan around a pose edge before it knows whether
+    /// the edge alone or also its Target-Target edge must be marked Blocked, so that the
+    /// decision costs one durable write. The route never uses an avoided edge; the graphs'
+    /// sizes (and so [`Planner::last_touched`]) are those of the plan over the written scene.
+    ///
+    /// # Errors
+    /// As [`Planner::plan_segment`].
+    pub fn plan_segment_avoiding<S: SceneRead>(
+        &mut self,
+        scene: &S,
+        start: &Localized,
+        to_target: NodeId,
+        avoid_edges: &[EdgeId],
+    ) -> Result<Route> {
         let started = Instant::now();
         self.last = Touched::default();
         let Some(level) = self
@@ -400,7 +418,8 @@ impl Planner {
         let flat = self.current_flat(scene)?;
         let mut route = match flat {
             None => {
-                let mut walk = Walk::new(scene, &self.index, &mut self.search);
+                let mut walk =
+                    Walk::new(scene, &self.index, &mut self.search).avoiding(avoid_edges);
                 let planned = walk.segment_only(start, to_target);
                 self.last = walk.total();
                 self.last.micros = micros_since(started);
@@ -424,7 +443,7 @@ impl Planner {
                 }
             }
             Some(flat) => {
-                let planned = self.plan_flat(&flat, start, &terminal);
+                let planned = self.plan_flat(&flat, start, &terminal, avoid_edges);
                 self.last.micros = micros_since(started);
                 planned?
             }
@@ -453,6 +472,7 @@ impl Planner {
         flat: &FlatGraph,
         start: &Localized,
         terminal: &Terminal,
+        avoid_edges: &[EdgeId],
     ) -> Result<Route> {
         let started = Instant::now();
         let goals: Vec<NodeId> = match terminal.pose {
@@ -464,7 +484,13 @@ impl Planner {
                 .unwrap_or_default(),
         };
         let mut counters = Counters::default();
-        let found = flat.shortest(&mut self.search, start.pose, &goals, &mut counters);
+        let found = flat.shortest(
+            &mut self.search,
+            start.pose,
+            &goals,
+            avoid_edges,
+            &mut counters,
+        );
         self.last = Touched {
             graphs_loaded: 1,
             nodes_settled: counters.settled,

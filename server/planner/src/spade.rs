@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use spade_model::read::SceneRead;
-use spade_model::{CsrGraph, EdgeId, NodeId, Scope, TaskMode};
+use spade_model::{CsrGraph, EdgeId, NodeId, STATUS_BLOCKED, Scope, TaskMode};
 
 use crate::index::{PoseIndex, distance_sq};
 use crate::route::{GlobalRoute, RoutePose, Segment, Step, StepStats, Touched};
@@ -120,6 +120,8 @@ pub(crate) struct Walk<'a, S: SceneRead> {
     /// `(pose, level)` pairs `cross_levels` found no way between in this plan (the scene does
     /// not change during one), so replans that meet them again do not search again.
     no_level_way: HashSet<(NodeId, NodeId)>,
+    /// Edges the plan treats as Blocked whatever the scene says ([`Walk::avoiding`]).
+    avoid: &'a [EdgeId],
     acc: StepAcc,
     steps: Vec<StepStats>,
 }
@@ -136,9 +138,17 @@ impl<'a, S: SceneRead> Walk<'a, S> {
             search,
             loaded: HashMap::new(),
             no_level_way: HashSet::new(),
+            avoid: &[],
             acc: StepAcc::new(),
             steps: Vec::new(),
         }
+    }
+
+    /// The walk with `avoid` treated as Blocked: every local graph holding one of them is
+    /// searched as a copy with their arcs Blocked (the scene's graph is not touched).
+    pub(crate) fn avoiding(mut self, avoid: &'a [EdgeId]) -> Self {
+        self.avoid = avoid;
+        self
     }
 
     fn finish_step(&mut self, step: Step) {
@@ -200,10 +210,27 @@ impl<'a, S: SceneRead> Walk<'a, S> {
         if let Some(graph) = self.loaded.get(&scope) {
             return Ok(graph.clone());
         }
-        let graph = self
+        let mut graph = self
             .scene
             .local_graph(scope, TaskMode::PathFinding)
             .map_err(scene_error)?;
+        if !self.avoid.is_empty() {
+            let avoided: Vec<usize> = graph
+                .edge_ids
+                .iter()
+                .enumerate()
+                .filter(|(_, edge_id)| self.avoid.contains(&EdgeId(**edge_id)))
+                .map(|(arc, _)| arc)
+                .collect();
+            if !avoided.is_empty() {
+                let patched = Arc::make_mut(&mut graph);
+                for arc in avoided {
+                    if let Some(status) = patched.status.get_mut(arc) {
+                        *status = STATUS_BLOCKED;
+                    }
+                }
+            }
+        }
         self.acc.graphs += 1;
         self.acc.exposed += (graph.arc_count() / 2) as u64;
         self.acc.scopes.push(scope);

@@ -90,4 +90,26 @@ pub trait SceneWrite: SceneRead {
         status: TraversalStatus,
         reason: &str,
     ) -> Result<u64, Self::WriteError>;
+
+    /// Sets the statuses of several traversable edges in one versioned write, all or nothing,
+    /// each with its own reason, and returns the revision the write created (the current one
+    /// if every edge already had its status). On a store it is one committed, flushed batch:
+    /// one revision, one change record whose reason keeps every edge's reason by edge id. A
+    /// decision that blocks two edges at once (a pose edge and the Target-Target edge it
+    /// takes down) pays one durable write instead of two.
+    ///
+    /// # Errors
+    /// As [`SceneWrite::set_edge_status`] for any of the edges; then nothing is written.
+    fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64, Self::WriteError>;
+}
+
+/// One edge's part of a [`SceneWrite::set_edge_statuses`] write.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StatusWrite<'a> {
+    /// The traversable edge.
+    pub edge_id: EdgeId,
+    /// Its new status.
+    pub status: TraversalStatus,
+    /// Why.
+    pub reason: &'a str,
 }

@@ -1,5 +1,6 @@
 //! Status writes through `SceneWrite`: durable, versioned, with their reason.
 
+use spade_model::read::StatusWrite;
 use spade_model::{EdgeId, Relation, Scope, TaskMode, TraversalStatus};
 use spade_storage::{Error, STATUS_SESSION};
 
@@ -170,5 +171,84 @@ fn a_cached_graph_already_stale_is_not_patched_but_rebuilt() {
     assert!(
         arcs.iter()
             .all(|arc| graph.weights[*arc] == fresh.relation.weight())
+    );
+}
+
+#[test]
+fn two_status_changes_of_one_decision_are_one_revision_keeping_each_reason() {
+    let (dir, store) = open_temp();
+    let base = store.apply(&small_city()).expect("valid batch").revision;
+    // The crossing (a pose edge) and the Target-Target edge it takes down.
+    let (crossing, target_edge) = (EdgeId(5), EdgeId(1));
+    let writes = [
+        StatusWrite {
+            edge_id: crossing,
+            status: TraversalStatus::Blocked,
+            reason: "a crate across the crossing",
+        },
+        StatusWrite {
+            edge_id: target_edge,
+            status: TraversalStatus::Blocked,
+            reason: "the local layers have no way around",
+        },
+    ];
+    let written = store.set_edge_statuses(&writes).expect("block both");
+    assert_eq!(written, base + 1, "one revision for both");
+    assert_eq!(status_of(&store, crossing), Some(TraversalStatus::Blocked));
+    assert_eq!(
+        status_of(&store, target_edge),
+        Some(TraversalStatus::Blocked)
+    );
+    let record = store.change(written).expect("read").expect("a record");
+    assert_eq!(record.session, STATUS_SESSION);
+    let edges: Vec<EdgeId> = record.edges.iter().map(|change| change.edge_id).collect();
+    assert_eq!(edges, [target_edge, crossing]);
+    assert_eq!(
+        record.reason.as_deref(),
+        Some(
+            "edge 5 Blocked: a crate across the crossing; \
+             edge 1 Blocked: the local layers have no way around"
+        )
+    );
+    // Again: nothing changes, nothing is written.
+    assert_eq!(store.set_edge_statuses(&writes).expect("again"), written);
+
+    // All or nothing: an unknown edge in the write leaves the pose edge as it was.
+    let error = store
+        .set_edge_statuses(&[
+            StatusWrite {
+                edge_id: EdgeId(3),
+                status: TraversalStatus::Blocked,
+                reason: "wall",
+            },
+            StatusWrite {
+                edge_id: EdgeId(1234),
+                status: TraversalStatus::Blocked,
+                reason: "wall",
+            },
+        ])
+        .expect_err("no such edge");
+    assert!(
+        matches!(
+            error,
+            Error::EdgeNotFound {
+                edge_id: EdgeId(1234)
+            }
+        ),
+        "{error}"
+    );
+    assert_eq!(
+        status_of(&store, EdgeId(3)),
+        Some(TraversalStatus::Traversable)
+    );
+    assert_eq!(store.revision().expect("revision"), written);
+
+    // Durable: a reopened store has both.
+    drop(store);
+    let store = spade_migrations::open(dir.path()).expect("reopen");
+    assert_eq!(status_of(&store, crossing), Some(TraversalStatus::Blocked));
+    assert_eq!(
+        status_of(&store, target_edge),
+        Some(TraversalStatus::Blocked)
     );
 }

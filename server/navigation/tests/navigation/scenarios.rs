@@ -188,6 +188,18 @@ fn the_urban_case_needs_three_global_replans_before_a_way_around_is_found() {
         [11, 21, 12, 22, 13, 23].map(EdgeId),
         "pose edge, then its Target-Target edge, per street"
     );
+    // One durable write per global replan: each street's two edges share one revision, and
+    // each street has its own.
+    let revisions: Vec<u64> = scene.status_log().iter().map(|c| c.revision).collect();
+    assert_eq!(revisions.len(), 6);
+    for pair in revisions.chunks(2) {
+        assert_eq!(pair[0], pair[1], "{revisions:?}");
+    }
+    assert!(
+        revisions[1] < revisions[2] && revisions[3] < revisions[4],
+        "{revisions:?}"
+    );
+    assert!(scene.status_log()[0].reason.contains("obstruction at"));
     assert!(
         scene.status_log()[1]
             .reason

@@ -208,6 +208,42 @@ fn a_segment_plan_loads_the_segments_local_graphs_and_not_the_target_graph() {
     assert!(matches!(error, PlanError::UnknownNode { .. }), "{error}");
 }
 
+#[test]
+fn a_segment_plan_avoiding_an_edge_is_the_plan_over_the_scene_with_it_blocked() {
+    for kind in [PlannerKind::Spade, PlannerKind::Flat] {
+        let (generated, scene) = city(25, 3, 1);
+        let (start, goal) = across(&generated);
+        let mut planner = Planner::new(&scene, kind).expect("planner");
+        let full = planner
+            .plan(&scene, start, &goal, &PlanOptions::default())
+            .expect("plans");
+        let next = full.targets[1];
+        let avoided = first_pose_edge(&full);
+        let around = planner
+            .plan_segment_avoiding(&scene, &full.start, next, &[avoided])
+            .map(|route| (route.poses(), planner.last_touched().edges_exposed));
+        assert!(
+            around
+                .as_ref()
+                .is_ok_and(|(poses, _)| poses.iter().all(|p| p.via_edge != Some(avoided))),
+            "{kind}: {around:?}"
+        );
+        // The scene is not written.
+        assert_eq!(scene.status_of(avoided), Some(TraversalStatus::Traversable));
+
+        // The same plan over a scene where the edge is written Blocked.
+        let (_, mut blocked) = city(25, 3, 1);
+        blocked
+            .set_edge_status(avoided, TraversalStatus::Blocked, "test")
+            .expect("block");
+        let mut planner = Planner::new(&blocked, kind).expect("planner");
+        let written = planner
+            .plan_segment(&blocked, &full.start, next)
+            .map(|route| (route.poses(), planner.last_touched().edges_exposed));
+        assert_eq!(around.ok(), written.ok(), "{kind}");
+    }
+}
+
 fn scene_global_edges(scene: &MemoryScene) -> u64 {
     let graph = spade_model::read::SceneRead::local_graph(
         scene,
