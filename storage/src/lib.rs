@@ -717,6 +717,34 @@ impl Store {
         self.raw.flush()
     }
 
+    /// Closes the store so that its next open is fast, and returns once it is: what the end of
+    /// a bulk ingest or a mapping session should call.
+    ///
+    /// sled 0.34 writes the snapshot of its page table only while it opens a store (its
+    /// `snapshot_after_ops` has done nothing since 0.31), so the first open after writes
+    /// replays every log segment written since the last open: 14.5 s after the 10,000-target
+    /// ingest vs 2.3-3.2 s for later opens (BENCHMARKS.md). `close` flushes, lets go of the
+    /// store and opens it once more at the byte level, so that replay, and the snapshot it
+    /// writes, happen here rather than at the next start. It changes no data, and durability is
+    /// the same without it: a store never closed (a crash) replays its log at the next open.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] if the flush or the reopen fails, [`Error::Locked`] if another handle
+    /// of the store (a clone of a tree, a second `Store`) is still open.
+    pub fn close(self) -> Result<()> {
+        self.raw.flush()?;
+        let path = self.raw.path().to_owned();
+        drop(self);
+        let started = std::time::Instant::now();
+        let raw = RawStore::open(&path)?;
+        drop(raw);
+        tracing::debug!(
+            reopen_ms = started.elapsed().as_millis() as u64,
+            "closed the store; its log is replayed and its page table snapshotted"
+        );
+        Ok(())
+    }
+
     pub(crate) fn lock_writer(&self) -> std::sync::MutexGuard<'_, ()> {
         self.writer
             .lock()

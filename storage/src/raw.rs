@@ -47,10 +47,16 @@ impl RawStore {
         let config = sled::Config::new().path(path).flush_every_ms(None);
         // sled's file lock outlives a closed store for a moment, while its background threads
         // let go of it: a store closed and reopened by one process must wait that out.
-        let deadline = std::time::Instant::now() + LOCK_WAIT;
+        let started = std::time::Instant::now();
+        let deadline = started + LOCK_WAIT;
         loop {
             match config.open() {
                 Ok(db) => {
+                    tracing::debug!(
+                        path = %path.display(),
+                        open_ms = started.elapsed().as_millis() as u64,
+                        "opened sled"
+                    );
                     return Ok(RawStore {
                         db,
                         path: path.to_owned(),

@@ -393,10 +393,20 @@ pub fn run(quick: bool, suite: Suite, out: Option<&Path>, work_dir: Option<&Path
             config.targets, config.extra_edges
         );
         let cold = cold::bench_cold(&config, &work)?;
-        for run in &cold.runs {
+        eprintln!("cold: close after the ingest {:.0} ms", cold.close_ms);
+        for row in &cold.medians {
+            let run = &row.median;
             eprintln!(
-                "cold {:?}: open to first plan {:.0} ms, RSS {:.0} MiB, HWM {:.0} MiB",
-                run.source, run.open_to_first_plan_ms, run.vm_rss_mib, run.vm_hwm_mib
+                "cold {:?} {:?} (median of {}): open {:.0} ms, open to first plan {:.0} ms, \
+                 spawn to first plan {:.0} ms, RSS {:.0} MiB, HWM {:.0} MiB",
+                run.state,
+                run.source,
+                row.runs,
+                run.open_ms,
+                run.open_to_first_plan_ms,
+                run.spawn_to_first_plan_ms,
+                run.vm_rss_mib,
+                run.vm_hwm_mib
             );
         }
         report.cold_start = Some(cold);

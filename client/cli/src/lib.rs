@@ -491,7 +491,20 @@ fn generate(db: &Path, config: CityConfig, batch_records: usize, json: bool) -> 
             report.records_per_second()
         );
     }
-    print_stats(&store.stats()?, json)
+    print_stats(&store.stats()?, json)?;
+    // The first open after a bulk load replays sled's log; closing does it now, once, so the
+    // next start of whoever opens the map is fast.
+    let closing = Instant::now();
+    store
+        .close()
+        .with_context(|| format!("cannot close store {}", db.display()))?;
+    if !json {
+        eprintln!(
+            "closed the store ({:.2} s; its next open does not replay the ingest)",
+            closing.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
 }
 
 /// `spade stats --json`.

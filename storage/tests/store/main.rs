@@ -55,6 +55,26 @@ fn a_reopened_store_holds_what_was_committed() {
 }
 
 #[test]
+fn a_closed_store_reopens_with_everything_committed_and_takes_writes() {
+    let (dir, store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let before = fixtures::dump(&store);
+    store.close().expect("close");
+
+    let store = spade_migrations::open(dir.path()).expect("reopen after close");
+    assert_eq!(fixtures::dump(&store), before);
+    let mut batch = spade_storage::WriteBatch::new("after-close");
+    let mut renamed = store.node(NodeId(9)).expect("read").expect("exists");
+    renamed.name = "pose-9".to_owned();
+    batch.upsert_node(renamed);
+    assert_eq!(store.apply(&batch).expect("write after close").revision, 2);
+    drop(store);
+    let store = spade_migrations::open(dir.path()).expect("reopen");
+    assert_eq!(store.revision().expect("revision"), 2);
+    assert!(store.check_consistency().expect("check").is_consistent());
+}
+
+#[test]
 fn the_change_record_keeps_the_previous_value() {
     let (_dir, store) = open_temp();
     store.apply(&small_city()).expect("valid batch");

@@ -8,14 +8,19 @@
 //!
 //! Each measurement is a child process (`spade bench --suite cold-child-*`, internal), so
 //! that "cold" means a new process (the OS page cache is warm: the store was just written or
-//! read) and the high-water mark is that of the store and planner alone. This is the
-//! in-process store + planner; the gRPC server does not exist yet.
+//! read) and the high-water mark is that of the store and planner alone. What a robot sees is
+//! a store its mapping session closed ([`Store::close`]): [`REPETITIONS`] children per graph
+//! source open it, alternating, and the report keeps every run and their medians. Apart, and
+//! labelled, one child opens a copy of the store taken after the ingest's last flush but before
+//! the close (as a crash would leave it), whose first open replays sled's log. Each child also
+//! reports the wall time from just before the parent spawned it to the first plan's answer
+//! (exec, loading and argument parsing included). This is the in-process store + planner.
 
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
 use std::sync::{Arc, PoisonError, RwLock};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -33,6 +38,21 @@ use crate::ingest::{DEFAULT_BATCH_RECORDS, load_city};
 /// The query a child answers, passed in the environment.
 const START_VAR: &str = "SPADE_BENCH_COLD_START";
 const GOAL_VAR: &str = "SPADE_BENCH_COLD_GOAL";
+/// When the parent spawned the child: nanoseconds since the Unix epoch.
+const SPAWNED_VAR: &str = "SPADE_BENCH_COLD_SPAWNED_NS";
+
+/// Children per graph source on the closed store.
+pub const REPETITIONS: usize = 5;
+
+/// How the store was left before the child opened it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StoreState {
+    /// Closed by [`Store::close`] at the end of the ingest: what a robot starts from.
+    Closed,
+    /// Flushed after the ingest but never closed (a copy taken then, as a crash leaves it):
+    /// the first open replays sled's log.
+    NotClosed,
+}
 
 /// How a child builds local graphs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -48,6 +68,8 @@ pub enum GraphSource {
 /// What one child measured.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ColdRun {
+    /// How the store was left before this child opened it.
+    pub state: StoreState,
     /// Where the local graphs came from.
     pub source: GraphSource,
     /// Opening the store (migrations check included), milliseconds.
@@ -61,6 +83,9 @@ pub struct ColdRun {
     pub first_plan_ms: f64,
     /// Open + planner build + first plan, milliseconds.
     pub open_to_first_plan_ms: f64,
+    /// Wall time from just before the parent spawned this process to the first plan's answer
+    /// (process start, loading and argument parsing included), milliseconds.
+    pub spawn_to_first_plan_ms: f64,
     /// Median of 21 warm plans of the same query, milliseconds.
     pub warm_plan_ms: f64,
     /// Local graphs the first plan loaded.
@@ -82,8 +107,21 @@ pub struct ColdReport {
     pub records: usize,
     /// Seconds the ingest took (not part of the figures).
     pub ingest_s: f64,
-    /// One run per graph source.
+    /// [`Store::close`] at the end of the ingest (sled's log replay moved there), milliseconds.
+    pub close_ms: f64,
+    /// Every child, in the order run.
     pub runs: Vec<ColdRun>,
+    /// Per store state and graph source, the median of each field over its runs.
+    pub medians: Vec<ColdMedian>,
+}
+
+/// The medians of the runs of one store state and graph source.
+#[derive(Clone, Debug, Serialize)]
+pub struct ColdMedian {
+    /// Runs the medians are of.
+    pub runs: usize,
+    /// Field by field medians (`index_stored` and `graphs_loaded` of the first run).
+    pub median: ColdRun,
 }
 
 /// Generates and ingests the store, writes the snapshots of the query's route, then measures
@@ -93,8 +131,14 @@ pub struct ColdReport {
 /// If the store cannot be written, a child fails or prints no report.
 pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport> {
     let dir = work.join(format!("cold-{}-{}", config.targets, config.extra_edges));
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir)?;
+    let unclosed = work.join(format!(
+        "cold-{}-{}-not-closed",
+        config.targets, config.extra_edges
+    ));
+    for old in [&dir, &unclosed] {
+        if old.exists() {
+            std::fs::remove_dir_all(old)?;
+        }
     }
     let city = City::generate(config);
     let query = cross_city_queries(&city, 1)?
@@ -102,7 +146,7 @@ pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport>
         .next()
         .context("no query")?;
     let started = Instant::now();
-    let report = {
+    let (report, close) = {
         let store = spade_migrations::open(&dir)?;
         let report = load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
         drop(city);
@@ -111,57 +155,139 @@ pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport>
         let (index, _) = load_or_build_index(&store)?;
         let mut planner = Planner::with_index(&store, Arc::new(index), PlannerKind::Spade)?;
         planner.plan(&store, query.start, &query.goal, &PlanOptions::default())?;
+        drop(planner);
         store.flush()?;
-        report
+        // Flushed and idle: the copy is what a crash right now would leave.
+        copy_dir(&dir, &unclosed)?;
+        let closing = Instant::now();
+        store.close()?;
+        (report, closing.elapsed())
     };
     let ingest_s = started.elapsed().as_secs_f64();
-    let [x, y, z, _] = query.start;
-    let exe = std::env::current_exe().context("cannot find the spade binary")?;
     let mut runs = Vec::new();
-    for (source, suite) in [
-        (GraphSource::Snapshots, "cold-child-snapshots"),
-        (GraphSource::Records, "cold-child-records"),
-    ] {
-        // Once to settle the OS page cache the same way for both, then the measured run.
-        let mut last = None;
-        for _ in 0..2 {
-            let output = Command::new(&exe)
-                .args(["bench", "--suite", suite, "--work-dir"])
-                .arg(&dir)
-                .env(START_VAR, format!("{x},{y},{z}"))
-                .env(GOAL_VAR, &query.goal)
-                .output()
-                .with_context(|| format!("cannot run {}", exe.display()))?;
-            if !output.status.success() {
-                bail!(
-                    "cold-start child ({source:?}) failed: {}",
-                    String::from_utf8_lossy(&output.stderr).trim()
-                );
-            }
-            let run: ColdRun = serde_json::from_slice(&output.stdout)
-                .context("the cold-start child printed no report")?;
-            if run.index_stored != (source == GraphSource::Snapshots) {
-                bail!(
-                    "cold-start child ({source:?}) {} the stored pose index parts",
-                    if run.index_stored {
-                        "used"
-                    } else {
-                        "did not use"
-                    }
-                );
-            }
-            last = Some(run);
+    for _ in 0..REPETITIONS {
+        for source in [GraphSource::Snapshots, GraphSource::Records] {
+            runs.push(run_child(&dir, &query, source, StoreState::Closed)?);
         }
-        runs.extend(last);
     }
+    runs.push(run_child(
+        &unclosed,
+        &query,
+        GraphSource::Snapshots,
+        StoreState::NotClosed,
+    )?);
     std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(&unclosed).ok();
+    let mut medians = Vec::new();
+    for state in [StoreState::Closed, StoreState::NotClosed] {
+        for source in [GraphSource::Snapshots, GraphSource::Records] {
+            let of: Vec<&ColdRun> = runs
+                .iter()
+                .filter(|run| run.state == state && run.source == source)
+                .collect();
+            if let Some(median) = median_run(&of) {
+                medians.push(ColdMedian {
+                    runs: of.len(),
+                    median,
+                });
+            }
+        }
+    }
     Ok(ColdReport {
         targets: config.targets,
         extra_edges: config.extra_edges,
         records: report.records,
         ingest_s,
+        close_ms: ms(close),
         runs,
+        medians,
     })
+}
+
+/// Runs one child on the store at `dir` and reads its report.
+fn run_child(
+    dir: &Path,
+    query: &super::planner::Query,
+    source: GraphSource,
+    state: StoreState,
+) -> Result<ColdRun> {
+    let suite = match source {
+        GraphSource::Snapshots => "cold-child-snapshots",
+        GraphSource::Records => "cold-child-records",
+    };
+    let [x, y, z, _] = query.start;
+    let exe = std::env::current_exe().context("cannot find the spade binary")?;
+    let spawned_ns = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .context("the clock is before 1970")?
+        .as_nanos();
+    let output = Command::new(&exe)
+        .args(["bench", "--suite", suite, "--work-dir"])
+        .arg(dir)
+        .env(START_VAR, format!("{x},{y},{z}"))
+        .env(GOAL_VAR, &query.goal)
+        .env(SPAWNED_VAR, spawned_ns.to_string())
+        .output()
+        .with_context(|| format!("cannot run {}", exe.display()))?;
+    if !output.status.success() {
+        bail!(
+            "cold-start child ({source:?}) failed: {}",
+            String::from_utf8_lossy(&output.stderr).trim()
+        );
+    }
+    let mut run: ColdRun =
+        serde_json::from_slice(&output.stdout).context("the cold-start child printed no report")?;
+    if run.index_stored != (source == GraphSource::Snapshots) {
+        bail!(
+            "cold-start child ({source:?}) {} the stored pose index parts",
+            if run.index_stored {
+                "used"
+            } else {
+                "did not use"
+            }
+        );
+    }
+    run.state = state;
+    Ok(run)
+}
+
+/// Field by field medians of `runs`; `None` for no runs.
+fn median_run(runs: &[&ColdRun]) -> Option<ColdRun> {
+    let first = runs.first()?;
+    let of = |field: fn(&ColdRun) -> f64| {
+        let mut values: Vec<f64> = runs.iter().map(|run| field(run)).collect();
+        values.sort_by(f64::total_cmp);
+        values.get(values.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    Some(ColdRun {
+        state: first.state,
+        source: first.source,
+        open_ms: of(|run| run.open_ms),
+        planner_build_ms: of(|run| run.planner_build_ms),
+        index_stored: first.index_stored,
+        first_plan_ms: of(|run| run.first_plan_ms),
+        open_to_first_plan_ms: of(|run| run.open_to_first_plan_ms),
+        spawn_to_first_plan_ms: of(|run| run.spawn_to_first_plan_ms),
+        warm_plan_ms: of(|run| run.warm_plan_ms),
+        graphs_loaded: first.graphs_loaded,
+        vm_rss_mib: of(|run| run.vm_rss_mib),
+        vm_hwm_mib: of(|run| run.vm_hwm_mib),
+    })
+}
+
+/// Copies the folder `from` (files and folders) to `to`.
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to)?;
+    for entry in std::fs::read_dir(from)? {
+        let entry = entry?;
+        let target = to.join(entry.file_name());
+        if entry.file_type()?.is_dir() {
+            copy_dir(&entry.path(), &target)?;
+        } else {
+            std::fs::copy(entry.path(), &target)?;
+        }
+    }
+    Ok(())
 }
 
 /// The child: opens the store at `dir`, plans the query of the environment, prints its
@@ -180,6 +306,10 @@ pub(super) fn child(dir: &Path, source: GraphSource) -> Result<()> {
         bail!("{START_VAR} is not x,y,z");
     };
     let goal = std::env::var(GOAL_VAR).with_context(|| format!("{GOAL_VAR} is not set"))?;
+    let spawned_ns: u128 = std::env::var(SPAWNED_VAR)
+        .with_context(|| format!("{SPAWNED_VAR} is not set"))?
+        .parse()
+        .with_context(|| format!("{SPAWNED_VAR} is not a number"))?;
     let options = PlanOptions::default();
     let started = Instant::now();
     let store = spade_migrations::open(dir)?;
@@ -203,15 +333,18 @@ pub(super) fn child(dir: &Path, source: GraphSource) -> Result<()> {
             (cold, false)
         }
     };
-    let (planner_build, first_plan, graphs_loaded, warm) = cold;
+    let (planner_build, first_plan, answered_ns, graphs_loaded, warm) = cold;
     let (rss, hwm) = memory_mib();
+    let spawn_to_first_plan_ns = answered_ns.saturating_sub(spawned_ns);
     let run = ColdRun {
+        state: StoreState::Closed,
         source,
         open_ms: ms(open),
         planner_build_ms: ms(planner_build),
         index_stored,
         first_plan_ms: ms(first_plan),
         open_to_first_plan_ms: ms(open + planner_build + first_plan),
+        spawn_to_first_plan_ms: spawn_to_first_plan_ns as f64 / 1e6,
         warm_plan_ms: ms(warm),
         graphs_loaded,
         vm_rss_mib: rss,
@@ -222,27 +355,38 @@ pub(super) fn child(dir: &Path, source: GraphSource) -> Result<()> {
 }
 
 /// Gets the pose index with `index` and builds the planner, plans once cold, then 21 times warm:
-/// (planner build, first plan, graphs the first plan loaded, median warm plan).
+/// (planner build, first plan, wall clock at the first plan's answer in nanoseconds since the
+/// Unix epoch, graphs the first plan loaded, median warm plan).
 fn plan_cold<S: SceneRead>(
     scene: &S,
     start: [f64; 4],
     goal: &str,
     options: &PlanOptions,
     index: impl FnOnce() -> Result<PoseIndex>,
-) -> Result<(Duration, Duration, u64, Duration)> {
+) -> Result<(Duration, Duration, u128, u64, Duration)> {
     let started = Instant::now();
     let mut planner = Planner::with_index(scene, Arc::new(index()?), PlannerKind::Spade)?;
     let build = started.elapsed();
     let started = Instant::now();
     let route = planner.plan(scene, start, goal, options)?;
     let first = started.elapsed();
+    let answered_ns = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .context("the clock is before 1970")?
+        .as_nanos();
     let mut warm = Vec::new();
     for _ in 0..21 {
         let started = Instant::now();
         planner.plan(scene, start, goal, options)?;
         warm.push(started.elapsed());
     }
-    Ok((build, first, route.touched().graphs_loaded, median(&warm)))
+    Ok((
+        build,
+        first,
+        answered_ns,
+        route.touched().graphs_loaded,
+        median(&warm),
+    ))
 }
 
 /// VmRSS and VmHWM of this process, MiB (NaN where /proc is not there).

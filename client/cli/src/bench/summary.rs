@@ -205,21 +205,50 @@ pub(super) fn markdown(report: &Report) -> String {
         );
         let _ = writeln!(
             md,
-            "| local graphs from | open ms | planner build ms | first plan ms | open to first plan ms | warm plan ms | graphs loaded | VmRSS MiB | VmHWM MiB |\n|---|--:|--:|--:|--:|--:|--:|--:|--:|"
+            "`Store::close` after the ingest (sled's log replay and page table snapshot): {:.0} ms.\n",
+            cold.close_ms
         );
-        for run in &cold.runs {
+        let _ = writeln!(
+            md,
+            "Medians of the runs of each row (each run a fresh process):\n"
+        );
+        let _ = writeln!(
+            md,
+            "| store | local graphs from | runs | open ms | planner build ms | first plan ms | open to first plan ms | spawn to first plan ms | warm plan ms | graphs loaded | VmRSS MiB | VmHWM MiB |\n|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|"
+        );
+        for row in &cold.medians {
+            let run = &row.median;
             let _ = writeln!(
                 md,
-                "| {:?} | {:.0} | {:.0} | {:.1} | {:.0} | {:.2} | {} | {:.0} | {:.0} |",
+                "| {:?} | {:?} | {} | {:.0} | {:.0} | {:.1} | {:.0} | {:.0} | {:.2} | {} | {:.0} | {:.0} |",
+                run.state,
                 run.source,
+                row.runs,
                 run.open_ms,
                 run.planner_build_ms,
                 run.first_plan_ms,
                 run.open_to_first_plan_ms,
+                run.spawn_to_first_plan_ms,
                 run.warm_plan_ms,
                 run.graphs_loaded,
                 run.vm_rss_mib,
                 run.vm_hwm_mib
+            );
+        }
+        let _ = writeln!(md, "\nEvery run, in order:\n");
+        let _ = writeln!(
+            md,
+            "| store | local graphs from | open ms | open to first plan ms | spawn to first plan ms |\n|---|---|--:|--:|--:|"
+        );
+        for run in &cold.runs {
+            let _ = writeln!(
+                md,
+                "| {:?} | {:?} | {:.0} | {:.0} | {:.0} |",
+                run.state,
+                run.source,
+                run.open_ms,
+                run.open_to_first_plan_ms,
+                run.spawn_to_first_plan_ms
             );
         }
         md.push('\n');
