@@ -722,11 +722,12 @@ impl Store {
     ///
     /// sled 0.34 writes the snapshot of its page table only while it opens a store (its
     /// `snapshot_after_ops` has done nothing since 0.31), so the first open after writes
-    /// replays every log segment written since the last open: 14.5 s after the 10,000-target
-    /// ingest vs 2.3-3.2 s for later opens (BENCHMARKS.md). `close` flushes, lets go of the
-    /// store and opens it once more at the byte level, so that replay, and the snapshot it
-    /// writes, happen here rather than at the next start. It changes no data, and durability is
-    /// the same without it: a store never closed (a crash) replays its log at the next open.
+    /// replays every log segment written since the last open (14-18 s after a 10,000-target
+    /// ingest on a loaded machine, about 10x a later open; BENCHMARKS.md). `close` flushes,
+    /// lets go of the store and opens it once more at the byte level, so that replay, and the
+    /// snapshot it writes, happen here rather than at the next start. It changes no data, and
+    /// durability is the same without it: a store never closed (a crash) replays its log at
+    /// the next open.
     ///
     /// # Errors
     /// [`Error::Engine`] if the flush or the reopen fails, [`Error::Locked`] if another handle
