@@ -18,13 +18,16 @@ use spade_model::{
 };
 
 use crate::index::PoseIndex;
-use crate::search::{Counters, Goal, Path, Search};
+use crate::search::{Counters, Goal, Path, Search, passable_weight, passable_weights};
 use crate::{Result, scene_error};
 
 /// A pose-layer graph for a flat baseline.
 #[derive(Clone, Debug)]
 pub struct FlatGraph {
     graph: CsrGraph,
+    /// Each arc's weight, or infinity where the arc may not be used (Blocked, another
+    /// relation): what the search reads per arc, patched with the status.
+    passable: Vec<f64>,
     /// `(edge id, arc)` for every arc, sorted: where an edge's two arcs are, for a patch.
     arcs_by_edge: Vec<(u64, u32)>,
     subsampled: bool,
@@ -66,6 +69,7 @@ impl FlatGraph {
             .collect();
         arcs_by_edge.sort_unstable();
         Ok(FlatGraph {
+            passable: passable_weights(&graph),
             graph,
             arcs_by_edge,
             subsampled,
@@ -92,9 +96,13 @@ impl FlatGraph {
             .iter()
             .take_while(|(id, _)| *id == edge_id.0)
         {
-            if let Some(slot) = self.graph.status.get_mut(*arc as usize) {
+            let arc = *arc as usize;
+            if let Some(slot) = self.graph.status.get_mut(arc) {
                 *slot = code;
                 patched += 1;
+            }
+            if let Some(slot) = self.passable.get_mut(arc) {
+                *slot = passable_weight(&self.graph, arc);
             }
         }
         self.revision = revision;
@@ -149,8 +157,14 @@ impl FlatGraph {
             })
             .collect();
         goal_slots.sort_unstable_by_key(|goal| goal.node);
-        let Path { nodes, arcs, .. } =
-            search.shortest(&self.graph, source, &goal_slots, None, counters)?;
+        let Path { nodes, arcs, .. } = search.shortest_passable(
+            &self.graph,
+            &self.passable,
+            source,
+            &goal_slots,
+            None,
+            counters,
+        )?;
         let mut poses = vec![(start, None)];
         for (step, arc) in arcs.iter().enumerate() {
             let arc = *arc as usize;

@@ -110,6 +110,22 @@ fn usable(status: u8, weight: f64) -> bool {
     matches!(status, STATUS_TRAVERSABLE | STATUS_UNKNOWN) && weight >= 0.0 && weight.is_finite()
 }
 
+/// Every arc's weight if the arc is [`usable`], else `f64::INFINITY`: what
+/// [`Search::shortest_passable`] reads instead of the status and weight arrays.
+pub(crate) fn passable_weights(graph: &CsrGraph) -> Vec<f64> {
+    (0..graph.arc_count())
+        .map(|arc| passable_weight(graph, arc))
+        .collect()
+}
+
+/// One arc's entry of [`passable_weights`].
+pub(crate) fn passable_weight(graph: &CsrGraph, arc: usize) -> f64 {
+    match graph.weights.get(arc) {
+        Some(&weight) if arc_usable(graph, arc) => weight,
+        _ => f64::INFINITY,
+    }
+}
+
 /// Whether an arc may be searched over ([`usable`] of its status and weight).
 pub(crate) fn arc_usable(graph: &CsrGraph, arc: usize) -> bool {
     match (graph.status.get(arc), graph.weights.get(arc)) {
@@ -183,6 +199,38 @@ impl Search {
         bans: Option<&Bans>,
         counters: &mut Counters,
     ) -> Option<Path> {
+        self.run(graph, None, source, goals, bans, counters)
+    }
+
+    /// [`Search::shortest`] with each arc's weight read from `passable` ([`passable_weights`]
+    /// of `graph`, kept up to date by its owner): one array per arc instead of status and
+    /// weight, the cheaper relaxation for a graph searched many times (the flat baselines).
+    /// Same paths and costs as [`Search::shortest`]; a `passable` of the wrong length finds
+    /// nothing.
+    pub(crate) fn shortest_passable(
+        &mut self,
+        graph: &CsrGraph,
+        passable: &[f64],
+        source: u32,
+        goals: &[Goal],
+        bans: Option<&Bans>,
+        counters: &mut Counters,
+    ) -> Option<Path> {
+        if passable.len() != graph.arc_count() {
+            return None;
+        }
+        self.run(graph, Some(passable), source, goals, bans, counters)
+    }
+
+    fn run(
+        &mut self,
+        graph: &CsrGraph,
+        passable: Option<&[f64]>,
+        source: u32,
+        goals: &[Goal],
+        bans: Option<&Bans>,
+        counters: &mut Counters,
+    ) -> Option<Path> {
         let nodes = graph.node_count();
         if source as usize >= nodes || goals.is_empty() {
             return None;
@@ -235,29 +283,20 @@ impl Search {
             }
             let arcs = graph.arcs(slot);
             let first_arc = arcs.start;
-            let (Some(heads), Some(weights), Some(statuses)) = (
-                graph.targets.get(arcs.clone()),
-                graph.weights.get(arcs.clone()),
-                graph.status.get(arcs),
-            ) else {
+            let Some(heads) = graph.targets.get(arcs.clone()) else {
                 continue;
             };
             counters.relaxed += heads.len() as u64;
-            for (offset, ((&head, &weight), &status)) in
-                heads.iter().zip(weights).zip(statuses).enumerate()
-            {
-                if !usable(status, weight) {
-                    continue;
-                }
+            let mut relax = |offset: usize, head: u32, weight: f64| {
                 let arc = first_arc + offset;
                 if let Some(bans) = bans {
                     let edge = graph.edge_ids.get(arc).copied().unwrap_or_default();
                     if bans.edges.contains(&edge) || bans.nodes.contains(&head) {
-                        continue;
+                        return;
                     }
                 }
                 let Some(head_state) = self.state.get_mut(head as usize) else {
-                    continue;
+                    return;
                 };
                 let next = cost + weight;
                 let known = if head_state.stamp == epoch {
@@ -270,6 +309,33 @@ impl Search {
                     head_state.prev_arc = u32::try_from(arc).unwrap_or(NONE);
                     head_state.stamp = epoch;
                     self.heap.push(Entry::new(next, head));
+                }
+            };
+            match passable {
+                Some(passable) => {
+                    let Some(weights) = passable.get(arcs) else {
+                        continue;
+                    };
+                    for (offset, (&head, &weight)) in heads.iter().zip(weights).enumerate() {
+                        // An unusable arc's entry is infinite: skipped without its status.
+                        if weight.is_finite() {
+                            relax(offset, head, weight);
+                        }
+                    }
+                }
+                None => {
+                    let (Some(weights), Some(statuses)) =
+                        (graph.weights.get(arcs.clone()), graph.status.get(arcs))
+                    else {
+                        continue;
+                    };
+                    for (offset, ((&head, &weight), &status)) in
+                        heads.iter().zip(weights).zip(statuses).enumerate()
+                    {
+                        if usable(status, weight) {
+                            relax(offset, head, weight);
+                        }
+                    }
                 }
             }
         }
@@ -399,6 +465,7 @@ pub(crate) fn ban_between(graph: &CsrGraph, from: u32, to: u32, bans: &mut Bans)
 
 #[cfg(test)]
 mod tests {
+    use proptest::prelude::*;
     use spade_model::{Edge, EdgeId, NodeId, Relation, TaskMode, TraversalStatus};
 
     use super::*;
@@ -496,6 +563,89 @@ mod tests {
         let paths = search.k_shortest(&g, 0, 3, 5, &Bans::default(), &mut Counters::default());
         let costs: Vec<f64> = paths.iter().map(|path| path.cost).collect();
         assert_eq!(costs, [2.0, 3.0, 4.0]);
+    }
+
+    /// A random multigraph of `nodes` nodes: `(a, b, weight in tenths, blocked)` per edge.
+    /// Weights are small multiples of 0.1 including 0, so that equal-cost paths (ties) and
+    /// zero-weight arcs are common.
+    fn random_graph() -> impl Strategy<Value = (u64, Vec<(u64, u64, u8, bool)>)> {
+        (2u64..40).prop_flat_map(|nodes| {
+            let edge = (1..=nodes, 1..=nodes, 0u8..6, proptest::bool::weighted(0.1));
+            (Just(nodes), proptest::collection::vec(edge, 1..120))
+        })
+    }
+
+    fn csr_of(edges: &[(u64, u64, u8, bool)]) -> CsrGraph {
+        let edges: Vec<Edge> = edges
+            .iter()
+            .filter(|(a, b, _, _)| a != b)
+            .enumerate()
+            .map(|(i, &(a, b, tenths, blocked))| {
+                let status = if blocked {
+                    TraversalStatus::Blocked
+                } else {
+                    TraversalStatus::Traversable
+                };
+                let cost = f64::from(tenths) * 0.1;
+                Edge::new(
+                    EdgeId(i as u64 + 1),
+                    NodeId(a),
+                    NodeId(b),
+                    Relation::Traversable { cost, status },
+                )
+            })
+            .collect();
+        CsrGraph::from_edges(1, TaskMode::PathFinding, &edges)
+    }
+
+    proptest! {
+        /// The search against petgraph's dijkstra on the same passable arcs: the same cost to
+        /// every node (or none), a path that is a chain of passable arcs summing to that cost,
+        /// and the same path when the query is asked again or with passable weights.
+        #[test]
+        fn search_agrees_with_petgraph_dijkstra((_, edges) in random_graph(), source_pick in 0usize..64) {
+            let csr = csr_of(&edges);
+            prop_assume!(csr.node_count() > 0);
+            let mut oracle: petgraph::graph::DiGraph<(), f64> = petgraph::graph::DiGraph::new();
+            let nodes: Vec<_> = (0..csr.node_count()).map(|_| oracle.add_node(())).collect();
+            for tail in 0..csr.node_count() {
+                for arc in csr.arcs(tail) {
+                    if arc_usable(&csr, arc) {
+                        oracle.add_edge(nodes[tail], nodes[csr.targets[arc] as usize], csr.weights[arc]);
+                    }
+                }
+            }
+            let source = source_pick % csr.node_count();
+            let expected = petgraph::algo::dijkstra(&oracle, nodes[source], None, |edge| *edge.weight());
+            let mut search = Search::default();
+            for target in 0..csr.node_count() {
+                let found = search.shortest(&csr, source as u32, &goal(target as u32), None, &mut Counters::default());
+                let want = expected.get(&nodes[target]).copied();
+                match (&found, want) {
+                    (None, None) => {}
+                    (Some(path), Some(want)) => {
+                        prop_assert!((path.cost - want).abs() <= 1e-9 * want.max(1.0), "to {target}: {} vs {want}", path.cost);
+                        prop_assert_eq!(path.nodes.first().copied(), Some(source as u32));
+                        prop_assert_eq!(path.nodes.last().copied(), Some(target as u32));
+                        prop_assert_eq!(path.arcs.len() + 1, path.nodes.len());
+                        let mut sum = 0.0;
+                        for (step, &arc) in path.arcs.iter().enumerate() {
+                            let arc = arc as usize;
+                            prop_assert!(arc_usable(&csr, arc));
+                            prop_assert!(csr.arcs(path.nodes[step] as usize).contains(&arc));
+                            prop_assert_eq!(csr.targets[arc], path.nodes[step + 1]);
+                            sum += csr.weights[arc];
+                        }
+                        prop_assert!((sum - path.cost).abs() <= 1e-9 * want.max(1.0));
+                    }
+                    (found, want) => prop_assert!(false, "to {target}: {found:?} vs {want:?}"),
+                }
+                let again = search.shortest(&csr, source as u32, &goal(target as u32), None, &mut Counters::default());
+                prop_assert_eq!(&again, &found, "the same query gave another answer");
+                let passable = search.shortest_passable(&csr, &passable_weights(&csr), source as u32, &goal(target as u32), None, &mut Counters::default());
+                prop_assert_eq!(&passable, &found, "the passable-weights search differs");
+            }
+        }
     }
 
     #[test]
