@@ -618,9 +618,9 @@ mod tests {
             let source = source_pick % csr.node_count();
             let expected = petgraph::algo::dijkstra(&oracle, nodes[source], None, |edge| *edge.weight());
             let mut search = Search::default();
-            for target in 0..csr.node_count() {
+            for (target, target_node) in nodes.iter().enumerate() {
                 let found = search.shortest(&csr, source as u32, &goal(target as u32), None, &mut Counters::default());
-                let want = expected.get(&nodes[target]).copied();
+                let want = expected.get(target_node).copied();
                 match (&found, want) {
                     (None, None) => {}
                     (Some(path), Some(want)) => {
