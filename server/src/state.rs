@@ -144,8 +144,9 @@ impl State {
     ///
     /// Why plans may run inline at all: handing a plan to another thread and back costs two
     /// thread wake-ups, and on an idle VM each wakes a halted vCPU. `spade bench --suite grpc
-    /// --quick` on a quiet machine: 427 us added at p50 with `spawn_blocking`, 90 us inline, and
-    /// 2.5x the throughput with 16 clients (BENCHMARKS.md). A spade plan is 0.03-2 ms; the slots
+    /// --quick` (100 targets, 1 client) on a quiet machine: p50 112-757 us inline against
+    /// 146-873 us on the blocking pool, lower in five of seven pairs; at 1,000 and 10,000
+    /// targets the difference was within the noise (BENCHMARKS.md). A spade plan is 0.03-2 ms; the slots
     /// are one fewer than the workers, so one worker is always free for I/O, health and streams
     /// however many plans run.
     pub fn inline_plan(&self) -> Option<(tokio::sync::SemaphorePermit<'_>, Arc<PoseIndex>)> {

@@ -461,16 +461,7 @@ async fn over_grpc(clients: &[Client], queries: &[Query], requests: usize) -> Re
             anyhow::Ok(times)
         }));
     }
-    start_line.wait().await;
-    let started = Instant::now();
-    let mut times = Vec::with_capacity(clients.len() * requests);
-    for task in tasks {
-        times.extend(task.await.context("a client task panicked")??);
-    }
-    Ok(Samples {
-        times,
-        wall: started.elapsed(),
-    })
+    gather(&start_line, tasks).await
 }
 
 /// `clients` connections each issuing `requests` health checks back to back, all at once: what
@@ -498,9 +489,18 @@ async fn empty_calls(addr: SocketAddr, clients: usize, requests: usize) -> Resul
             anyhow::Ok(times)
         }));
     }
+    gather(&start_line, tasks).await
+}
+
+/// Lets the client tasks (each waiting at `start_line` first) go at once and collects their
+/// request times, with the wall time from the start to the last answer.
+async fn gather(
+    start_line: &tokio::sync::Barrier,
+    tasks: Vec<tokio::task::JoinHandle<Result<Vec<Duration>>>>,
+) -> Result<Samples> {
     start_line.wait().await;
     let started = Instant::now();
-    let mut times = Vec::with_capacity(clients * requests);
+    let mut times = Vec::new();
     for task in tasks {
         times.extend(task.await.context("a client task panicked")??);
     }
