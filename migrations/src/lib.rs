@@ -25,6 +25,7 @@ mod step_0001_initial;
 mod step_0002_projection_index;
 mod step_0003_change_reasons;
 mod step_0004_nodes_revision;
+mod step_0005_cache_database;
 
 /// One schema step.
 pub struct Step {
@@ -57,6 +58,11 @@ pub const STEPS: &[Step] = &[
         version: 4,
         name: step_0004_nodes_revision::NAME,
         apply: step_0004_nodes_revision::apply,
+    },
+    Step {
+        version: 5,
+        name: step_0005_cache_database::NAME,
+        apply: step_0005_cache_database::apply,
     },
 ];
 

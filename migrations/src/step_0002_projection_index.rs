@@ -45,6 +45,7 @@ pub fn apply(raw: &RawStore) -> Result<()> {
     scope_rev.clear()?;
     // Snapshots are stamped against scope_rev: none may survive its rebuild.
     raw.tree(tree::SNAPSHOTS)?.clear()?;
+    raw.cache_tree(tree::SNAPSHOTS)?.clear()?;
     let mut pending = Vec::with_capacity(CHUNK);
     let mut scopes = std::collections::BTreeSet::new();
     for entry in raw.tree(tree::EDGES)?.iter() {

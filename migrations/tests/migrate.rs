@@ -131,9 +131,40 @@ fn downgrade_changes_to_v2(raw: &RawStore) {
     changes.apply(rewritten).expect("rewrite");
 }
 
+/// Turns a current store into what schema version 4 wrote: the layer snapshots and derived
+/// data back in trees of the records database, the cache database empty.
+fn downgrade_to_v4(raw: &RawStore) {
+    for name in [tree::SNAPSHOTS, tree::DERIVED] {
+        let cache = raw.cache_tree(name).expect("cache tree");
+        let entries: Vec<_> = cache
+            .iter()
+            .map(|entry| entry.map(|(key, value)| (key, Some(value))))
+            .collect::<Result<_, _>>()
+            .expect("cache entries");
+        raw.tree(name)
+            .expect("record tree")
+            .apply(entries)
+            .expect("copy back");
+        cache.clear().expect("clear the cache");
+    }
+    let large = raw.tree(tree::LARGE_CHANGES).expect("large changes");
+    let entries: Vec<_> = large
+        .iter()
+        .map(|entry| entry.map(|(key, value)| (key, Some(value))))
+        .collect::<Result<_, _>>()
+        .expect("large change records");
+    raw.tree(tree::CHANGES)
+        .expect("changes")
+        .apply(entries)
+        .expect("copy back");
+    large.clear().expect("clear");
+    raw.set_schema_version(4).expect("set version");
+}
+
 /// Turns a current store into exactly what schema version 3 wrote: no nodes revision and no
 /// derived data.
 fn downgrade_to_v3(raw: &RawStore) {
+    downgrade_to_v4(raw);
     raw.tree(tree::META)
         .expect("meta")
         .remove(meta::NODES_REVISION)
@@ -173,7 +204,7 @@ fn a_new_store_runs_every_step() {
     let raw = RawStore::open(dir.path()).expect("open");
     let applied =
         spade_migrations::migrate_to(&raw, spade_migrations::latest_version()).expect("migrate");
-    assert_eq!(applied, [1, 2, 3, 4]);
+    assert_eq!(applied, [1, 2, 3, 4, 5]);
     assert_eq!(
         raw.schema_version().expect("version"),
         Some(spade_storage::SCHEMA_VERSION)
@@ -435,4 +466,103 @@ fn step_4_is_idempotent() {
     raw.set_schema_version(3).expect("rewind");
     spade_migrations::migrate_to(&raw, 4).expect("second run");
     assert_eq!(dump(&raw), once);
+}
+
+#[test]
+fn a_version_4_store_gets_its_caches_moved_at_open() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (snapshot, derived) = {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        // Enough nodes that the ingest's change record is a large one.
+        let mut batch = scene();
+        for index in 0..100u64 {
+            let name = format!("extra-{index}");
+            batch.upsert_node(Node::target(NodeId(10_000 + index), &name, "car", [0.0; 3]));
+        }
+        store.apply(&batch).expect("ingest");
+        let mut small = WriteBatch::new("one edge");
+        small.delete_edge(EdgeId(102));
+        assert_eq!(store.apply(&small).expect("small").revision, 2);
+        let snapshot = store
+            .snapshot(Scope::Global, TaskMode::PathFinding)
+            .expect("snapshot")
+            .as_bytes()
+            .to_vec();
+        store.put_derived("ids", 1, &vec![7u64]).expect("put");
+        (snapshot, vec![7u64])
+    };
+    {
+        let raw = RawStore::open(dir.path()).expect("raw open");
+        downgrade_to_v4(&raw);
+        assert!(raw.tree_names().contains(&tree::SNAPSHOTS.to_owned()));
+        assert!(raw.cache_tree(tree::SNAPSHOTS).expect("cache").is_empty());
+    }
+    let error = Store::open(dir.path()).err().expect("outdated");
+    assert!(
+        matches!(error, Error::SchemaOutdated { found: 4, .. }),
+        "{error}"
+    );
+
+    let store = spade_migrations::open(dir.path()).expect("migrate at open");
+    // The ingest's record is over keys::LARGE_CHANGE_BYTES: it moved, and reads back.
+    let large = store.raw().tree(tree::LARGE_CHANGES).expect("tree");
+    assert!(large.get(&1u64.to_be_bytes()).expect("get").is_some());
+    assert!(
+        store
+            .raw()
+            .tree(tree::CHANGES)
+            .expect("tree")
+            .get(&1u64.to_be_bytes())
+            .expect("get")
+            .is_none()
+    );
+    assert_eq!(store.change(1).expect("read").expect("record").revision, 1);
+    let changes = store.raw().tree(tree::CHANGES).expect("tree");
+    assert!(
+        changes.get(&2u64.to_be_bytes()).expect("get").is_some(),
+        "small stays"
+    );
+    assert_eq!(store.change(2).expect("read").expect("record").revision, 2);
+    let names = store.raw().tree_names();
+    assert!(!names.contains(&tree::SNAPSHOTS.to_owned()), "{names:?}");
+    assert!(!names.contains(&tree::DERIVED.to_owned()), "{names:?}");
+    // The moved snapshot is read as it was, not rebuilt; the derived value likewise.
+    let read = store
+        .snapshot(Scope::Global, TaskMode::PathFinding)
+        .expect("snapshot");
+    assert!(!read.was_rebuilt());
+    assert_eq!(read.as_bytes(), snapshot.as_slice());
+    assert_eq!(
+        store.get_derived::<Vec<u64>>("ids").expect("get"),
+        Some((1, derived))
+    );
+    assert!(store.check_consistency().expect("check").is_consistent());
+}
+
+#[test]
+fn step_5_is_idempotent() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+        store
+            .snapshot(Scope::Global, TaskMode::PathFinding)
+            .expect("snapshot");
+    }
+    let raw = RawStore::open(dir.path()).expect("open");
+    downgrade_to_v4(&raw);
+    spade_migrations::migrate_to(&raw, 5).expect("first run");
+    let once = (dump(&raw), cache_dump(&raw));
+    raw.set_schema_version(4).expect("rewind");
+    spade_migrations::migrate_to(&raw, 5).expect("second run");
+    assert_eq!((dump(&raw), cache_dump(&raw)), once);
+    assert_eq!(once.1.len(), 1, "the one snapshot, in the cache");
+}
+
+fn cache_dump(raw: &RawStore) -> Vec<(Vec<u8>, Vec<u8>)> {
+    [tree::SNAPSHOTS, tree::DERIVED]
+        .into_iter()
+        .flat_map(|name| raw.cache_tree(name).expect("cache tree").iter())
+        .collect::<Result<_, _>>()
+        .expect("cache entries")
 }

@@ -206,7 +206,7 @@ mod tests {
         let built = answers(&PoseIndex::build(&store).expect("build"));
         load_or_build_index(&store).expect("first");
         let nodes_revision = store.nodes_revision().expect("stamp");
-        let derived = store.raw().tree("derived").expect("tree");
+        let derived = store.raw().cache_tree("derived").expect("tree");
         let key = parts_name().into_bytes();
         let stored = derived.get(&key).expect("get").expect("stored parts");
 

@@ -717,11 +717,13 @@ impl<'s> Stage<'s> {
                 revision.to_be_bytes().to_vec(),
             );
         }
-        writes.insert(
-            tree::CHANGES,
-            keys::id(revision).to_vec(),
-            encode(&record)?.to_vec(),
-        );
+        let encoded = encode(&record)?.to_vec();
+        let changes = if encoded.len() >= keys::LARGE_CHANGE_BYTES {
+            tree::LARGE_CHANGES
+        } else {
+            tree::CHANGES
+        };
+        writes.insert(changes, keys::id(revision).to_vec(), encoded);
         if !only_statuses {
             status_only.clear();
         }

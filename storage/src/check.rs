@@ -205,11 +205,11 @@ impl Store {
         self.raw().flush()?;
         let expected = recompute(self)?;
         // Caches go too: whatever damage made a rebuild necessary may have reached them.
-        for index in INDEX_TREES
-            .into_iter()
-            .chain([tree::SNAPSHOTS, tree::DERIVED])
-        {
+        for index in INDEX_TREES {
             self.raw().tree(index)?.clear()?;
+        }
+        for cache in [tree::SNAPSHOTS, tree::DERIVED] {
+            self.raw().cache_tree(cache)?.clear()?;
         }
         for (index, entries) in expected.entries {
             let tree = self.raw().tree(index)?;

@@ -3,9 +3,10 @@
 //!
 //! Each value is stored under a name with a stamp, the [`Store::nodes_revision`] it reflects.
 //! The store does not interpret either: the caller compares the stamp with the current nodes
-//! revision and rebuilds on a mismatch. Like layer snapshots these are caches: written outside
-//! the batch transactions, not flushed by themselves (one lost in a crash is rebuilt), cleared
-//! by an index rebuild, and never compared by [`Store::check_consistency`].
+//! revision and rebuilds on a mismatch. Like layer snapshots these are caches, kept in the
+//! store's cache database: written outside the batch transactions, never flushed by them (one
+//! lost in a crash is rebuilt), cleared by an index rebuild, and never compared by
+//! [`Store::check_consistency`].
 
 use rkyv::api::high::{HighSerializer, HighValidator};
 use rkyv::bytecheck::CheckBytes;

@@ -16,8 +16,12 @@
 //! | `projection` | scope, relation code, edge id         | rkyv `Edge` (covering)     |
 //! | `scope_rev`  | scope                                 | last revision that touched its edges |
 //! | `snapshots`  | scope, task-mode code                 | rkyv `CsrGraph`            |
-//! | `changes`    | revision                              | rkyv `ChangeRecord`        |
+//! | `changes`    | revision                              | rkyv `ChangeRecord` (small) |
+//! | `large_changes` | revision                           | rkyv `ChangeRecord` (large) |
 //! | `derived`    | a derived value's name, UTF-8         | stamp (u64), rkyv value    |
+//!
+//! `snapshots` and `derived` are caches and live in the store's cache database
+//! ([`crate::RawStore`]); every other tree holds records.
 //!
 //! (`changes` also holds migration progress markers under keys that are not 8 bytes long;
 //! whoever iterates it takes only 8-byte keys.)
@@ -49,12 +53,25 @@ pub mod tree {
     pub const SCOPE_REV: &str = "scope_rev";
     /// rkyv CSR snapshots by (scope, mode).
     pub const SNAPSHOTS: &str = "snapshots";
-    /// Change records by revision.
+    /// Change records by revision, those of under [`crate::keys::LARGE_CHANGE_BYTES`].
     pub const CHANGES: &str = "changes";
+    /// Change records by revision, those of [`crate::keys::LARGE_CHANGE_BYTES`] or more: the
+    /// bulk batches of a mapping session. Kept apart so that the leaves a small write (a status
+    /// change) adds its record to never hold megabytes (see [`crate::keys::LARGE_CHANGE_BYTES`]).
+    pub const LARGE_CHANGES: &str = "large_changes";
     /// Caches of data derived from the nodes (the planner's pose index parts), by name, each
     /// stamped with the nodes revision it reflects. Created when first opened; may be empty.
     pub const DERIVED: &str = "derived";
 }
+
+/// The encoded size from which a change record goes to `large_changes` rather than `changes`.
+///
+/// sled keeps up to 16 entries in a leaf and reads or rewrites a leaf whole: a status change
+/// committed after a bulk load landed in a leaf beside the load's last change records, a few
+/// megabytes each, so the first status writes of a session read those megabytes back and
+/// rewrote them (35 to 60 ms for one write at 10,000 targets, against about 1 ms; BENCHMARKS.md).
+/// With small records apart, a `changes` leaf stays under 16 x 4 KiB.
+pub const LARGE_CHANGE_BYTES: usize = 4 * 1024;
 
 /// Names of the `meta` tree's entries.
 pub mod meta {

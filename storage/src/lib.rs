@@ -10,6 +10,8 @@
 //!   another relation.
 //! * **Layer snapshots** ([`Store::snapshot`]): a projected local graph as an rkyv-archived CSR,
 //!   stamped with the revision it reflects and rebuilt when a later write touched its scope.
+//!   Snapshots and derived data live in the store's cache database, apart from the records, so
+//!   that what a read stores never rides on a write batch's flush ([`RawStore`]).
 //! * **Derived data** ([`Store::put_derived`], [`Store::get_derived`]): caches of what a reader
 //!   computes from every node (the planner's pose index parts), stamped with the
 //!   [`Store::nodes_revision`] they reflect, which every batch that changes a node moves.
@@ -73,7 +75,7 @@ use crate::codec::decode;
 use crate::keys::{meta, tree};
 
 /// The schema version this build reads and writes.
-pub const SCHEMA_VERSION: u32 = 4;
+pub const SCHEMA_VERSION: u32 = 5;
 
 /// Node counts per layer and edge counts per relation, kept in `meta` by every batch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -202,11 +204,13 @@ pub(crate) struct Trees {
     pub scope_rev: sled::Tree,
     pub snapshots: sled::Tree,
     pub changes: sled::Tree,
+    pub large_changes: sled::Tree,
     pub derived: sled::Tree,
 }
 
 impl Trees {
-    fn open(db: &sled::Db) -> Result<Trees> {
+    /// The record trees from the records database, the caches from the cache database.
+    fn open(db: &sled::Db, cache: &sled::Db) -> Result<Trees> {
         Ok(Trees {
             meta: db.open_tree(tree::META)?,
             nodes: db.open_tree(tree::NODES)?,
@@ -217,13 +221,14 @@ impl Trees {
             incidence: db.open_tree(tree::INCIDENCE)?,
             projection: db.open_tree(tree::PROJECTION)?,
             scope_rev: db.open_tree(tree::SCOPE_REV)?,
-            snapshots: db.open_tree(tree::SNAPSHOTS)?,
+            snapshots: cache.open_tree(tree::SNAPSHOTS)?,
             changes: db.open_tree(tree::CHANGES)?,
-            derived: db.open_tree(tree::DERIVED)?,
+            large_changes: db.open_tree(tree::LARGE_CHANGES)?,
+            derived: cache.open_tree(tree::DERIVED)?,
         })
     }
 
-    /// The tree of a name in [`keys::tree`] that batches write to.
+    /// The record tree of a name in [`keys::tree`] that batches write to.
     fn by_name(&self, name: &str) -> Option<&sled::Tree> {
         Some(match name {
             tree::META => &self.meta,
@@ -235,8 +240,8 @@ impl Trees {
             tree::INCIDENCE => &self.incidence,
             tree::PROJECTION => &self.projection,
             tree::SCOPE_REV => &self.scope_rev,
-            tree::SNAPSHOTS => &self.snapshots,
             tree::CHANGES => &self.changes,
+            tree::LARGE_CHANGES => &self.large_changes,
             _ => return None,
         })
     }
@@ -294,7 +299,7 @@ impl Store {
             }
         }
         raw.check_format()?;
-        let trees = Trees::open(raw.db())?;
+        let trees = Trees::open(raw.db(), raw.cache())?;
         let store = Store {
             raw,
             trees,
@@ -684,11 +689,15 @@ impl Store {
     /// # Errors
     /// As [`Store::node`].
     pub fn change(&self, revision: u64) -> Result<Option<ChangeRecord>> {
-        self.trees
-            .changes
-            .get(keys::id(revision))?
-            .map(|bytes| decode(&bytes, &|| format!("change record {revision}")))
-            .transpose()
+        let key = keys::id(revision);
+        let bytes = match self.trees.changes.get(key)? {
+            Some(bytes) => bytes,
+            None => match self.trees.large_changes.get(key)? {
+                Some(bytes) => bytes,
+                None => return Ok(None),
+            },
+        };
+        decode(&bytes, &|| format!("change record {revision}")).map(Some)
     }
 
     /// Schema version, revision, counts and the global graph's size per mode. Each figure is
@@ -725,7 +734,9 @@ impl Store {
     /// replays every log segment written since the last open (14-18 s after a 10,000-target
     /// ingest on a loaded machine, about 10x a later open; BENCHMARKS.md). `close` flushes,
     /// lets go of the store and opens it once more at the byte level, so that replay, and the
-    /// snapshot it writes, happen here rather than at the next start. It changes no data, and
+    /// snapshot it writes, happen here rather than at the next start. Before that it walks
+    /// every tree once (`settle`), so that the next session's reads write nothing.
+    /// The cache database is written out too. It changes no data, and
     /// durability is the same without it: a store never closed (a crash) replays its log at
     /// the next open.
     ///
@@ -733,17 +744,44 @@ impl Store {
     /// [`Error::Engine`] if the flush or the reopen fails, [`Error::Locked`] if another handle
     /// of the store (a clone of a tree, a second `Store`) is still open.
     pub fn close(self) -> Result<()> {
+        let settled = self.settle()?;
         self.raw.flush()?;
+        self.raw.flush_cache()?;
         let path = self.raw.path().to_owned();
         drop(self);
         let started = std::time::Instant::now();
         let raw = RawStore::open(&path)?;
         drop(raw);
         tracing::debug!(
+            settle_ms = settled.as_millis() as u64,
             reopen_ms = started.elapsed().as_millis() as u64,
             "closed the store; its log is replayed and its page table snapshotted"
         );
         Ok(())
+    }
+
+    /// Walks every tree once, so that sled does the node splits and merges a session's writes
+    /// left pending, here rather than in the next session's reads; returns the time it took.
+    ///
+    /// sled splits an overfull node (or merges an underfull one) only when a later operation
+    /// walks through it, and a read is such an operation: a bulk load leaves thousands of
+    /// overfull leaves behind (12,685 after a 10,000-target `spade generate`), and the next
+    /// session's reads then write them out, unflushed, into the log that its first durable
+    /// write has to flush (BENCHMARKS.md: tens of milliseconds for some status writes).
+    fn settle(&self) -> Result<std::time::Duration> {
+        let started = std::time::Instant::now();
+        let trees = self
+            .raw
+            .tree_names()
+            .into_iter()
+            .map(|name| self.raw.tree(&name))
+            .chain([tree::SNAPSHOTS, tree::DERIVED].map(|name| self.raw.cache_tree(name)));
+        for raw_tree in trees {
+            for entry in raw_tree?.tree.iter().keys() {
+                entry?;
+            }
+        }
+        Ok(started.elapsed())
     }
 
     pub(crate) fn lock_writer(&self) -> std::sync::MutexGuard<'_, ()> {

@@ -16,10 +16,25 @@ fn is_lock_error(error: &sled::Error) -> bool {
     matches!(error, sled::Error::Io(io) if io.to_string().contains("could not acquire lock"))
 }
 
-/// An open store at the byte level.
+/// The folder, inside a store's folder, of its cache database.
+pub const CACHE_DIR: &str = "cache";
+
+/// An open store at the byte level: two sled databases in one folder.
+///
+/// * The **records** database (the folder itself) holds everything that is the map: the
+///   primary data, its indexes, the counters and the change log. Every acknowledged write
+///   batch flushes it.
+/// * The **cache** database (its `cache` subfolder, [`CACHE_DIR`]) holds what readers compute
+///   from the records and keep for the next read or the next process: the layer snapshots and
+///   the derived data. It is never flushed by a write batch, so what a read stores does not
+///   ride on the next durable write's flush (in a mission at 10,000 targets it made that flush
+///   carry tens of kilobytes to megabytes; BENCHMARKS.md). Losing any of it loses nothing:
+///   every entry is stamped and rebuilt when missing, stale or damaged, and a cache database
+///   that does not open is set aside and started again.
 #[derive(Clone)]
 pub struct RawStore {
     db: sled::Db,
+    cache: sled::Db,
     path: PathBuf,
 }
 
@@ -35,44 +50,83 @@ pub type Entry = (Vec<u8>, Vec<u8>);
 /// Every entry of every tree, by tree name.
 pub type Dump = std::collections::BTreeMap<String, Vec<Entry>>;
 
+/// Opens the sled database at `path` with its background flusher off, waiting up to
+/// [`LOCK_WAIT`] for another holder of its lock to let go.
+fn open_sled(path: &Path) -> std::result::Result<sled::Db, OpenError> {
+    let config = sled::Config::new().path(path).flush_every_ms(None);
+    // sled's file lock outlives a closed store for a moment, while its background threads let
+    // go of it: a store closed and reopened by one process must wait that out.
+    let started = std::time::Instant::now();
+    let deadline = started + LOCK_WAIT;
+    loop {
+        match config.open() {
+            Ok(db) => {
+                tracing::debug!(
+                    path = %path.display(),
+                    open_ms = started.elapsed().as_millis() as u64,
+                    "opened sled"
+                );
+                return Ok(db);
+            }
+            Err(error) if is_lock_error(&error) => {
+                if std::time::Instant::now() >= deadline {
+                    return Err(OpenError::Locked);
+                }
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            Err(error) => return Err(OpenError::Engine(error)),
+        }
+    }
+}
+
+enum OpenError {
+    Locked,
+    Engine(sled::Error),
+}
+
 impl RawStore {
     /// Opens the store at `path`, creating an empty one if there is none.
     ///
-    /// The background flusher is off: every acknowledged write batch flushes itself.
+    /// The background flushers are off: every acknowledged write batch flushes the records;
+    /// the cache is flushed by [`RawStore::flush_cache`] and when the store is dropped.
     ///
     /// # Errors
-    /// [`Error::Locked`] if another process holds it, [`Error::Engine`] if sled cannot open it
-    /// (the files are damaged, the path is not a directory).
+    /// [`Error::Locked`] if another process holds it, [`Error::Engine`] if sled cannot open its
+    /// records (the files are damaged, the path is not a directory) or cannot create a cache.
     pub fn open(path: &Path) -> Result<RawStore> {
-        let config = sled::Config::new().path(path).flush_every_ms(None);
-        // sled's file lock outlives a closed store for a moment, while its background threads
-        // let go of it: a store closed and reopened by one process must wait that out.
-        let started = std::time::Instant::now();
-        let deadline = started + LOCK_WAIT;
-        loop {
-            match config.open() {
-                Ok(db) => {
-                    tracing::debug!(
-                        path = %path.display(),
-                        open_ms = started.elapsed().as_millis() as u64,
-                        "opened sled"
-                    );
-                    return Ok(RawStore {
-                        db,
-                        path: path.to_owned(),
-                    });
+        let locked = || Error::Locked {
+            path: path.to_owned(),
+        };
+        let db = match open_sled(path) {
+            Ok(db) => db,
+            Err(OpenError::Locked) => return Err(locked()),
+            Err(OpenError::Engine(error)) => return Err(error.into()),
+        };
+        // Only the holder of the records' lock gets here, so the cache's lock is free (but for
+        // the moment its last holder's threads take to let go).
+        let cache_path = path.join(CACHE_DIR);
+        let cache = match open_sled(&cache_path) {
+            Ok(cache) => cache,
+            Err(OpenError::Locked) => return Err(locked()),
+            Err(OpenError::Engine(error)) => {
+                tracing::warn!(
+                    path = %cache_path.display(),
+                    %error,
+                    "the store's cache does not open; starting it again (it is rebuilt from the records)"
+                );
+                std::fs::remove_dir_all(&cache_path).map_err(sled::Error::from)?;
+                match open_sled(&cache_path) {
+                    Ok(cache) => cache,
+                    Err(OpenError::Locked) => return Err(locked()),
+                    Err(OpenError::Engine(error)) => return Err(error.into()),
                 }
-                Err(error) if is_lock_error(&error) => {
-                    if std::time::Instant::now() >= deadline {
-                        return Err(Error::Locked {
-                            path: path.to_owned(),
-                        });
-                    }
-                    std::thread::sleep(std::time::Duration::from_millis(10));
-                }
-                Err(error) => return Err(error.into()),
             }
-        }
+        };
+        Ok(RawStore {
+            db,
+            cache,
+            path: path.to_owned(),
+        })
     }
 
     /// The folder the store lives in.
@@ -90,7 +144,18 @@ impl RawStore {
         })
     }
 
-    /// Removes a whole tree, if it exists.
+    /// One tree of the cache database, by name ([`crate::keys::tree::SNAPSHOTS`],
+    /// [`crate::keys::tree::DERIVED`]); created if missing.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn cache_tree(&self, name: &str) -> Result<RawTree> {
+        Ok(RawTree {
+            tree: self.cache.open_tree(name)?,
+        })
+    }
+
+    /// Removes a whole tree of the records, if it exists.
     ///
     /// # Errors
     /// [`Error::Engine`] on an I/O failure.
@@ -99,7 +164,7 @@ impl RawStore {
         Ok(())
     }
 
-    /// Names of the trees that exist, sorted.
+    /// Names of the record trees that exist, sorted (the cache's are not among them).
     pub fn tree_names(&self) -> Vec<String> {
         let mut names: Vec<String> = self
             .db
@@ -111,7 +176,7 @@ impl RawStore {
         names
     }
 
-    /// Every entry of every tree: what tests compare to check that nothing changed.
+    /// Every entry of every record tree: what tests compare to check that nothing changed.
     ///
     /// # Errors
     /// [`Error::Engine`] on an I/O failure.
@@ -168,7 +233,8 @@ impl RawStore {
         }
     }
 
-    /// Makes everything written so far durable.
+    /// Makes every record written so far durable (not the cache: see
+    /// [`RawStore::flush_cache`]).
     ///
     /// # Errors
     /// [`Error::Engine`] on an I/O failure.
@@ -177,8 +243,21 @@ impl RawStore {
         Ok(())
     }
 
+    /// Writes out the cache database, so that the next process finds what readers stored.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] on an I/O failure.
+    pub fn flush_cache(&self) -> Result<()> {
+        self.cache.flush()?;
+        Ok(())
+    }
+
     pub(crate) fn db(&self) -> &sled::Db {
         &self.db
+    }
+
+    pub(crate) fn cache(&self) -> &sled::Db {
+        &self.cache
     }
 }
 

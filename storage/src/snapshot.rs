@@ -102,8 +102,8 @@ impl Store {
     /// The CSR snapshot of `scope` projected for `mode`: the stored one if no write has touched
     /// the scope since it was built, else rebuilt from the projection index and stored.
     ///
-    /// Snapshots are a cache: they are not flushed by themselves, and one lost in a crash is
-    /// rebuilt on the next read.
+    /// Snapshots are a cache, kept in the store's cache database: storing one never makes a
+    /// write batch's flush longer, and one lost in a crash is rebuilt on the next read.
     ///
     /// # Errors
     /// [`Error::Corrupt`] if a stored snapshot or an index entry does not decode,
@@ -118,7 +118,10 @@ impl Store {
         let touched = self.scope_revision(scope)?;
         if let Some(bytes) = self.trees().snapshots.get(&key)? {
             match LayerSnapshot::from_bytes(&bytes) {
-                Ok(stored) if stored.revision()? >= touched => return Ok(stored),
+                // Equal, not at least: a snapshot stamped past its scope's revision was built
+                // from records this store no longer has (a records folder restored without its
+                // cache), so it is rebuilt too.
+                Ok(stored) if stored.revision()? == touched => return Ok(stored),
                 Ok(_) => {}
                 Err(error) => {
                     tracing::warn!(%scope, %mode, %error, "stored snapshot is damaged; rebuilding it");

@@ -88,7 +88,7 @@ fn a_derived_value_reads_back_with_its_stamp_after_reopen() {
 #[test]
 fn a_damaged_derived_value_is_reported_corrupt() {
     let (_dir, store) = open_temp();
-    let derived = store.raw().tree("derived").expect("tree");
+    let derived = store.raw().cache_tree("derived").expect("tree");
     derived.insert(b"short", &[0, 0, 0]).expect("insert");
     let mut garbage = 9u64.to_be_bytes().to_vec();
     garbage.extend_from_slice(&[0xff; 40]);

@@ -21,7 +21,7 @@ fn a_snapshot_is_the_projected_csr_and_is_reused_until_its_scope_changes() {
     let first = {
         store
             .raw()
-            .tree("snapshots")
+            .cache_tree("snapshots")
             .expect("tree")
             .clear()
             .expect("clear");
@@ -168,7 +168,7 @@ fn a_rebuild_drops_cached_graphs_and_snapshots() {
     }
     store
         .raw()
-        .tree("snapshots")
+        .cache_tree("snapshots")
         .expect("tree")
         .clear()
         .expect("clear");
@@ -203,7 +203,7 @@ fn a_damaged_stored_snapshot_is_rebuilt() {
     store.apply(&small_city()).expect("valid batch");
     let level = Scope::Within(NodeId(2));
     store.snapshot(level, TaskMode::PathFinding).expect("build");
-    let snapshots = store.raw().tree("snapshots").expect("tree");
+    let snapshots = store.raw().cache_tree("snapshots").expect("tree");
     let (key, _) = snapshots.iter().next().expect("one").expect("entry");
     snapshots.insert(&key, b"garbage").expect("damage");
     let snapshot = store
@@ -211,4 +211,77 @@ fn a_damaged_stored_snapshot_is_rebuilt() {
         .expect("rebuilt");
     assert!(snapshot.was_rebuilt());
     assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+}
+
+#[test]
+fn snapshots_live_in_the_cache_and_survive_a_close() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let level = Scope::Within(NodeId(2));
+    {
+        let store = spade_migrations::open(dir.path()).expect("open");
+        store.apply(&small_city()).expect("valid batch");
+        assert!(
+            store
+                .snapshot(level, TaskMode::PathFinding)
+                .expect("build")
+                .was_rebuilt()
+        );
+        // Not a tree of the records: a write batch's flush never carries it.
+        assert!(!store.raw().tree_names().contains(&"snapshots".to_owned()));
+        assert_eq!(store.raw().cache_tree("snapshots").expect("tree").len(), 1);
+        store.close().expect("close");
+    }
+    let store = spade_migrations::open(dir.path()).expect("reopen");
+    assert!(
+        !store
+            .snapshot(level, TaskMode::PathFinding)
+            .expect("stored")
+            .was_rebuilt()
+    );
+}
+
+#[test]
+fn a_cache_that_does_not_open_is_started_again_and_the_records_are_untouched() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let level = Scope::Within(NodeId(2));
+    let records = {
+        let store = spade_migrations::open(dir.path()).expect("open");
+        store.apply(&small_city()).expect("valid batch");
+        store.snapshot(level, TaskMode::PathFinding).expect("build");
+        store.put_derived("ids", 1, &vec![1u64]).expect("put");
+        let records = store.raw().dump().expect("dump");
+        store.close().expect("close");
+        records
+    };
+    let cache = dir.path().join(spade_storage::raw::CACHE_DIR);
+    std::fs::write(cache.join("conf"), b"not a sled config").expect("damage the cache");
+    let store = spade_migrations::open(dir.path()).expect("opens with a new cache");
+    assert_eq!(store.raw().dump().expect("dump"), records);
+    assert!(store.check_consistency().expect("check").is_consistent());
+    assert_eq!(store.get_derived::<Vec<u64>>("ids").expect("get"), None);
+    let snapshot = store
+        .snapshot(level, TaskMode::PathFinding)
+        .expect("rebuilt");
+    assert!(snapshot.was_rebuilt());
+    assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+}
+
+#[test]
+fn a_snapshot_stamped_past_its_scope_is_rebuilt() {
+    // As if the records were restored from an older copy while the cache kept newer snapshots:
+    // the scope's stamp falls behind the stored snapshot's.
+    let (_dir, store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let level = Scope::Within(NodeId(2));
+    let stored = store.snapshot(level, TaskMode::PathFinding).expect("build");
+    assert!(stored.revision().expect("stamp") > 0);
+    store
+        .raw()
+        .tree("scope_rev")
+        .expect("tree")
+        .clear()
+        .expect("clear");
+    let again = store.snapshot(level, TaskMode::PathFinding).expect("read");
+    assert!(again.was_rebuilt());
+    assert_eq!(again.revision().expect("stamp"), 0);
 }

@@ -252,3 +252,43 @@ fn two_status_changes_of_one_decision_are_one_revision_keeping_each_reason() {
         Some(TraversalStatus::Blocked)
     );
 }
+
+#[test]
+fn a_bulk_record_and_a_status_record_go_to_separate_trees_and_both_read_back() {
+    // A status write's record must not share sled leaves with a bulk load's records of
+    // megabytes (keys::LARGE_CHANGE_BYTES).
+    let (_dir, store) = open_temp();
+    let mut bulk = small_city();
+    for index in 0..200u64 {
+        bulk.upsert_node(spade_model::Node::target(
+            spade_model::NodeId(1_000 + index),
+            &format!("extra-{index}"),
+            "car",
+            [index as f64, 50.0, 0.0],
+        ));
+    }
+    let bulk_revision = store.apply(&bulk).expect("bulk").revision;
+    let status_revision = store
+        .set_edge_status(EdgeId(5), TraversalStatus::Blocked, "a parked car")
+        .expect("status");
+    let raw = store.raw();
+    let key = |revision: u64| revision.to_be_bytes();
+    let large = raw.tree("large_changes").expect("tree");
+    let small = raw.tree("changes").expect("tree");
+    assert!(large.get(&key(bulk_revision)).expect("get").is_some());
+    assert!(small.get(&key(bulk_revision)).expect("get").is_none());
+    assert!(small.get(&key(status_revision)).expect("get").is_some());
+    assert!(large.get(&key(status_revision)).expect("get").is_none());
+    let bulk_record = store
+        .change(bulk_revision)
+        .expect("read")
+        .expect("bulk record");
+    assert!(bulk_record.nodes.len() > 200);
+    let status_record = store
+        .change(status_revision)
+        .expect("read")
+        .expect("status record");
+    assert_eq!(status_record.edges.len(), 1);
+    assert_eq!(status_record.reason.as_deref(), Some("a parked car"));
+    assert!(store.change(status_revision + 1).expect("read").is_none());
+}

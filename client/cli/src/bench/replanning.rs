@@ -254,7 +254,10 @@ fn load(dir: &Path, targets: usize) -> Result<()> {
     let store: Store =
         spade_migrations::open(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
-    Ok(())
+    // As `spade generate` leaves a store: closed, so that its missions' reads write nothing.
+    store
+        .close()
+        .with_context(|| format!("cannot close {}", dir.display()))
 }
 
 /// Copies `base` to `copy`, runs one mission on the copy, removes it.
@@ -295,6 +298,11 @@ fn copy_dir(from: &Path, to: &Path) -> Result<()> {
         } else {
             std::fs::copy(entry.path(), &target)
                 .with_context(|| format!("cannot copy to {}", target.display()))?;
+            // On disk before the mission starts: otherwise the kernel writes the gigabytes of
+            // the copy back while the mission runs, and its durable writes wait behind them.
+            std::fs::File::open(&target)
+                .and_then(|file| file.sync_all())
+                .with_context(|| format!("cannot sync {}", target.display()))?;
         }
     }
     Ok(())
