@@ -352,6 +352,7 @@ impl Store {
         self.commit(&prepared.writes)?;
         let committed_at = std::time::Instant::now();
         self.raw.flush()?;
+        let flushed_at = std::time::Instant::now();
         for ((scope, edge_id, status), before) in prepared.status_only.iter().zip(scopes_before) {
             self.patch_cached_status(*scope, *edge_id, *status, before, prepared.record.revision);
         }
@@ -361,7 +362,8 @@ impl Store {
             edges = prepared.record.edges.len(),
             validate_us = (prepared_at - started).as_micros() as u64,
             commit_us = (committed_at - prepared_at).as_micros() as u64,
-            flush_us = committed_at.elapsed().as_micros() as u64,
+            flush_us = (flushed_at - committed_at).as_micros() as u64,
+            patch_us = flushed_at.elapsed().as_micros() as u64,
             "committed batch"
         );
         debug_assert_eq!(self.counts().ok(), Some(prepared.counts));
