@@ -720,12 +720,14 @@ impl Store {
         })
     }
 
-    /// Makes everything written so far durable (batches already do this themselves).
+    /// Makes everything written so far durable: the records (batches already do this
+    /// themselves), then the cache (what reads stored: snapshots, derived data).
     ///
     /// # Errors
     /// [`Error::Engine`] on an I/O failure.
     pub fn flush(&self) -> Result<()> {
-        self.raw.flush()
+        self.raw.flush()?;
+        self.raw.flush_cache()
     }
 
     /// Closes the store so that its next open is fast, and returns once it is: what the end of
@@ -747,8 +749,7 @@ impl Store {
     /// of the store (a clone of a tree, a second `Store`) is still open.
     pub fn close(self) -> Result<()> {
         let settled = self.settle()?;
-        self.raw.flush()?;
-        self.raw.flush_cache()?;
+        self.flush()?;
         let path = self.raw.path().to_owned();
         drop(self);
         let started = std::time::Instant::now();

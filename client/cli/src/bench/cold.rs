@@ -239,12 +239,13 @@ fn run_child(
         serde_json::from_slice(&output.stdout).context("the cold-start child printed no report")?;
     if run.index_stored != (source == GraphSource::Snapshots) {
         bail!(
-            "cold-start child ({source:?}) {} the stored pose index parts",
+            "cold-start child ({source:?}) {} the stored pose index parts; its log: {}",
             if run.index_stored {
                 "used"
             } else {
                 "did not use"
-            }
+            },
+            String::from_utf8_lossy(&output.stderr).trim()
         );
     }
     run.state = state;
