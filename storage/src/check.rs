@@ -238,6 +238,7 @@ impl Store {
             .write()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
             .clear();
+        self.wrote();
         self.raw().flush()
     }
 }

@@ -46,6 +46,7 @@
 
 use std::path::Path;
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use sled::Transactional;
@@ -256,11 +257,25 @@ pub struct Store {
     /// empties and refills the trees they read.
     maintenance: std::sync::RwLock<()>,
     graphs: GraphCache,
+    /// Moved after every commit (and index rebuild): a cached local graph checked against its
+    /// scope's revision at the current count needs no second look at `scope_rev`.
+    writes: AtomicU64,
 }
 
 /// Owned local graphs by (scope, mode), each stamped with its scope's revision.
-type GraphCache =
-    std::sync::RwLock<std::collections::HashMap<(Scope, TaskMode), std::sync::Arc<CsrGraph>>>;
+type GraphCache = std::sync::RwLock<std::collections::HashMap<(Scope, TaskMode), CachedGraph>>;
+
+/// A cached local graph, and the [`Store::writes`] count at which it was last found current.
+///
+/// A plan loads tens of local graphs; reading each one's scope revision from sled (a tree
+/// lookup) was about a quarter of a spade plan's time at 1,000 targets (`perf`, BENCHMARKS.md).
+/// With no commit since the last check, the scope's revision cannot have moved, and the graph
+/// is answered without the lookup.
+#[derive(Debug)]
+pub(crate) struct CachedGraph {
+    pub graph: std::sync::Arc<CsrGraph>,
+    pub checked_at: AtomicU64,
+}
 
 impl Store {
     /// Opens a store whose schema is already [`SCHEMA_VERSION`]. Use `spade_migrations::open`
@@ -301,6 +316,7 @@ impl Store {
             writer: Mutex::new(()),
             maintenance: std::sync::RwLock::new(()),
             graphs: GraphCache::default(),
+            writes: AtomicU64::new(0),
         };
         if store.trees.meta.get(meta::REBUILDING)?.is_some() {
             tracing::warn!("a previous index rebuild did not finish; rebuilding again");
@@ -344,7 +360,11 @@ impl Store {
         for (scope, _, _) in &prepared.status_only {
             scopes_before.push(self.scope_revision(*scope)?);
         }
-        self.commit(&prepared.writes)?;
+        let committed = self.commit(&prepared.writes);
+        // Even after a failed commit: whatever it may have written, cached graphs are checked
+        // against their scopes again.
+        self.wrote();
+        committed?;
         let committed_at = std::time::Instant::now();
         self.raw.flush()?;
         for ((scope, edge_id, status), before) in prepared.status_only.iter().zip(scopes_before) {
@@ -387,11 +407,11 @@ impl Store {
             .graphs
             .write()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        for ((cached_scope, _), graph) in cache.iter_mut() {
-            if *cached_scope != scope || graph.revision < scope_before {
+        for ((cached_scope, _), cached) in cache.iter_mut() {
+            if *cached_scope != scope || cached.graph.revision < scope_before {
                 continue;
             }
-            let graph = std::sync::Arc::make_mut(graph);
+            let graph = std::sync::Arc::make_mut(&mut cached.graph);
             for (arc, id) in graph.edge_ids.iter().enumerate() {
                 if *id == edge_id.0
                     && let Some(slot) = graph.status.get_mut(arc)
@@ -787,6 +807,16 @@ impl Store {
 
     pub(crate) fn graph_cache(&self) -> &GraphCache {
         &self.graphs
+    }
+
+    /// How many commits (and index rebuilds) this store has made; see [`CachedGraph`].
+    pub(crate) fn writes(&self) -> u64 {
+        self.writes.load(Ordering::SeqCst)
+    }
+
+    /// Counts a commit, once its writes are visible to readers.
+    pub(crate) fn wrote(&self) {
+        self.writes.fetch_add(1, Ordering::SeqCst);
     }
 
     pub(crate) fn trees(&self) -> &Trees {

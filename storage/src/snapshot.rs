@@ -9,7 +9,9 @@ use rkyv::util::AlignedVec;
 use spade_model::{ArchivedCsrGraph, CsrGraph, Scope, TaskMode};
 
 use crate::codec::{aligned, encode};
-use crate::{Error, Result, Store, keys};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use crate::{CachedGraph, Error, Result, Store, keys};
 
 /// A validated, aligned archive of a [`CsrGraph`], read in place.
 pub struct LayerSnapshot {
@@ -143,17 +145,22 @@ impl Store {
     /// As [`Store::snapshot`].
     pub fn local_graph(&self, scope: Scope, mode: TaskMode) -> Result<std::sync::Arc<CsrGraph>> {
         let _shared = self.lock_shared();
-        let touched = self.scope_revision(scope)?;
         let key = (scope, mode);
+        // Read before the scope's revision: a commit after this makes the next call look again.
+        let writes = self.writes();
         {
             let cache = self
                 .graph_cache()
                 .read()
                 .unwrap_or_else(std::sync::PoisonError::into_inner);
-            if let Some(graph) = cache.get(&key)
-                && graph.revision >= touched
-            {
-                return Ok(graph.clone());
+            if let Some(cached) = cache.get(&key) {
+                if cached.checked_at.load(Ordering::SeqCst) == writes {
+                    return Ok(cached.graph.clone());
+                }
+                if cached.graph.revision >= self.scope_revision(scope)? {
+                    cached.checked_at.store(writes, Ordering::SeqCst);
+                    return Ok(cached.graph.clone());
+                }
             }
         }
         let snapshot = self.snapshot_shared(scope, mode)?;
@@ -166,7 +173,13 @@ impl Store {
         self.graph_cache()
             .write()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .insert(key, graph.clone());
+            .insert(
+                key,
+                CachedGraph {
+                    graph: graph.clone(),
+                    checked_at: AtomicU64::new(writes),
+                },
+            );
         Ok(graph)
     }
 }

@@ -212,3 +212,46 @@ fn a_damaged_stored_snapshot_is_rebuilt() {
     assert!(snapshot.was_rebuilt());
     assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
 }
+
+#[test]
+fn a_cached_graph_is_answered_until_a_write_touches_its_scope() {
+    let (_dir, store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let level = Scope::Within(NodeId(7));
+    let load = || {
+        store
+            .local_graph(level, TaskMode::PathFinding)
+            .expect("load")
+    };
+    let first = load();
+    // No write since: the cached graph, without a look at the scope's revision.
+    assert!(std::sync::Arc::ptr_eq(&first, &load()));
+
+    // A write elsewhere: the scope is looked at again and the graph kept, then answered as
+    // before.
+    let mut batch = WriteBatch::new("elsewhere");
+    batch.upsert_edge(Edge::new(
+        EdgeId(40),
+        NodeId(3),
+        NodeId(4),
+        Relation::traversable(11.0),
+    ));
+    store.apply(&batch).expect("write");
+    assert!(std::sync::Arc::ptr_eq(&first, &load()));
+    assert!(std::sync::Arc::ptr_eq(&first, &load()));
+
+    // A write in its scope right after a read that needed no look: the new graph.
+    let mut batch = WriteBatch::new("here");
+    batch.upsert_edge(Edge::new(
+        EdgeId(41),
+        NodeId(9),
+        NodeId(8),
+        Relation::traversable(12.0),
+    ));
+    let commit = store.apply(&batch).expect("write");
+    let after = load();
+    assert!(!std::sync::Arc::ptr_eq(&first, &after));
+    assert_eq!(after.arc_count(), 4);
+    assert_eq!(after.revision, commit.revision);
+    assert!(std::sync::Arc::ptr_eq(&after, &load()));
+}
