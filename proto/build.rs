@@ -28,6 +28,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     tonic_prost_build::configure()
         // The CLI prints responses as JSON.
         .type_attribute(".spade.v1", "#[derive(serde::Serialize)]")
+        // tonic-prost's codec, decoding each message from one slice (`codec.rs`).
+        .codec_path("crate::codec::SpadeCodec")
         .build_client(true)
         .build_server(true)
         .compile_fds(descriptors)?;

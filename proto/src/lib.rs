@@ -5,6 +5,7 @@
 //! naming the field at fault (`ops[3].upsert_node.position.y: not finite`), and model types back
 //! into wire messages; nothing outside this crate sees a wire type but the handlers.
 
+pub mod codec;
 pub mod convert;
 
 /// The generated `spade.v1` package.
