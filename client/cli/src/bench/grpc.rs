@@ -107,6 +107,10 @@ pub struct GrpcRow {
     pub in_process_after_p50_us: f64,
     /// gRPC median minus in-process median, microseconds.
     pub overhead_p50_us: f64,
+    /// gRPC: median of the plan's own time on the server, as its planner measured it (the
+    /// route's `stats.micros`), microseconds: the rest of a request's time is the transport and
+    /// the handler around the plan.
+    pub server_plan_p50_us: f64,
     /// The transport alone: median of a near-empty call (`grpc.health.v1.Health/Check`,
     /// answered on the server's async worker), as many clients at once, each on a connection of
     /// its own, microseconds.
@@ -136,6 +140,9 @@ struct Report {
 struct Samples {
     times: Vec<Duration>,
     wall: Duration,
+    /// gRPC plans: the plan's own time as the server's planner measured it (the route's
+    /// `stats.micros`), one per request; empty for the other measurements.
+    server_plan: Vec<Duration>,
 }
 
 impl Samples {
@@ -249,6 +256,7 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
             in_process_before_p50_us: us(percentile(&sorted(&before.times), 50)),
             in_process_after_p50_us: us(percentile(&sorted(&after.times), 50)),
             overhead_p50_us: us(percentile(&grpc_sorted, 50)) - us(percentile(&pooled, 50)),
+            server_plan_p50_us: us(percentile(&sorted(&grpc.server_plan), 50)),
             empty_call_p50_us: us(percentile(&sorted(&empty.times), 50)),
             route_bytes_p50: served.route_bytes_p50,
             blocking_pool_p50_us: us(percentile(&sorted(&pool.times), 50)),
@@ -256,11 +264,12 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
         };
         eprintln!(
             "grpc {targets} targets, {clients} clients: p50 {:.0} us (in-process {:.0}), \
-             overhead {:.0} us, {:.0} plans/s; empty call {:.0} us; route {} bytes; \
-             plans on the blocking pool: p50 {:.0} us, {:.0} plans/s",
+             overhead {:.0} us, plan on the server {:.0} us, {:.0} plans/s; empty call {:.0} us; \
+             route {} bytes; plans on the blocking pool: p50 {:.0} us, {:.0} plans/s",
             row.grpc_p50_us,
             row.in_process_p50_us,
             row.overhead_p50_us,
+            row.server_plan_p50_us,
             row.grpc_plans_per_s,
             row.empty_call_p50_us,
             row.route_bytes_p50,
@@ -335,7 +344,11 @@ fn in_process(
     for thread_times in per_thread {
         times.extend(thread_times?);
     }
-    Ok(Samples { times, wall })
+    Ok(Samples {
+        times,
+        wall,
+        server_plan: Vec::new(),
+    })
 }
 
 /// A spade planner over `store` that has planned every query once.
@@ -452,13 +465,17 @@ async fn over_grpc(clients: &[Client], queries: &[Query], requests: usize) -> Re
         tasks.push(tokio::spawn(async move {
             start_line.wait().await;
             let mut times = Vec::with_capacity(requests);
+            let mut server_plan = Vec::with_capacity(requests);
             for i in 0..requests {
                 let (start, goal) = &queries[(index + i) % queries.len()];
                 let started = Instant::now();
-                client.plan(*start, goal).await?;
+                let route = client.plan(*start, goal).await?;
                 times.push(started.elapsed());
+                server_plan.push(Duration::from_micros(
+                    route.stats.map_or(0, |stats| stats.micros),
+                ));
             }
-            anyhow::Ok(times)
+            anyhow::Ok((times, server_plan))
         }));
     }
     gather(&start_line, tasks).await
@@ -486,27 +503,36 @@ async fn empty_calls(addr: SocketAddr, clients: usize, requests: usize) -> Resul
                     .await?;
                 times.push(started.elapsed());
             }
-            anyhow::Ok(times)
+            anyhow::Ok((times, Vec::new()))
         }));
     }
     gather(&start_line, tasks).await
 }
 
+/// What one client task measured: its request times, and the server's plan times where the
+/// answers carry them.
+type ClientTimes = (Vec<Duration>, Vec<Duration>);
+
 /// Lets the client tasks (each waiting at `start_line` first) go at once and collects their
-/// request times, with the wall time from the start to the last answer.
+/// request times (and the server's plan times, where the task has them), with the wall time
+/// from the start to the last answer.
 async fn gather(
     start_line: &tokio::sync::Barrier,
-    tasks: Vec<tokio::task::JoinHandle<Result<Vec<Duration>>>>,
+    tasks: Vec<tokio::task::JoinHandle<Result<ClientTimes>>>,
 ) -> Result<Samples> {
     start_line.wait().await;
     let started = Instant::now();
     let mut times = Vec::new();
+    let mut server_plan = Vec::new();
     for task in tasks {
-        times.extend(task.await.context("a client task panicked")??);
+        let (task_times, task_plans) = task.await.context("a client task panicked")??;
+        times.extend(task_times);
+        server_plan.extend(task_plans);
     }
     Ok(Samples {
         times,
         wall: started.elapsed(),
+        server_plan,
     })
 }
 
