@@ -290,6 +290,10 @@ impl Store {
 
     /// Wraps a store opened at the byte level, once its schema is current.
     ///
+    /// One `Store` per open store: its cached local graphs follow the commits made through it
+    /// (a second `Store` over a clone of the same [`RawStore`] would not see the first one's
+    /// commits in its cache), and writes made through [`Store::raw`] bypass it.
+    ///
     /// # Errors
     /// As [`Store::open`].
     pub fn from_raw(raw: RawStore) -> Result<Store> {
