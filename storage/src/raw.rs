@@ -30,7 +30,7 @@ pub const CACHE_DIR: &str = "cache";
 ///   ride on the next durable write's flush (in a mission at 10,000 targets it made that flush
 ///   carry tens of kilobytes to megabytes; BENCHMARKS.md). Losing any of it loses nothing:
 ///   every entry is stamped and rebuilt when missing, stale or damaged, and a cache database
-///   that does not open is set aside and started again.
+///   that does not open is removed and started again.
 #[derive(Clone)]
 pub struct RawStore {
     db: sled::Db,
