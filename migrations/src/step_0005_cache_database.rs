@@ -23,8 +23,8 @@ use spade_storage::{RawStore, RawTree, Result};
 pub const NAME: &str =
     "layer snapshots and derived data in their own cache database; large change records apart";
 
-/// Entries copied per write.
-const CHUNK: usize = 1_000;
+/// The most bytes of entries copied per write: bulk change records are megabytes each.
+const CHUNK_BYTES: usize = 32 << 20;
 
 pub fn apply(raw: &RawStore) -> Result<()> {
     let present = raw.tree_names();
@@ -34,57 +34,50 @@ pub fn apply(raw: &RawStore) -> Result<()> {
         }
         let from = raw.tree(name)?;
         let to = raw.cache_tree(name)?;
-        let mut pending = Vec::with_capacity(CHUNK);
-        for entry in from.iter() {
-            let (key, value) = entry?;
-            pending.push((key, Some(value)));
-            if pending.len() == CHUNK {
-                to.apply(std::mem::take(&mut pending))?;
-            }
-        }
-        to.apply(pending)?;
-        raw.flush_cache()?;
+        copy_in_chunks(from.iter(), &to, |_| raw.flush_cache())?;
         raw.drop_tree(name)?;
     }
-    move_large_changes(raw)?;
+    let changes = raw.tree(tree::CHANGES)?;
+    let large = raw.tree(tree::LARGE_CHANGES)?;
+    let large_records = changes.iter().filter(|entry| {
+        entry.as_ref().map_or(true, |(key, value)| {
+            key.len() == 8 && value.len() >= keys::LARGE_CHANGE_BYTES
+        })
+    });
+    // Copied, flushed, then removed: a crash in between leaves a record in both, which reads
+    // the same either way and which the step run again removes from `changes`.
+    copy_in_chunks(large_records, &large, |moved| {
+        raw.flush()?;
+        changes.apply(moved.into_iter().map(|key| (key, None)))
+    })?;
     raw.flush()
 }
 
-fn move_large_changes(raw: &RawStore) -> Result<()> {
-    let changes = raw.tree(tree::CHANGES)?;
-    let large = raw.tree(tree::LARGE_CHANGES)?;
+/// Copies `entries` into `to`, a chunk of at most [`CHUNK_BYTES`] per atomic write, handing the
+/// keys of each chunk written to `after` (a flush, a removal from where they came from).
+fn copy_in_chunks(
+    entries: impl Iterator<Item = Result<(Vec<u8>, Vec<u8>)>>,
+    to: &RawTree,
+    mut after: impl FnMut(Vec<Vec<u8>>) -> Result<()>,
+) -> Result<()> {
     let mut pending = Vec::new();
     let mut pending_bytes = 0;
-    for entry in changes.iter() {
+    let mut write = |pending: Vec<(Vec<u8>, Vec<u8>)>| -> Result<()> {
+        let keys = pending.iter().map(|(key, _)| key.clone()).collect();
+        to.apply(pending.into_iter().map(|(key, value)| (key, Some(value))))?;
+        after(keys)
+    };
+    for entry in entries {
         let (key, value) = entry?;
-        if key.len() != 8 || value.len() < keys::LARGE_CHANGE_BYTES {
-            continue;
-        }
-        pending_bytes += value.len();
+        pending_bytes += key.len() + value.len();
         pending.push((key, value));
-        // A few tens of megabytes per write: bulk records are megabytes each.
-        if pending_bytes >= 32 << 20 {
-            move_chunk(raw, &changes, &large, std::mem::take(&mut pending))?;
+        if pending_bytes >= CHUNK_BYTES {
+            write(std::mem::take(&mut pending))?;
             pending_bytes = 0;
         }
     }
-    move_chunk(raw, &changes, &large, pending)
-}
-
-/// Copies the records to `large_changes`, flushes, then removes them from `changes`: a crash
-/// in between leaves a record in both, which reads the same either way and which the step run
-/// again removes from `changes`.
-fn move_chunk(
-    raw: &RawStore,
-    changes: &RawTree,
-    large: &RawTree,
-    records: Vec<(Vec<u8>, Vec<u8>)>,
-) -> Result<()> {
-    if records.is_empty() {
+    if pending.is_empty() {
         return Ok(());
     }
-    let keys: Vec<Vec<u8>> = records.iter().map(|(key, _)| key.clone()).collect();
-    large.apply(records.into_iter().map(|(key, value)| (key, Some(value))))?;
-    raw.flush()?;
-    changes.apply(keys.into_iter().map(|key| (key, None)))
+    write(pending)
 }

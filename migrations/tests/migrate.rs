@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use spade_migrations::frozen::v2;
 use spade_model::{Edge, EdgeId, Node, NodeId, Relation, Scope, SymbolicKind, TaskMode};
 use spade_storage::keys::{meta, tree};
-use spade_storage::{Error, RawStore, Store, WriteBatch};
+use spade_storage::{Error, RawStore, RawTree, Store, WriteBatch};
 
 /// Two targets with a level and two poses each, joined at pose level: edges of every relation
 /// in several scopes.
@@ -131,33 +131,31 @@ fn downgrade_changes_to_v2(raw: &RawStore) {
     changes.apply(rewritten).expect("rewrite");
 }
 
-/// Turns a current store into what schema version 4 wrote: the layer snapshots and derived
-/// data back in trees of the records database, the cache database empty.
-fn downgrade_to_v4(raw: &RawStore) {
-    for name in [tree::SNAPSHOTS, tree::DERIVED] {
-        let cache = raw.cache_tree(name).expect("cache tree");
-        let entries: Vec<_> = cache
-            .iter()
-            .map(|entry| entry.map(|(key, value)| (key, Some(value))))
-            .collect::<Result<_, _>>()
-            .expect("cache entries");
-        raw.tree(name)
-            .expect("record tree")
-            .apply(entries)
-            .expect("copy back");
-        cache.clear().expect("clear the cache");
-    }
-    let large = raw.tree(tree::LARGE_CHANGES).expect("large changes");
-    let entries: Vec<_> = large
+/// Moves every entry of `from` into `to`, leaving `from` empty.
+fn move_entries(from: &RawTree, to: &RawTree) {
+    let entries: Vec<_> = from
         .iter()
         .map(|entry| entry.map(|(key, value)| (key, Some(value))))
         .collect::<Result<_, _>>()
-        .expect("large change records");
-    raw.tree(tree::CHANGES)
-        .expect("changes")
-        .apply(entries)
-        .expect("copy back");
-    large.clear().expect("clear");
+        .expect("entries");
+    to.apply(entries).expect("copy");
+    from.clear().expect("clear");
+}
+
+/// Turns a current store into what schema version 4 wrote: the layer snapshots and derived
+/// data back in trees of the records database, the cache database empty, and every change
+/// record in `changes`.
+fn downgrade_to_v4(raw: &RawStore) {
+    for name in [tree::SNAPSHOTS, tree::DERIVED] {
+        move_entries(
+            &raw.cache_tree(name).expect("cache tree"),
+            &raw.tree(name).expect("record tree"),
+        );
+    }
+    move_entries(
+        &raw.tree(tree::LARGE_CHANGES).expect("large changes"),
+        &raw.tree(tree::CHANGES).expect("changes"),
+    );
     raw.set_schema_version(4).expect("set version");
 }
 

@@ -763,7 +763,7 @@ impl Store {
     /// ingest on a loaded machine, about 10x a later open; BENCHMARKS.md). `close` flushes,
     /// lets go of the store and opens it once more at the byte level, so that replay, and the
     /// snapshot it writes, happen here rather than at the next start. Before that it walks
-    /// every tree once (`settle`), so that the next session's reads write nothing.
+    /// every record tree once (`settle`), so that the next session's reads write nothing.
     /// The cache database is written out too. It changes no data, and
     /// durability is the same without it: a store never closed (a crash) replays its log at
     /// the next open.
@@ -787,8 +787,10 @@ impl Store {
         Ok(())
     }
 
-    /// Walks every tree once, so that sled does the node splits and merges a session's writes
-    /// left pending, here rather than in the next session's reads; returns the time it took.
+    /// Walks every record tree once, so that sled does the node splits and merges a session's
+    /// writes left pending, here rather than in the next session's reads; returns the time it
+    /// took. (The cache's trees are not walked: what their reads write rides on no durable
+    /// write's flush.)
     ///
     /// sled splits an overfull node (or merges an underfull one) only when a later operation
     /// walks through it, and a read is such an operation: a bulk load leaves thousands of
@@ -797,14 +799,8 @@ impl Store {
     /// write has to flush (BENCHMARKS.md: tens of milliseconds for some status writes).
     fn settle(&self) -> Result<std::time::Duration> {
         let started = std::time::Instant::now();
-        let trees = self
-            .raw
-            .tree_names()
-            .into_iter()
-            .map(|name| self.raw.tree(&name))
-            .chain([tree::SNAPSHOTS, tree::DERIVED].map(|name| self.raw.cache_tree(name)));
-        for raw_tree in trees {
-            for entry in raw_tree?.tree.iter().keys() {
+        for name in self.raw.tree_names() {
+            for entry in self.raw.tree(&name)?.tree.iter().keys() {
                 entry?;
             }
         }

@@ -52,7 +52,10 @@ pub type Dump = std::collections::BTreeMap<String, Vec<Entry>>;
 
 /// Opens the sled database at `path` with its background flusher off, waiting up to
 /// [`LOCK_WAIT`] for another holder of its lock to let go.
-fn open_sled(path: &Path) -> std::result::Result<sled::Db, OpenError> {
+///
+/// # Errors
+/// [`Error::Locked`] if the lock is still held then, [`Error::Engine`] if sled cannot open it.
+fn open_sled(path: &Path) -> Result<sled::Db> {
     let config = sled::Config::new().path(path).flush_every_ms(None);
     // sled's file lock outlives a closed store for a moment, while its background threads let
     // go of it: a store closed and reopened by one process must wait that out.
@@ -70,18 +73,15 @@ fn open_sled(path: &Path) -> std::result::Result<sled::Db, OpenError> {
             }
             Err(error) if is_lock_error(&error) => {
                 if std::time::Instant::now() >= deadline {
-                    return Err(OpenError::Locked);
+                    return Err(Error::Locked {
+                        path: path.to_owned(),
+                    });
                 }
                 std::thread::sleep(std::time::Duration::from_millis(10));
             }
-            Err(error) => return Err(OpenError::Engine(error)),
+            Err(error) => return Err(error.into()),
         }
     }
-}
-
-enum OpenError {
-    Locked,
-    Engine(sled::Error),
 }
 
 impl RawStore {
@@ -94,33 +94,27 @@ impl RawStore {
     /// [`Error::Locked`] if another process holds it, [`Error::Engine`] if sled cannot open its
     /// records (the files are damaged, the path is not a directory) or cannot create a cache.
     pub fn open(path: &Path) -> Result<RawStore> {
-        let locked = || Error::Locked {
-            path: path.to_owned(),
-        };
-        let db = match open_sled(path) {
-            Ok(db) => db,
-            Err(OpenError::Locked) => return Err(locked()),
-            Err(OpenError::Engine(error)) => return Err(error.into()),
-        };
+        let db = open_sled(path)?;
         // Only the holder of the records' lock gets here, so the cache's lock is free (but for
         // the moment its last holder's threads take to let go).
         let cache_path = path.join(CACHE_DIR);
         let cache = match open_sled(&cache_path) {
-            Ok(cache) => cache,
-            Err(OpenError::Locked) => return Err(locked()),
-            Err(OpenError::Engine(error)) => {
+            Err(Error::Engine(error)) => {
                 tracing::warn!(
                     path = %cache_path.display(),
                     %error,
                     "the store's cache does not open; starting it again (it is rebuilt from the records)"
                 );
                 std::fs::remove_dir_all(&cache_path).map_err(sled::Error::from)?;
-                match open_sled(&cache_path) {
-                    Ok(cache) => cache,
-                    Err(OpenError::Locked) => return Err(locked()),
-                    Err(OpenError::Engine(error)) => return Err(error.into()),
-                }
+                open_sled(&cache_path)?
             }
+            // The store is what a caller waits for, not its cache folder.
+            Err(Error::Locked { .. }) => {
+                return Err(Error::Locked {
+                    path: path.to_owned(),
+                });
+            }
+            opened => opened?,
         };
         Ok(RawStore {
             db,

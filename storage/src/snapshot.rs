@@ -4,13 +4,13 @@
 //! alignment, so [`LayerSnapshot::from_bytes`] copies them into an aligned buffer (one memcpy,
 //! ~8.5 ms for 60 MB) and validates the archive once before anything reads it.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use rkyv::rancor;
 use rkyv::util::AlignedVec;
 use spade_model::{ArchivedCsrGraph, CsrGraph, Scope, TaskMode};
 
 use crate::codec::{aligned, encode};
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use crate::{CachedGraph, Error, Result, Store, keys};
 
 /// A validated, aligned archive of a [`CsrGraph`], read in place.

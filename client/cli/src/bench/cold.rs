@@ -158,7 +158,7 @@ pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport>
         drop(planner);
         store.flush()?;
         // Flushed and idle: the copy is what a crash right now would leave.
-        copy_dir(&dir, &unclosed)?;
+        super::copy_dir(&dir, &unclosed)?;
         let closing = Instant::now();
         store.close()?;
         (report, closing.elapsed())
@@ -217,10 +217,7 @@ fn run_child(
     };
     let [x, y, z, _] = query.start;
     let exe = std::env::current_exe().context("cannot find the spade binary")?;
-    let spawned_ns = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .context("the clock is before 1970")?
-        .as_nanos();
+    let spawned_ns = unix_ns()?;
     let output = Command::new(&exe)
         .args(["bench", "--suite", suite, "--work-dir"])
         .arg(dir)
@@ -274,21 +271,6 @@ fn median_run(runs: &[&ColdRun]) -> Option<ColdRun> {
         vm_rss_mib: of(|run| run.vm_rss_mib),
         vm_hwm_mib: of(|run| run.vm_hwm_mib),
     })
-}
-
-/// Copies the folder `from` (files and folders) to `to`.
-fn copy_dir(from: &Path, to: &Path) -> Result<()> {
-    std::fs::create_dir_all(to)?;
-    for entry in std::fs::read_dir(from)? {
-        let entry = entry?;
-        let target = to.join(entry.file_name());
-        if entry.file_type()?.is_dir() {
-            copy_dir(&entry.path(), &target)?;
-        } else {
-            std::fs::copy(entry.path(), &target)?;
-        }
-    }
-    Ok(())
 }
 
 /// The child: opens the store at `dir`, plans the query of the environment, prints its
@@ -371,10 +353,7 @@ fn plan_cold<S: SceneRead>(
     let started = Instant::now();
     let route = planner.plan(scene, start, goal, options)?;
     let first = started.elapsed();
-    let answered_ns = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .context("the clock is before 1970")?
-        .as_nanos();
+    let answered_ns = unix_ns()?;
     let mut warm = Vec::new();
     for _ in 0..21 {
         let started = Instant::now();
@@ -388,6 +367,14 @@ fn plan_cold<S: SceneRead>(
         route.touched().graphs_loaded,
         median(&warm),
     ))
+}
+
+/// The wall clock, nanoseconds since the Unix epoch: comparable across processes.
+fn unix_ns() -> Result<u128> {
+    Ok(SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .context("the clock is before 1970")?
+        .as_nanos())
 }
 
 /// VmRSS and VmHWM of this process, MiB (NaN where /proc is not there).

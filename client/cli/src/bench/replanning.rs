@@ -16,7 +16,7 @@
 //! both strategies the same; on these VMs a flush is cheap, MEASURED.md).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -273,7 +273,7 @@ fn mission_on_copy(
         std::fs::remove_dir_all(copy)
             .with_context(|| format!("cannot remove {}", copy.display()))?;
     }
-    copy_dir(base, copy)?;
+    super::copy_dir(base, copy)?;
     let mut store = spade_migrations::open(copy)
         .with_context(|| format!("cannot open store {}", copy.display()))?;
     let config = MissionConfig::new(goals, obstructions, seed, strategy)?;
@@ -284,28 +284,6 @@ fn mission_on_copy(
     drop(store);
     std::fs::remove_dir_all(copy).with_context(|| format!("cannot remove {}", copy.display()))?;
     Ok((mission, mission_s))
-}
-
-fn copy_dir(from: &Path, to: &Path) -> Result<()> {
-    std::fs::create_dir_all(to).with_context(|| format!("cannot create {}", to.display()))?;
-    let entries =
-        std::fs::read_dir(from).with_context(|| format!("cannot read {}", from.display()))?;
-    for entry in entries {
-        let entry = entry.with_context(|| format!("cannot read {}", from.display()))?;
-        let target: PathBuf = to.join(entry.file_name());
-        if entry.file_type()?.is_dir() {
-            copy_dir(&entry.path(), &target)?;
-        } else {
-            std::fs::copy(entry.path(), &target)
-                .with_context(|| format!("cannot copy to {}", target.display()))?;
-            // On disk before the mission starts: otherwise the kernel writes the gigabytes of
-            // the copy back while the mission runs, and its durable writes wait behind them.
-            std::fs::File::open(&target)
-                .and_then(|file| file.sync_all())
-                .with_context(|| format!("cannot sync {}", target.display()))?;
-        }
-    }
-    Ok(())
 }
 
 fn median(mut values: Vec<u64>) -> Option<u64> {
