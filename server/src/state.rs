@@ -272,4 +272,15 @@ impl SceneWrite for SharedScene<'_> {
     fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64, Self::WriteError> {
         self.0.set_edge_statuses(writes)
     }
+
+    fn commit_edge_statuses(
+        &mut self,
+        writes: &[StatusWrite<'_>],
+    ) -> Result<u64, Self::WriteError> {
+        self.0.commit_edge_statuses(writes)
+    }
+
+    fn wait_flushed(&mut self, revision: u64) -> Result<(), Self::WriteError> {
+        self.0.wait_flushed(revision)
+    }
 }

@@ -627,18 +627,19 @@ impl<'s> Stage<'s> {
             if before == after {
                 continue;
             }
+            let mut old_entries = Vec::new();
             if let Some(old) = &before {
                 counts.remove_node(old.layer());
-                for (tree, key, _) in node_index_entries(old) {
-                    writes.remove(tree, key);
-                }
+                old_entries.extend(node_index_entries(old));
             }
+            let mut new_entries = Vec::new();
+            if let Some(new) = &after {
+                counts.add_node(new.layer());
+                new_entries.extend(node_index_entries(new));
+            }
+            writes.replace_entries(&old_entries, new_entries);
             match &after {
                 Some(new) => {
-                    counts.add_node(new.layer());
-                    for (tree, key, value) in node_index_entries(new) {
-                        writes.insert(tree, key, value);
-                    }
                     writes.insert(
                         tree::NODES,
                         keys::id(node_id.0).to_vec(),
@@ -671,25 +672,28 @@ impl<'s> Stage<'s> {
                 },
                 (Some(_), None) | (None, Some(_) | None) => only_statuses = false,
             }
+            // The old projection entry's value is left empty: it never equals the new one's,
+            // which is rewritten whenever the edge changes.
+            let mut old_entries = Vec::new();
             if let Some(old) = &before {
                 counts.remove_edge(old.relation.kind());
                 let scope = self.scope_of(old)?;
                 writes.scope_touched(scope, revision);
-                for (tree, key, _) in edge_index_entries(old, scope, Vec::new()) {
-                    writes.remove(tree, key);
-                }
+                old_entries.extend(edge_index_entries(old, scope, Vec::new()));
             }
-            match &after {
-                Some(new) => {
-                    counts.add_edge(new.relation.kind());
-                    let scope = self.scope_of(new)?;
-                    writes.scope_touched(scope, revision);
-                    let value = encode(new)?.to_vec();
-                    for (tree, key, value) in edge_index_entries(new, scope, value.clone()) {
-                        writes.insert(tree, key, value);
-                    }
-                    writes.insert(tree::EDGES, keys::id(edge_id.0).to_vec(), value);
-                }
+            let mut new_entries = Vec::new();
+            let mut value = None;
+            if let Some(new) = &after {
+                counts.add_edge(new.relation.kind());
+                let scope = self.scope_of(new)?;
+                writes.scope_touched(scope, revision);
+                let encoded = encode(new)?.to_vec();
+                new_entries.extend(edge_index_entries(new, scope, encoded.clone()));
+                value = Some(encoded);
+            }
+            writes.replace_entries(&old_entries, new_entries);
+            match value {
+                Some(value) => writes.insert(tree::EDGES, keys::id(edge_id.0).to_vec(), value),
                 None => writes.remove(tree::EDGES, keys::id(edge_id.0).to_vec()),
             }
             record.edges.push(EdgeChange {
@@ -794,6 +798,24 @@ impl Writes {
             .or_default()
             .entry(key)
             .or_insert(None);
+    }
+
+    /// The index writes that take one record's entries from `old` to `new`. An entry both
+    /// hold unchanged is not written at all: a status change rewrites no incidence, a moved
+    /// node no name. Such a key belongs to this record alone (names are unique in their
+    /// scope, the other keys hold the record's id), so no other write of the batch meets it.
+    fn replace_entries(&mut self, old: &[IndexEntry], new: Vec<IndexEntry>) {
+        for (tree, key, _) in old {
+            if !new.iter().any(|(t, k, _)| t == tree && k == key) {
+                self.remove(tree, key.clone());
+            }
+        }
+        for entry in new {
+            if !old.contains(&entry) {
+                let (tree, key, value) = entry;
+                self.insert(tree, key, value);
+            }
+        }
     }
 
     fn scope_touched(&mut self, scope: Scope, revision: u64) {

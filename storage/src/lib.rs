@@ -41,7 +41,10 @@
 //! # Durability and grouping writes
 //!
 //! Every acknowledged batch has been flushed (sled's `flush`, which uses `sync_file_range`; see
-//! sled issue 1452 for what that means on power loss). A flush costs the same whether the batch
+//! sled issue 1452 for what that means on power loss). The one exception is asked for by name:
+//! [`Store::apply_unflushed`] returns once the batch is committed and visible, and a background
+//! thread flushes it while the writer goes on ([`Store::wait_flushed`] says when it is durable);
+//! a navigation replans around a Blocked edge that way, during the flush rather than after it. A flush costs the same whether the batch
 //! holds one record or ten thousand, so a mapping session that groups its updates into batches of
 //! a few thousand records pays for one flush per batch instead of one per record: ingest rates
 //! are in BENCHMARKS.md.
@@ -59,6 +62,7 @@ mod check;
 pub mod codec;
 mod derived;
 mod error;
+mod flusher;
 pub mod keys;
 pub mod raw;
 mod scene;
@@ -265,6 +269,17 @@ pub struct Store {
     /// Moved after every commit (and index rebuild): a cached local graph checked against its
     /// scope's revision at the current count needs no second look at `scope_rev`.
     writes: AtomicU64,
+    /// Started by the first [`Store::apply_unflushed`].
+    flusher: std::sync::OnceLock<flusher::Flusher>,
+}
+
+/// Where a batch's flush happens.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Flush {
+    /// Before [`Store::apply`] returns.
+    Now,
+    /// On the background flusher ([`Store::apply_unflushed`]).
+    Background,
 }
 
 /// Owned local graphs by (scope, mode), each stamped with its scope's revision.
@@ -326,6 +341,7 @@ impl Store {
             maintenance: std::sync::RwLock::new(()),
             graphs: GraphCache::default(),
             writes: AtomicU64::new(0),
+            flusher: std::sync::OnceLock::new(),
         };
         if store.trees.meta.get(meta::REBUILDING)?.is_some() {
             tracing::warn!("a previous index rebuild did not finish; rebuilding again");
@@ -346,6 +362,54 @@ impl Store {
     /// The first validation error, naming the offending id and field; then nothing has been
     /// written. [`Error::Engine`] / [`Error::Transaction`] if the commit or the flush fails.
     pub fn apply(&self, batch: &WriteBatch) -> Result<Commit> {
+        self.apply_with(batch, Flush::Now)
+    }
+
+    /// As [`Store::apply`], but returns once the batch is committed, before it is durable:
+    /// every read sees it at once, and a background thread flushes it meanwhile.
+    /// [`Store::wait_flushed`] with the commit's revision returns once it is durable. A writer
+    /// that has other work before it may say the batch is durable (a replan, say, after
+    /// marking an edge Blocked) does that work while the flush runs, rather than after it.
+    /// Until then a crash may lose the batch, as it may lose any batch whose `apply` has not
+    /// returned.
+    ///
+    /// # Errors
+    /// As [`Store::apply`], but for the flush's, which [`Store::wait_flushed`] returns.
+    pub fn apply_unflushed(&self, batch: &WriteBatch) -> Result<Commit> {
+        self.apply_with(batch, Flush::Background)
+    }
+
+    /// Waits until the batch committed as `revision` by [`Store::apply_unflushed`] (and every
+    /// one before it) is durable. A revision [`Store::apply`] committed is durable already.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] if the flush meant to cover `revision` failed.
+    pub fn wait_flushed(&self, revision: u64) -> Result<()> {
+        match self.flusher.get() {
+            Some(flusher) => flusher.wait(revision),
+            None => Ok(()),
+        }
+    }
+
+    /// Has the records up to `revision` flushed: here, or by the background flusher.
+    fn flush_records(&self, revision: u64, flush: Flush) -> Result<()> {
+        match flush {
+            Flush::Now => self.raw.flush(),
+            Flush::Background => {
+                let flusher = match self.flusher.get() {
+                    Some(flusher) => flusher,
+                    None => {
+                        let started = flusher::Flusher::start(self.raw.db().clone())?;
+                        self.flusher.get_or_init(|| started)
+                    }
+                };
+                flusher.request(revision);
+                Ok(())
+            }
+        }
+    }
+
+    fn apply_with(&self, batch: &WriteBatch, flush: Flush) -> Result<Commit> {
         let _writer = self.lock_writer();
         let current = self.revision()?;
         let wall_time_ms = SystemTime::now()
@@ -356,7 +420,7 @@ impl Store {
         let Some(prepared) = batch::prepare(self, batch, current + 1, wall_time_ms)? else {
             // Nothing to write, but a retry after a failed flush lands here: make sure what the
             // caller sees as committed is durable before saying so.
-            self.raw.flush()?;
+            self.flush_records(current, flush)?;
             return Ok(Commit {
                 revision: current,
                 nodes_changed: 0,
@@ -369,13 +433,15 @@ impl Store {
         for (scope, _, _) in &prepared.status_only {
             scopes_before.push(self.scope_revision(*scope)?);
         }
+        let writes_before = self.writes();
         let committed = self.commit(&prepared.writes);
         // Even after a failed commit: whatever it may have written, cached graphs are checked
         // against their scopes again.
         self.wrote();
         committed?;
+        self.restamp_untouched(writes_before, &prepared.writes);
         let committed_at = std::time::Instant::now();
-        self.raw.flush()?;
+        self.flush_records(prepared.record.revision, flush)?;
         let flushed_at = std::time::Instant::now();
         for ((scope, edge_id, status), before) in prepared.status_only.iter().zip(scopes_before) {
             self.patch_cached_status(*scope, *edge_id, *status, before, prepared.record.revision);
@@ -384,6 +450,8 @@ impl Store {
             revision = prepared.record.revision,
             nodes = prepared.record.nodes.len(),
             edges = prepared.record.edges.len(),
+            keys = prepared.writes.values().map(|entries| entries.len()).sum::<usize>(),
+            trees = ?prepared.writes.iter().map(|(name, entries)| (*name, entries.len(), entries.values().flatten().map(Vec::len).sum::<usize>())).collect::<Vec<_>>(),
             validate_us = (prepared_at - started).as_micros() as u64,
             commit_us = (committed_at - prepared_at).as_micros() as u64,
             flush_us = (flushed_at - committed_at).as_micros() as u64,
@@ -396,6 +464,33 @@ impl Store {
             nodes_changed: prepared.record.nodes.len(),
             edges_changed: prepared.record.edges.len(),
         })
+    }
+
+    /// After a commit: each cached local graph found current at the count before it
+    /// (`writes_before`) whose scope the commit did not touch (no `scope_rev` write) is
+    /// current still, and is stamped so at the new count. The next plan then reads no scope
+    /// revision for the tens of graphs a write leaves alone (a few hundred microseconds of a
+    /// replan at 10,000 targets), only for those it touched.
+    fn restamp_untouched(&self, writes_before: u64, writes: &batch::TreeWrites) {
+        let touched = writes.get(keys::tree::SCOPE_REV);
+        let now = self.writes();
+        let cache = self
+            .graphs
+            .read()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        for ((scope, _), cached) in cache.iter() {
+            if touched.is_some_and(|scopes| scopes.contains_key(&keys::scope(*scope))) {
+                continue;
+            }
+            // Only a graph current just before the commit; a reader may have stamped it
+            // meanwhile, at the new count already.
+            let _ = cached.checked_at.compare_exchange(
+                writes_before,
+                now,
+                Ordering::SeqCst,
+                Ordering::SeqCst,
+            );
+        }
     }
 
     /// A status-only write of `edge_id` in `scope` committed as `revision`: each cached local

@@ -42,6 +42,21 @@ impl Store {
     /// As [`Store::set_edge_status`] for any of the edges, [`Error::TooLong`] when the joined
     /// reason is longer than [`crate::MAX_TEXT_BYTES`]; then nothing is written.
     pub fn set_edge_statuses(&self, writes: &[StatusWrite<'_>]) -> Result<u64> {
+        Ok(self.apply(&self.status_batch(writes)?)?.revision)
+    }
+
+    /// As [`Store::set_edge_statuses`], but returns once the write is committed (every read
+    /// sees it), before it is durable: [`Store::wait_flushed`] with the revision returned
+    /// waits for that ([`Store::apply_unflushed`]).
+    ///
+    /// # Errors
+    /// As [`Store::set_edge_statuses`], but for the flush's.
+    pub fn commit_edge_statuses(&self, writes: &[StatusWrite<'_>]) -> Result<u64> {
+        Ok(self.apply_unflushed(&self.status_batch(writes)?)?.revision)
+    }
+
+    /// The batch of [`Store::set_edge_statuses`]; empty when every edge has its status.
+    fn status_batch(&self, writes: &[StatusWrite<'_>]) -> Result<WriteBatch> {
         let mut changed: Vec<(Edge, &StatusWrite<'_>)> = Vec::with_capacity(writes.len());
         for write in writes {
             let edge_id = write.edge_id;
@@ -82,7 +97,7 @@ impl Store {
         for (edge, _) in changed {
             batch.upsert_edge(edge);
         }
-        Ok(self.apply(&batch)?.revision)
+        Ok(batch)
     }
 }
 
@@ -102,5 +117,15 @@ impl SceneWrite for Store {
     /// As [`Store::set_edge_statuses`].
     fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64> {
         Store::set_edge_statuses(self, writes)
+    }
+
+    /// As [`Store::commit_edge_statuses`].
+    fn commit_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64> {
+        Store::commit_edge_statuses(self, writes)
+    }
+
+    /// As [`Store::wait_flushed`].
+    fn wait_flushed(&mut self, revision: u64) -> Result<()> {
+        Store::wait_flushed(self, revision)
     }
 }

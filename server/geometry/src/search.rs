@@ -210,17 +210,23 @@ impl PartialOrd for Open {
 
 impl Ord for Open {
     /// The heap pops the lowest `f`, then the deepest `g`, then the lowest node: deterministic.
+    /// Both costs are sums of lengths, never negative, and such floats order as their bits do:
+    /// integer comparisons, for the heap's hottest loop.
     fn cmp(&self, other: &Self) -> Ordering {
         other
             .f
-            .total_cmp(&self.f)
-            .then(self.g.total_cmp(&other.g))
+            .to_bits()
+            .cmp(&self.f.to_bits())
+            .then(self.g.to_bits().cmp(&other.g.to_bits()))
             .then(other.node.cmp(&self.node))
     }
 }
 
+/// What the search knows of one lattice node: its clearance (tested once) and its A* state.
 #[derive(Copy, Clone)]
-struct NodeState {
+struct Cell {
+    clearance: Clearance,
+    /// The cost of the best path found to it so far; infinite while none is.
     g: f64,
     parent: Option<VoxelKey>,
     closed: bool,
@@ -338,8 +344,40 @@ struct Lattice<'a> {
     lo: [i32; 3],
     hi: [i32; 3],
     setup: Arc<Setup>,
-    clearance: KeyMap<VoxelKey, Clearance>,
+    /// Every node whose clearance was tested, with its search state: one map, so that a step
+    /// of the search looks its node up once.
+    cells: KeyMap<VoxelKey, Cell>,
     cache: Option<(VoxelKey, Option<[u64; 8]>)>,
+}
+
+/// The clearance of the lattice node on voxel `base`: a box test first (no occupied voxel
+/// within the setup's reach: [`Clearance::Clear`]), else the robot's stencil voxel by voxel.
+fn test_clearance(
+    map: &OccupancyMap,
+    base: VoxelKey,
+    setup: &Setup,
+    cache: &mut Option<(VoxelKey, Option<[u64; 8]>)>,
+) -> Clearance {
+    let (lo, hi) = setup.reach;
+    if !map.any_occupied_between(base.offset(lo), base.offset(hi)) {
+        Clearance::Clear
+    } else if stencil_is_free(map, base, &setup.stencil, cache) {
+        Clearance::Free
+    } else {
+        Clearance::Blocked
+    }
+}
+
+/// Whether none of the voxels at `stencil`'s offsets from `base` is occupied.
+fn stencil_is_free(
+    map: &OccupancyMap,
+    base: VoxelKey,
+    stencil: &[[i32; 3]],
+    cache: &mut Option<(VoxelKey, Option<[u64; 8]>)>,
+) -> bool {
+    !stencil
+        .iter()
+        .any(|offset| map.is_occupied_cached(base.offset(*offset), cache))
 }
 
 /// The lattice nodes within `bounds` of a lattice anchored at `anchor`: the lowest and the
@@ -378,44 +416,37 @@ impl Lattice<'_> {
         self.clearance(node, stats) != Clearance::Blocked
     }
 
-    /// What `node`'s clearance is, tested once: a box test first (no occupied voxel within
-    /// the setup's reach: [`Clearance::Clear`]), else the robot's stencil voxel by voxel.
+    /// What `node`'s clearance is, tested once.
     fn clearance(&mut self, node: VoxelKey, stats: &mut SearchStats) -> Clearance {
-        if let Some(known) = self.clearance.get(&node) {
-            return *known;
-        }
-        stats.nodes_tested += 1;
-        let known = if self.is_clear_around(node) {
-            Clearance::Clear
-        } else if self.stencil_is_free(node) {
-            Clearance::Free
-        } else {
-            Clearance::Blocked
-        };
-        self.clearance.insert(node, known);
-        known
+        self.cell(node, stats).clearance
     }
 
-    /// Whether no voxel within the setup's reach of `node` is occupied.
-    fn is_clear_around(&self, node: VoxelKey) -> bool {
-        let (lo, hi) = self.setup.reach;
-        let base = self.origin_voxel.offset(node.to_array());
-        !self
-            .map
-            .any_occupied_between(base.offset(lo), base.offset(hi))
+    /// `node`'s cell, its clearance tested ([`test_clearance`]) when it is first met.
+    fn cell(&mut self, node: VoxelKey, stats: &mut SearchStats) -> &mut Cell {
+        let Lattice {
+            map,
+            origin_voxel,
+            setup,
+            cells,
+            cache,
+            ..
+        } = self;
+        cells.entry(node).or_insert_with(|| {
+            stats.nodes_tested += 1;
+            Cell {
+                clearance: test_clearance(map, origin_voxel.offset(node.to_array()), setup, cache),
+                g: f64::INFINITY,
+                parent: None,
+                closed: false,
+            }
+        })
     }
 
     /// Whether none of the voxels of the robot's stencil on `node` is occupied.
+    #[cfg(test)]
     fn stencil_is_free(&mut self, node: VoxelKey) -> bool {
-        for index in 0..self.setup.stencil.len() {
-            let Some(offset) = self.setup.stencil.get(index).copied() else {
-                break;
-            };
-            if self.occupied(node, offset) {
-                return false;
-            }
-        }
-        true
+        let base = self.origin_voxel.offset(node.to_array());
+        stencil_is_free(self.map, base, &self.setup.stencil, &mut self.cache)
     }
 
     /// Whether the step from the free `node` (of clearance `from`) to the free `node + step`
@@ -530,7 +561,7 @@ impl OccupancyMap {
                 lo,
                 hi,
                 setup,
-                clearance: KeyMap::default(),
+                cells: KeyMap::default(),
                 cache: None,
             };
             if !lattice.is_free(start, &mut stats) {
@@ -670,33 +701,30 @@ fn a_star(
     stats: &mut SearchStats,
 ) -> std::result::Result<Vec<VoxelKey>, NoDetourReason> {
     let start = VoxelKey::new(0, 0, 0);
-    let mut nodes: KeyMap<VoxelKey, NodeState> = KeyMap::default();
-    let mut open = BinaryHeap::new();
-    nodes.insert(
-        start,
-        NodeState {
-            g: 0.0,
-            parent: None,
-            closed: false,
-        },
-    );
+    // Sized for the budget's worth of expansions (about two new nodes each), so that a search
+    // that runs its budget out never rehashes.
+    let expected = usize::try_from(options.max_expansions.saturating_mul(2))
+        .unwrap_or(usize::MAX)
+        .min(1 << 16);
+    lattice.cells.reserve(expected);
+    let mut open = BinaryHeap::with_capacity(expected);
+    lattice.cell(start, stats).g = 0.0;
     open.push(Open {
         f: distance(lattice.point(start), to_m),
         g: 0.0,
         node: start,
     });
     while let Some(Open { g, node, .. }) = open.pop() {
-        let Some(state) = nodes.get_mut(&node) else {
-            continue;
-        };
-        if state.closed || g > state.g {
+        let cell = lattice.cell(node, stats);
+        if cell.closed || g > cell.g {
             continue;
         }
-        state.closed = true;
+        cell.closed = true;
+        let from = cell.clearance;
         if goals.contains(&node) {
             let mut path = vec![node];
             let mut at = node;
-            while let Some(parent) = nodes.get(&at).and_then(|s| s.parent) {
+            while let Some(parent) = lattice.cells.get(&at).and_then(|c| c.parent) {
                 path.push(parent);
                 at = parent;
             }
@@ -709,31 +737,22 @@ fn a_star(
             });
         }
         stats.expansions += 1;
-        let from = lattice.clearance(node, stats);
         for step in steps {
             let next = node.offset(step.offset);
             if !lattice.in_bounds(next) {
                 continue;
             }
-            let known = nodes.get(&next).copied();
-            if known.is_some_and(|s| s.closed) {
-                continue;
-            }
             let tentative = g + step.length_m;
-            if known.is_some_and(|s| s.g <= tentative) {
+            let cell = lattice.cell(next, stats);
+            if cell.closed || cell.g <= tentative || cell.clearance == Clearance::Blocked {
                 continue;
             }
-            if !lattice.is_free(next, stats) || !lattice.step_is_free(node, from, step) {
+            if !lattice.step_is_free(node, from, step) {
                 continue;
             }
-            nodes.insert(
-                next,
-                NodeState {
-                    g: tentative,
-                    parent: Some(node),
-                    closed: false,
-                },
-            );
+            let cell = lattice.cell(next, stats);
+            cell.g = tentative;
+            cell.parent = Some(node);
             open.push(Open {
                 f: tentative + distance(lattice.point(next), to_m),
                 g: tentative,
@@ -890,7 +909,7 @@ mod tests {
             lo: [-1000; 3],
             hi: [1000; 3],
             setup,
-            clearance: KeyMap::default(),
+            cells: KeyMap::default(),
             cache: None,
         }
     }

@@ -106,6 +106,14 @@ pub struct BlockedEdge {
     pub caused_by: Option<EdgeId>,
 }
 
+/// A status write committed but maybe not yet durable: its revision, and the first edge it
+/// wrote (named by an error).
+#[derive(Clone, Copy, Debug)]
+struct Unflushed {
+    revision: u64,
+    edge_id: EdgeId,
+}
+
 /// A detour of one pose edge: waypoints from `from` to `to`.
 #[derive(Clone, Debug, PartialEq)]
 struct StoredDetour {
@@ -743,8 +751,22 @@ impl Navigation {
     /// Marks every edge of `blocked` Blocked in one durable write (one revision), each with
     /// its reason.
     fn block_all<S: SceneWrite>(&mut self, scene: &mut S, blocked: Vec<BlockedEdge>) -> Result<()> {
+        match self.commit_all(scene, blocked)? {
+            Some(unflushed) => self.wait_flushed(scene, unflushed),
+            None => Ok(()),
+        }
+    }
+
+    /// Marks every edge of `blocked` Blocked in one write (one revision), each with its reason,
+    /// committed but not yet durable: what follows (the replan) reads it while the store
+    /// flushes, and [`Navigation::wait_flushed`] must come before anything is told of it.
+    fn commit_all<S: SceneWrite>(
+        &mut self,
+        scene: &mut S,
+        blocked: Vec<BlockedEdge>,
+    ) -> Result<Option<Unflushed>> {
         let Some(first) = blocked.first().map(|edge| edge.edge_id) else {
-            return Ok(());
+            return Ok(None);
         };
         let writes: Vec<StatusWrite<'_>> = blocked
             .iter()
@@ -755,13 +777,29 @@ impl Navigation {
             })
             .collect();
         let started = Instant::now();
-        let written = scene.set_edge_statuses(&writes).map_err(write_error(first));
+        let committed = scene
+            .commit_edge_statuses(&writes)
+            .map_err(write_error(first));
         self.spent.write_micros += micros_since(started);
-        written?;
+        let revision = committed?;
         for edge in blocked {
             self.blocked.insert(edge.edge_id, edge);
         }
-        Ok(())
+        Ok(Some(Unflushed {
+            revision,
+            edge_id: first,
+        }))
+    }
+
+    /// Waits until the write of [`Navigation::commit_all`] is durable; the wait counts as the
+    /// write's time.
+    fn wait_flushed<S: SceneWrite>(&mut self, scene: &mut S, unflushed: Unflushed) -> Result<()> {
+        let started = Instant::now();
+        let flushed = scene
+            .wait_flushed(unflushed.revision)
+            .map_err(write_error(unflushed.edge_id));
+        self.spent.write_micros += micros_since(started);
+        flushed
     }
 
     /// An explicit blocked edge: marked, and if the current segment uses it ahead, replanned
@@ -784,11 +822,14 @@ impl Navigation {
         if ahead {
             return self.replan_local_then_global(scene, reported, started);
         }
-        self.block(scene, reported)?;
+        let unflushed = self.commit_all(scene, vec![reported])?;
         if target_edge == Some(edge_id) {
-            self.replan_global(scene, None, Some(edge_id), 0, started)
+            self.replan_global(scene, unflushed, None, Some(edge_id), 0, started)
         } else {
-            Ok(())
+            match unflushed {
+                Some(unflushed) => self.wait_flushed(scene, unflushed),
+                None => Ok(()),
+            }
         }
     }
 
@@ -828,9 +869,10 @@ impl Navigation {
     ///
     /// One durable write per decision: the pose edge alone when the local replan succeeds, or
     /// the pose edge and the Target-Target edge together (one batch, one revision, each with
-    /// its reason) when it fails, always before the new route is taken. The terminal segment
-    /// has no Target-Target edge: there the pose edge is written first and the replan is a
-    /// plan to the goal.
+    /// its reason) when it fails, always durable before the new route is taken. A write that
+    /// a plan follows (the global replan, or the terminal segment's plan to the goal: it has
+    /// no Target-Target edge, so its pose edge is written first) is only committed before the
+    /// plan, which reads it, and the store flushes it while the plan runs.
     fn replan_local_then_global<S: SceneWrite>(
         &mut self,
         scene: &mut S,
@@ -841,11 +883,16 @@ impl Navigation {
         let pose_edge_id = pose_edge.edge_id;
         let mut unwritten = Some(pose_edge);
         let planned = if self.is_terminal_segment() {
-            if let Some(pose_edge) = unwritten.take() {
-                self.block(scene, pose_edge)?;
-            }
+            let unflushed = match unwritten.take() {
+                Some(pose_edge) => self.commit_all(scene, vec![pose_edge])?,
+                None => None,
+            };
             let terminal = self.terminal;
-            self.plan_to(&*scene, &terminal)
+            let planned = self.plan_to(&*scene, &terminal);
+            if let Some(unflushed) = unflushed {
+                self.wait_flushed(scene, unflushed)?;
+            }
+            planned
         } else {
             self.plan_into(&*scene, to_target, &[pose_edge_id])
         };
@@ -896,9 +943,10 @@ impl Navigation {
                 caused_by: Some(pose_edge_id),
             });
         }
-        self.block_all(scene, writes)?;
+        let unflushed = self.commit_all(scene, writes)?;
         self.replan_global(
             scene,
+            unflushed,
             Some(pose_edge_id),
             target_edge,
             edges_exposed,
@@ -906,9 +954,13 @@ impl Navigation {
         )
     }
 
+    /// Replans the whole route from the robot, while the store flushes `unflushed` (the
+    /// statuses the replan avoids), and waits for that flush before the new route is taken
+    /// or the goal is found unreachable.
     fn replan_global<S: SceneWrite>(
         &mut self,
         scene: &mut S,
+        unflushed: Option<Unflushed>,
         pose_edge: Option<EdgeId>,
         target_edge: Option<EdgeId>,
         edges_exposed: u64,
@@ -916,6 +968,9 @@ impl Navigation {
     ) -> Result<()> {
         let terminal = self.terminal;
         let planned = self.plan_to(&*scene, &terminal);
+        if let Some(unflushed) = unflushed {
+            self.wait_flushed(scene, unflushed)?;
+        }
         let edges_exposed = edges_exposed + self.planner.last_touched().edges_exposed;
         match planned {
             Ok(route) => {

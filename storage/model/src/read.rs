@@ -101,6 +101,33 @@ pub trait SceneWrite: SceneRead {
     /// # Errors
     /// As [`SceneWrite::set_edge_status`] for any of the edges; then nothing is written.
     fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64, Self::WriteError>;
+
+    /// As [`SceneWrite::set_edge_statuses`], but may return once the write is committed, before
+    /// it is durable: every read sees it at once, and it is durable once
+    /// [`SceneWrite::wait_flushed`] with the revision returned has returned. A caller does the
+    /// work that needs the new statuses (the replan) in between, while a store flushes on
+    /// another thread, and says the write is durable only after the wait. By default the two
+    /// are one: the write is durable when this returns.
+    ///
+    /// # Errors
+    /// As [`SceneWrite::set_edge_statuses`], but for a store's flush, which
+    /// [`SceneWrite::wait_flushed`] returns.
+    fn commit_edge_statuses(
+        &mut self,
+        writes: &[StatusWrite<'_>],
+    ) -> Result<u64, Self::WriteError> {
+        self.set_edge_statuses(writes)
+    }
+
+    /// Waits until the write [`SceneWrite::commit_edge_statuses`] returned `revision` for is
+    /// durable (at once by default).
+    ///
+    /// # Errors
+    /// If the flush meant to make it durable failed.
+    fn wait_flushed(&mut self, revision: u64) -> Result<(), Self::WriteError> {
+        let _ = revision;
+        Ok(())
+    }
 }
 
 /// One edge's part of a [`SceneWrite::set_edge_statuses`] write.

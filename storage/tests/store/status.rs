@@ -292,3 +292,107 @@ fn a_bulk_record_and_a_status_record_go_to_separate_trees_and_both_read_back() {
     assert_eq!(status_record.reason.as_deref(), Some("a parked car"));
     assert!(store.change(status_revision + 1).expect("read").is_none());
 }
+
+/// Copies the store's folder (records and cache) as it is on disk now, as a crash would
+/// leave it: the store stays open.
+fn copy_as_crashed(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).expect("create copy");
+    for entry in std::fs::read_dir(from).expect("read store folder") {
+        let entry = entry.expect("entry");
+        let target = to.join(entry.file_name());
+        if entry.file_type().expect("file type").is_dir() {
+            copy_as_crashed(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).expect("copy file");
+        }
+    }
+}
+
+#[test]
+fn a_committed_status_is_read_at_once_and_on_disk_once_waited_for() {
+    let (dir, store) = open_temp();
+    let base = store.apply(&small_city()).expect("valid batch").revision;
+    // Durable at once: nothing to wait for.
+    store.wait_flushed(base).expect("a flushed batch");
+    let (crossing, target_edge) = (EdgeId(5), EdgeId(1));
+    let scope = Scope::between(spade_model::NodeId(1), spade_model::NodeId(6));
+    let before = store
+        .local_graph(scope, TaskMode::PathFinding)
+        .expect("graph");
+
+    let revision = store
+        .commit_edge_statuses(&[
+            StatusWrite {
+                edge_id: crossing,
+                status: TraversalStatus::Blocked,
+                reason: "a crate across the crossing",
+            },
+            StatusWrite {
+                edge_id: target_edge,
+                status: TraversalStatus::Blocked,
+                reason: "the local layers have no way around",
+            },
+        ])
+        .expect("commit");
+    assert_eq!(revision, base + 1, "one revision for both");
+    // Every read sees it before it is durable: the records, the change log, the planner's
+    // graph of the crossing's scope.
+    assert_eq!(status_of(&store, crossing), Some(TraversalStatus::Blocked));
+    assert_eq!(store.revision().expect("revision"), revision);
+    assert!(store.change(revision).expect("read").is_some());
+    let after = store
+        .local_graph(scope, TaskMode::PathFinding)
+        .expect("graph");
+    assert!(after.revision > before.revision);
+
+    store.wait_flushed(revision).expect("flushed");
+    store
+        .wait_flushed(revision)
+        .expect("a second wait returns at once");
+    // On disk once waited for: a copy taken now, with the store still open, has it.
+    let copy = tempfile::tempdir().expect("tempdir");
+    copy_as_crashed(dir.path(), copy.path());
+    let crashed = spade_migrations::open(copy.path()).expect("open the copy");
+    assert_eq!(crashed.revision().expect("revision"), revision);
+    assert_eq!(
+        status_of(&crashed, crossing),
+        Some(TraversalStatus::Blocked)
+    );
+    assert_eq!(
+        status_of(&crashed, target_edge),
+        Some(TraversalStatus::Blocked)
+    );
+    let record = crashed.change(revision).expect("read").expect("a record");
+    assert_eq!(record.edges.len(), 2);
+    let report = crashed.check_consistency().expect("check");
+    assert!(report.is_consistent(), "{report:?}");
+
+    // Writing the same statuses again commits nothing; its wait returns too.
+    let again = store
+        .commit_edge_statuses(&[StatusWrite {
+            edge_id: crossing,
+            status: TraversalStatus::Blocked,
+            reason: "seen again",
+        }])
+        .expect("again");
+    assert_eq!(again, revision);
+    store.wait_flushed(again).expect("flushed");
+}
+
+#[test]
+fn toggling_a_status_keeps_every_index_whole() {
+    let (_dir, store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let incidence_before = store.edges_of(spade_model::NodeId(1)).expect("incidence");
+    for status in [TraversalStatus::Blocked, TraversalStatus::Traversable] {
+        store
+            .set_edge_status(EdgeId(5), status, "toggled")
+            .expect("status");
+        let report = store.check_consistency().expect("check");
+        assert!(report.is_consistent(), "after {status:?}: {report:?}");
+    }
+    assert_eq!(
+        store.edges_of(spade_model::NodeId(1)).expect("incidence"),
+        incidence_before
+    );
+}

@@ -32,7 +32,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use spade_geometry::{GeometryError, MapConfig, OccupancyMap, Robot};
-use spade_model::read::{SceneRead, SceneWrite};
+use spade_model::read::{SceneRead, SceneWrite, StatusWrite};
 use spade_model::{EdgeId, NodeId, Relation, TraversalStatus};
 use spade_navigation::{
     EventKind, EventTiming, Navigation, NavigationConfig, NavigationError, Obstruction, Outcome,
@@ -833,7 +833,7 @@ impl Mission<'_> {
             from_target: at.target,
             to_target: run.terminal.target,
         };
-        if !self.global_plan(scene, &mut planner, &mut run, &at, kind, started)? {
+        if !self.global_plan(scene, &mut planner, &mut run, &at, kind, None, started)? {
             return Ok((GoalOutcome::Unreachable, planner));
         }
         if run.is_done() {
@@ -891,8 +891,13 @@ impl Mission<'_> {
                 let before = scene
                     .revision()
                     .map_err(SimError::scene("reading the revision"))?;
+                // Committed, then flushed while the replan runs (as spade's cascade does).
                 let after = scene
-                    .set_edge_status(edge_id, TraversalStatus::Blocked, &reason)
+                    .commit_edge_statuses(&[StatusWrite {
+                        edge_id,
+                        status: TraversalStatus::Blocked,
+                        reason: &reason,
+                    }])
                     .map_err(SimError::scene(format!("blocking edge {edge_id}")))?;
                 // The flat planner patches its graph rather than rebuild it.
                 planner.note_edge_status(edge_id, TraversalStatus::Blocked, before, after);
@@ -904,7 +909,16 @@ impl Mission<'_> {
                     blocked_target_edge: None,
                 };
                 run.spent.write_micros += write_micros;
-                if !self.global_plan(scene, &mut planner, &mut run, &at, kind, started)? {
+                let unflushed = Some(after);
+                if !self.global_plan(
+                    scene,
+                    &mut planner,
+                    &mut run,
+                    &at,
+                    kind,
+                    unflushed,
+                    started,
+                )? {
                     return Ok((GoalOutcome::Unreachable, planner));
                 }
             }
@@ -920,22 +934,32 @@ impl Mission<'_> {
         }
     }
 
-    /// Plans from `at` over the whole graph; logs `kind` (with the run's time spent so far and
-    /// the plan's), or Unreachable (returning false).
+    /// Plans from `at` over the whole graph, while the store flushes the status write
+    /// committed as revision `unflushed`, and waits for that flush; logs `kind` (with the
+    /// run's time spent so far and the plan's), or Unreachable (returning false).
+    #[allow(clippy::too_many_arguments)]
     fn global_plan<S: SceneWrite>(
         &mut self,
-        scene: &S,
+        scene: &mut S,
         planner: &mut Planner,
         run: &mut GlobalRun,
         at: &Localized,
         kind: EventKind,
+        unflushed: Option<u64>,
         started: Instant,
     ) -> Result<bool, SimError> {
         let goal_index = run.goal_index;
         let mut spent = std::mem::take(&mut run.spent);
         let plan_started = Instant::now();
-        let planned = planner.plan_from(scene, at, &run.terminal, &PlanOptions::default());
+        let planned = planner.plan_from(&*scene, at, &run.terminal, &PlanOptions::default());
         spent.plan_micros += micros_since(plan_started);
+        if let Some(revision) = unflushed {
+            let wait_started = Instant::now();
+            scene
+                .wait_flushed(revision)
+                .map_err(SimError::scene(format!("flushing revision {revision}")))?;
+            spent.write_micros += micros_since(wait_started);
+        }
         let edges_exposed = planner.last_touched().edges_exposed;
         match planned {
             Ok(route) => {

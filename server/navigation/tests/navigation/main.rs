@@ -1,5 +1,6 @@
 //! Integration tests of the navigation session: one binary, a module per concern.
 
+mod flushing;
 mod invariants;
 mod scenarios;
 mod scenes;
