@@ -391,25 +391,41 @@ impl Store {
         }
     }
 
-    /// Has the records up to `revision` flushed: here, or by the background flusher.
-    fn flush_records(&self, revision: u64, flush: Flush) -> Result<()> {
-        match flush {
-            Flush::Now => self.raw.flush(),
-            Flush::Background => {
-                let flusher = match self.flusher.get() {
-                    Some(flusher) => flusher,
-                    None => {
-                        let started = flusher::Flusher::start(self.raw.db().clone())?;
-                        self.flusher.get_or_init(|| started)
-                    }
-                };
-                flusher.request(revision);
-                Ok(())
-            }
+    /// The background flusher, started on first use.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] if its thread does not start.
+    fn flusher(&self) -> Result<&flusher::Flusher> {
+        if let Some(flusher) = self.flusher.get() {
+            return Ok(flusher);
         }
+        let started = flusher::Flusher::start(self.raw.db().clone())?;
+        Ok(self.flusher.get_or_init(|| started))
+    }
+
+    /// Has the records up to `revision` flushed: here, or by the background flusher (here
+    /// too if that has stopped).
+    fn flush_records(&self, revision: u64, flush: Flush) -> Result<()> {
+        let flusher = match flush {
+            Flush::Background => Some(self.flusher()?),
+            Flush::Now => self.flusher.get(),
+        };
+        if flush == Flush::Background && flusher.is_some_and(|flusher| flusher.request(revision)) {
+            return Ok(());
+        }
+        self.raw.flush()?;
+        if let Some(flusher) = flusher {
+            flusher.flushed(revision);
+        }
+        Ok(())
     }
 
     fn apply_with(&self, batch: &WriteBatch, flush: Flush) -> Result<Commit> {
+        if flush == Flush::Background {
+            // Started before anything is committed, so that a thread refused fails the batch
+            // rather than follow a commit already visible.
+            self.flusher()?;
+        }
         let _writer = self.lock_writer();
         let current = self.revision()?;
         let wall_time_ms = SystemTime::now()

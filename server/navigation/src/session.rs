@@ -106,12 +106,12 @@ pub struct BlockedEdge {
     pub caused_by: Option<EdgeId>,
 }
 
-/// A status write committed but maybe not yet durable: its revision, and the first edge it
-/// wrote (named by an error).
-#[derive(Clone, Copy, Debug)]
+/// A status write committed but maybe not yet durable: its revision and the edges it
+/// blocked (the first is named by an error).
+#[derive(Debug)]
 struct Unflushed {
     revision: u64,
-    edge_id: EdgeId,
+    blocked: Vec<BlockedEdge>,
 }
 
 /// A detour of one pose edge: waypoints from `from` to `to`.
@@ -782,24 +782,26 @@ impl Navigation {
             .map_err(write_error(first));
         self.spent.write_micros += micros_since(started);
         let revision = committed?;
-        for edge in blocked {
-            self.blocked.insert(edge.edge_id, edge);
-        }
-        Ok(Some(Unflushed {
-            revision,
-            edge_id: first,
-        }))
+        Ok(Some(Unflushed { revision, blocked }))
     }
 
-    /// Waits until the write of [`Navigation::commit_all`] is durable; the wait counts as the
-    /// write's time.
+    /// Waits until the write of [`Navigation::commit_all`] is durable, and only then counts
+    /// its edges as blocked by this session; the wait counts as the write's time.
     fn wait_flushed<S: SceneWrite>(&mut self, scene: &mut S, unflushed: Unflushed) -> Result<()> {
         let started = Instant::now();
+        let first = unflushed
+            .blocked
+            .first()
+            .map_or(EdgeId(0), |edge| edge.edge_id);
         let flushed = scene
             .wait_flushed(unflushed.revision)
-            .map_err(write_error(unflushed.edge_id));
+            .map_err(write_error(first));
         self.spent.write_micros += micros_since(started);
-        flushed
+        flushed?;
+        for edge in unflushed.blocked {
+            self.blocked.insert(edge.edge_id, edge);
+        }
+        Ok(())
     }
 
     /// An explicit blocked edge: marked, and if the current segment uses it ahead, replanned
