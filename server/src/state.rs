@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 
 use spade_model::read::{SceneRead, SceneWrite, StatusWrite};
-use spade_model::{CsrGraph, Edge, EdgeId, Node, NodeId, Scope, TaskMode, TraversalStatus};
+use spade_model::{CsrGraph, Edge, Node, NodeId, Scope, TaskMode};
 use spade_planner::{PlanError, Planner, PlannerKind, PoseIndex};
 use spade_storage::Store;
 use tokio::sync::{Notify, watch};
@@ -259,15 +259,6 @@ impl SceneRead for SharedScene<'_> {
 
 impl SceneWrite for SharedScene<'_> {
     type WriteError = spade_storage::Error;
-
-    fn set_edge_status(
-        &mut self,
-        edge_id: EdgeId,
-        status: TraversalStatus,
-        reason: &str,
-    ) -> Result<u64, Self::WriteError> {
-        self.0.set_edge_status(edge_id, status, reason)
-    }
 
     fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64, Self::WriteError> {
         self.0.set_edge_statuses(writes)

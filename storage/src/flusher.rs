@@ -205,6 +205,13 @@ mod tests {
         (db, flusher)
     }
 
+    /// As if the flush asked for up to `revision` had failed.
+    fn fail_up_to(flusher: &Flusher, revision: u64) {
+        let mut state = flusher.shared.lock();
+        state.requested = revision;
+        state.failed = Some((revision, sled::Error::Unsupported("disk gone".to_owned())));
+    }
+
     #[test]
     fn a_requested_revision_is_waited_for_and_one_never_requested_is_not() {
         let (db, flusher) = flusher();
@@ -221,11 +228,7 @@ mod tests {
     #[test]
     fn a_failed_flush_is_reported_to_its_waiters_and_tried_again_on_request() {
         let (_db, flusher) = flusher();
-        {
-            let mut state = flusher.shared.lock();
-            state.requested = 4;
-            state.failed = Some((4, sled::Error::Unsupported("disk gone".to_owned())));
-        }
+        fail_up_to(&flusher, 4);
         let error = flusher.wait(4).expect_err("the flush failed");
         assert!(error.to_string().contains("disk gone"), "{error}");
         // Asking for the same revision again flushes again, and this time it succeeds.
@@ -236,11 +239,7 @@ mod tests {
     #[test]
     fn a_writer_that_flushed_itself_clears_a_failure_it_covers() {
         let (_db, flusher) = flusher();
-        {
-            let mut state = flusher.shared.lock();
-            state.requested = 4;
-            state.failed = Some((4, sled::Error::Unsupported("disk gone".to_owned())));
-        }
+        fail_up_to(&flusher, 4);
         flusher.flushed(5);
         flusher.wait(4).expect("durable since the writer's flush");
     }

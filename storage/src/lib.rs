@@ -43,11 +43,13 @@
 //! Every acknowledged batch has been flushed (sled's `flush`, which uses `sync_file_range`; see
 //! sled issue 1452 for what that means on power loss). The one exception is asked for by name:
 //! [`Store::apply_unflushed`] returns once the batch is committed and visible, and a background
-//! thread flushes it while the writer goes on ([`Store::wait_flushed`] says when it is durable);
-//! a navigation replans around a Blocked edge that way, during the flush rather than after it. A flush costs the same whether the batch
-//! holds one record or ten thousand, so a mapping session that groups its updates into batches of
-//! a few thousand records pays for one flush per batch instead of one per record: ingest rates
-//! are in BENCHMARKS.md.
+//! thread flushes it while the writer goes on ([`Store::wait_flushed`] says when it is
+//! durable); a navigation replans around a Blocked edge that way, during the flush rather than
+//! after it.
+//!
+//! A flush costs the same whether the batch holds one record or ten thousand, so a mapping
+//! session that groups its updates into batches of a few thousand records pays for one flush
+//! per batch instead of one per record: ingest rates are in BENCHMARKS.md.
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -406,15 +408,11 @@ impl Store {
     /// Has the records up to `revision` flushed: here, or by the background flusher (here
     /// too if that has stopped).
     fn flush_records(&self, revision: u64, flush: Flush) -> Result<()> {
-        let flusher = match flush {
-            Flush::Background => Some(self.flusher()?),
-            Flush::Now => self.flusher.get(),
-        };
-        if flush == Flush::Background && flusher.is_some_and(|flusher| flusher.request(revision)) {
+        if flush == Flush::Background && self.flusher()?.request(revision) {
             return Ok(());
         }
         self.raw.flush()?;
-        if let Some(flusher) = flusher {
+        if let Some(flusher) = self.flusher.get() {
             flusher.flushed(revision);
         }
         Ok(())
@@ -466,8 +464,11 @@ impl Store {
             revision = prepared.record.revision,
             nodes = prepared.record.nodes.len(),
             edges = prepared.record.edges.len(),
-            keys = prepared.writes.values().map(|entries| entries.len()).sum::<usize>(),
-            trees = ?prepared.writes.iter().map(|(name, entries)| (*name, entries.len(), entries.values().flatten().map(Vec::len).sum::<usize>())).collect::<Vec<_>>(),
+            keys = prepared
+                .writes
+                .values()
+                .map(|entries| entries.len())
+                .sum::<usize>(),
             validate_us = (prepared_at - started).as_micros() as u64,
             commit_us = (committed_at - prepared_at).as_micros() as u64,
             flush_us = (flushed_at - committed_at).as_micros() as u64,

@@ -104,17 +104,7 @@ impl Store {
 impl SceneWrite for Store {
     type WriteError = Error;
 
-    /// As [`Store::set_edge_status`].
-    fn set_edge_status(
-        &mut self,
-        edge_id: EdgeId,
-        status: TraversalStatus,
-        reason: &str,
-    ) -> Result<u64> {
-        Store::set_edge_status(self, edge_id, status, reason)
-    }
-
-    /// As [`Store::set_edge_statuses`].
+    /// As [`Store::set_edge_statuses`] ([`SceneWrite::set_edge_status`] is one such write).
     fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64> {
         Store::set_edge_statuses(self, writes)
     }

@@ -20,6 +20,10 @@ const FACE_TOLERANCE: f64 = 1e-9;
 /// One chunk's occupancy: word `z` holds the 8 x 8 slice at local height `z`, bit `8 * y + x`.
 type ChunkBits = [u64; 8];
 
+/// The last chunk a run of lookups read, and its bits (`None`: nothing occupied in it), for
+/// [`OccupancyMap::is_occupied_cached`].
+pub(crate) type ChunkCache = Option<(VoxelKey, Option<ChunkBits>)>;
+
 /// How the map is laid out.
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub struct MapConfig {
@@ -465,11 +469,7 @@ impl OccupancyMap {
 
     /// Whether `voxel` is occupied, with `cache` remembering the last chunk looked up: a
     /// search's stencil reads neighbouring voxels, mostly of one chunk.
-    pub(crate) fn is_occupied_cached(
-        &self,
-        voxel: VoxelKey,
-        cache: &mut Option<(VoxelKey, Option<ChunkBits>)>,
-    ) -> bool {
+    pub(crate) fn is_occupied_cached(&self, voxel: VoxelKey, cache: &mut ChunkCache) -> bool {
         let chunk = chunk_of(voxel);
         let bits = match cache {
             Some((cached, bits)) if *cached == chunk => *bits,

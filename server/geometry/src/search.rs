@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use crate::collision::{CheckStats, Scratch, distance, norm, sub};
 use crate::error::{GeometryError, Result, finite_box, finite_point};
 use crate::key::{KeyMap, KeySet, VoxelKey};
-use crate::map::{Bounds, OccupancyMap};
+use crate::map::{Bounds, ChunkCache, OccupancyMap};
 use crate::robot::{ParryShape, Robot};
 
 /// How far a lattice node's clearance test reaches beyond the collision check's, metres: the
@@ -345,9 +345,9 @@ struct Lattice<'a> {
     hi: [i32; 3],
     setup: Arc<Setup>,
     /// Every node whose clearance was tested, with its search state: one map, so that a step
-    /// of the search looks its node up once.
+    /// of the search looks its node up once (twice when it improves the node's cost).
     cells: KeyMap<VoxelKey, Cell>,
-    cache: Option<(VoxelKey, Option<[u64; 8]>)>,
+    cache: ChunkCache,
 }
 
 /// The clearance of the lattice node on voxel `base`: a box test first (no occupied voxel
@@ -356,7 +356,7 @@ fn test_clearance(
     map: &OccupancyMap,
     base: VoxelKey,
     setup: &Setup,
-    cache: &mut Option<(VoxelKey, Option<[u64; 8]>)>,
+    cache: &mut ChunkCache,
 ) -> Clearance {
     let (lo, hi) = setup.reach;
     if !map.any_occupied_between(base.offset(lo), base.offset(hi)) {
@@ -373,7 +373,7 @@ fn stencil_is_free(
     map: &OccupancyMap,
     base: VoxelKey,
     stencil: &[[i32; 3]],
-    cache: &mut Option<(VoxelKey, Option<[u64; 8]>)>,
+    cache: &mut ChunkCache,
 ) -> bool {
     !stencil
         .iter()

@@ -751,10 +751,8 @@ impl Navigation {
     /// Marks every edge of `blocked` Blocked in one durable write (one revision), each with
     /// its reason.
     fn block_all<S: SceneWrite>(&mut self, scene: &mut S, blocked: Vec<BlockedEdge>) -> Result<()> {
-        match self.commit_all(scene, blocked)? {
-            Some(unflushed) => self.wait_flushed(scene, unflushed),
-            None => Ok(()),
-        }
+        let unflushed = self.commit_all(scene, blocked)?;
+        self.wait_flushed(scene, unflushed)
     }
 
     /// Marks every edge of `blocked` Blocked in one write (one revision), each with its reason,
@@ -785,9 +783,17 @@ impl Navigation {
         Ok(Some(Unflushed { revision, blocked }))
     }
 
-    /// Waits until the write of [`Navigation::commit_all`] is durable, and only then counts
-    /// its edges as blocked by this session; the wait counts as the write's time.
-    fn wait_flushed<S: SceneWrite>(&mut self, scene: &mut S, unflushed: Unflushed) -> Result<()> {
+    /// Waits until the write of [`Navigation::commit_all`] (if it wrote anything) is durable,
+    /// and only then counts its edges as blocked by this session; the wait counts as the
+    /// write's time.
+    fn wait_flushed<S: SceneWrite>(
+        &mut self,
+        scene: &mut S,
+        unflushed: Option<Unflushed>,
+    ) -> Result<()> {
+        let Some(unflushed) = unflushed else {
+            return Ok(());
+        };
         let started = Instant::now();
         let first = unflushed
             .blocked
@@ -828,10 +834,7 @@ impl Navigation {
         if target_edge == Some(edge_id) {
             self.replan_global(scene, unflushed, None, Some(edge_id), 0, started)
         } else {
-            match unflushed {
-                Some(unflushed) => self.wait_flushed(scene, unflushed),
-                None => Ok(()),
-            }
+            self.wait_flushed(scene, unflushed)
         }
     }
 
@@ -891,9 +894,7 @@ impl Navigation {
             };
             let terminal = self.terminal;
             let planned = self.plan_to(&*scene, &terminal);
-            if let Some(unflushed) = unflushed {
-                self.wait_flushed(scene, unflushed)?;
-            }
+            self.wait_flushed(scene, unflushed)?;
             planned
         } else {
             self.plan_into(&*scene, to_target, &[pose_edge_id])
@@ -970,9 +971,7 @@ impl Navigation {
     ) -> Result<()> {
         let terminal = self.terminal;
         let planned = self.plan_to(&*scene, &terminal);
-        if let Some(unflushed) = unflushed {
-            self.wait_flushed(scene, unflushed)?;
-        }
+        self.wait_flushed(scene, unflushed)?;
         let edges_exposed = edges_exposed + self.planner.last_touched().edges_exposed;
         match planned {
             Ok(route) => {

@@ -366,25 +366,6 @@ impl SceneRead for MemoryScene {
 impl SceneWrite for MemoryScene {
     type WriteError = MemorySceneError;
 
-    /// [`MemoryScene::set_status`], logged with its reason ([`MemoryScene::status_log`]); an
-    /// edge that already has the status changes nothing and answers the current revision, as
-    /// the store does.
-    ///
-    /// # Errors
-    /// [`MemorySceneError::UnknownEdge`] or [`MemorySceneError::NotTraversable`].
-    fn set_edge_status(
-        &mut self,
-        edge_id: EdgeId,
-        status: TraversalStatus,
-        reason: &str,
-    ) -> Result<u64, MemorySceneError> {
-        self.set_edge_statuses(&[StatusWrite {
-            edge_id,
-            status,
-            reason,
-        }])
-    }
-
     /// Every write checked first, then the ones that change a status applied as one revision,
     /// each logged with its own reason ([`MemoryScene::status_log`]).
     ///

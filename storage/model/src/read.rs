@@ -89,7 +89,13 @@ pub trait SceneWrite: SceneRead {
         edge_id: EdgeId,
         status: TraversalStatus,
         reason: &str,
-    ) -> Result<u64, Self::WriteError>;
+    ) -> Result<u64, Self::WriteError> {
+        self.set_edge_statuses(&[StatusWrite {
+            edge_id,
+            status,
+            reason,
+        }])
+    }
 
     /// Sets the statuses of several traversable edges in one versioned write, all or nothing,
     /// each with its own reason, and returns the revision the write created (the current one

@@ -5,6 +5,16 @@ use spade_storage::{CsrGraph, LayerSnapshot, WriteBatch};
 
 use crate::fixtures::{open_temp, small_city};
 
+/// The snapshot of `level` (a level of the small city with two arcs) is rebuilt, not read,
+/// and holds both arcs.
+fn assert_rebuilt_with_both_arcs(store: &spade_storage::Store, level: Scope) {
+    let snapshot = store
+        .snapshot(level, TaskMode::PathFinding)
+        .expect("rebuilt");
+    assert!(snapshot.was_rebuilt());
+    assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+}
+
 #[test]
 fn a_snapshot_is_the_projected_csr_and_is_reused_until_its_scope_changes() {
     let (_dir, store) = open_temp();
@@ -186,11 +196,7 @@ fn a_rebuild_drops_cached_graphs_and_snapshots() {
 
     store.rebuild_indexes().expect("rebuild");
     assert!(store.check_consistency().expect("check").is_consistent());
-    let snapshot = store
-        .snapshot(level, TaskMode::PathFinding)
-        .expect("rebuilt");
-    assert!(snapshot.was_rebuilt());
-    assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+    assert_rebuilt_with_both_arcs(&store, level);
     let graph = store
         .local_graph(level, TaskMode::PathFinding)
         .expect("reload");
@@ -206,11 +212,7 @@ fn a_damaged_stored_snapshot_is_rebuilt() {
     let snapshots = store.raw().cache_tree("snapshots").expect("tree");
     let (key, _) = snapshots.iter().next().expect("one").expect("entry");
     snapshots.insert(&key, b"garbage").expect("damage");
-    let snapshot = store
-        .snapshot(level, TaskMode::PathFinding)
-        .expect("rebuilt");
-    assert!(snapshot.was_rebuilt());
-    assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+    assert_rebuilt_with_both_arcs(&store, level);
 }
 
 #[test]
@@ -227,8 +229,8 @@ fn a_cached_graph_is_answered_until_a_write_touches_its_scope() {
     // No write since: the cached graph, without a look at the scope's revision.
     assert!(std::sync::Arc::ptr_eq(&first, &load()));
 
-    // A write elsewhere: the scope is looked at again and the graph kept, then answered as
-    // before.
+    // A write elsewhere: the commit leaves the graph current (it restamps the graphs of the
+    // scopes it did not touch), and it is answered as before.
     let mut batch = WriteBatch::new("elsewhere");
     batch.upsert_edge(Edge::new(
         EdgeId(40),
@@ -302,11 +304,7 @@ fn a_cache_that_does_not_open_is_started_again_and_the_records_are_untouched() {
     assert_eq!(store.raw().dump().expect("dump"), records);
     assert!(store.check_consistency().expect("check").is_consistent());
     assert_eq!(store.get_derived::<Vec<u64>>("ids").expect("get"), None);
-    let snapshot = store
-        .snapshot(level, TaskMode::PathFinding)
-        .expect("rebuilt");
-    assert!(snapshot.was_rebuilt());
-    assert_eq!(snapshot.graph().expect("valid").targets.len(), 2);
+    assert_rebuilt_with_both_arcs(&store, level);
 }
 
 #[test]

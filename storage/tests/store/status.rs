@@ -174,24 +174,29 @@ fn a_cached_graph_already_stale_is_not_patched_but_rebuilt() {
     );
 }
 
-#[test]
-fn two_status_changes_of_one_decision_are_one_revision_keeping_each_reason() {
-    let (dir, store) = open_temp();
-    let base = store.apply(&small_city()).expect("valid batch").revision;
-    // The crossing (a pose edge) and the Target-Target edge it takes down.
-    let (crossing, target_edge) = (EdgeId(5), EdgeId(1));
-    let writes = [
+/// One decision's two writes: the crossing (a pose edge, 5) Blocked and the Target-Target
+/// edge it takes down (1), each with its reason.
+fn crossing_and_its_target_edge_blocked() -> [StatusWrite<'static>; 2] {
+    [
         StatusWrite {
-            edge_id: crossing,
+            edge_id: EdgeId(5),
             status: TraversalStatus::Blocked,
             reason: "a crate across the crossing",
         },
         StatusWrite {
-            edge_id: target_edge,
+            edge_id: EdgeId(1),
             status: TraversalStatus::Blocked,
             reason: "the local layers have no way around",
         },
-    ];
+    ]
+}
+
+#[test]
+fn two_status_changes_of_one_decision_are_one_revision_keeping_each_reason() {
+    let (dir, store) = open_temp();
+    let base = store.apply(&small_city()).expect("valid batch").revision;
+    let writes = crossing_and_its_target_edge_blocked();
+    let (crossing, target_edge) = (writes[0].edge_id, writes[1].edge_id);
     let written = store.set_edge_statuses(&writes).expect("block both");
     assert_eq!(written, base + 1, "one revision for both");
     assert_eq!(status_of(&store, crossing), Some(TraversalStatus::Blocked));
@@ -314,26 +319,14 @@ fn a_committed_status_is_read_at_once_and_on_disk_once_waited_for() {
     let base = store.apply(&small_city()).expect("valid batch").revision;
     // Durable at once: nothing to wait for.
     store.wait_flushed(base).expect("a flushed batch");
-    let (crossing, target_edge) = (EdgeId(5), EdgeId(1));
+    let writes = crossing_and_its_target_edge_blocked();
+    let (crossing, target_edge) = (writes[0].edge_id, writes[1].edge_id);
     let scope = Scope::between(spade_model::NodeId(1), spade_model::NodeId(6));
     let before = store
         .local_graph(scope, TaskMode::PathFinding)
         .expect("graph");
 
-    let revision = store
-        .commit_edge_statuses(&[
-            StatusWrite {
-                edge_id: crossing,
-                status: TraversalStatus::Blocked,
-                reason: "a crate across the crossing",
-            },
-            StatusWrite {
-                edge_id: target_edge,
-                status: TraversalStatus::Blocked,
-                reason: "the local layers have no way around",
-            },
-        ])
-        .expect("commit");
+    let revision = store.commit_edge_statuses(&writes).expect("commit");
     assert_eq!(revision, base + 1, "one revision for both");
     // Every read sees it before it is durable: the records, the change log, the planner's
     // graph of the crossing's scope.

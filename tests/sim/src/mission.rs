@@ -826,6 +826,7 @@ impl Mission<'_> {
             progress: 0,
             blocked_here: Vec::new(),
             spent: EventTiming::default(),
+            unflushed: None,
         };
         self.robot.anchor();
         let started = Instant::now();
@@ -833,7 +834,7 @@ impl Mission<'_> {
             from_target: at.target,
             to_target: run.terminal.target,
         };
-        if !self.global_plan(scene, &mut planner, &mut run, &at, kind, None, started)? {
+        if !self.global_plan(scene, &mut planner, &mut run, &at, kind, started)? {
             return Ok((GoalOutcome::Unreachable, planner));
         }
         if run.is_done() {
@@ -909,16 +910,8 @@ impl Mission<'_> {
                     blocked_target_edge: None,
                 };
                 run.spent.write_micros += write_micros;
-                let unflushed = Some(after);
-                if !self.global_plan(
-                    scene,
-                    &mut planner,
-                    &mut run,
-                    &at,
-                    kind,
-                    unflushed,
-                    started,
-                )? {
+                run.unflushed = Some(after);
+                if !self.global_plan(scene, &mut planner, &mut run, &at, kind, started)? {
                     return Ok((GoalOutcome::Unreachable, planner));
                 }
             }
@@ -934,10 +927,9 @@ impl Mission<'_> {
         }
     }
 
-    /// Plans from `at` over the whole graph, while the store flushes the status write
-    /// committed as revision `unflushed`, and waits for that flush; logs `kind` (with the
-    /// run's time spent so far and the plan's), or Unreachable (returning false).
-    #[allow(clippy::too_many_arguments)]
+    /// Plans from `at` over the whole graph, while the store flushes the run's status write
+    /// ([`GlobalRun::unflushed`]), and waits for that flush; logs `kind` (with the run's time
+    /// spent so far and the plan's), or Unreachable (returning false).
     fn global_plan<S: SceneWrite>(
         &mut self,
         scene: &mut S,
@@ -945,7 +937,6 @@ impl Mission<'_> {
         run: &mut GlobalRun,
         at: &Localized,
         kind: EventKind,
-        unflushed: Option<u64>,
         started: Instant,
     ) -> Result<bool, SimError> {
         let goal_index = run.goal_index;
@@ -953,7 +944,7 @@ impl Mission<'_> {
         let plan_started = Instant::now();
         let planned = planner.plan_from(&*scene, at, &run.terminal, &PlanOptions::default());
         spent.plan_micros += micros_since(plan_started);
-        if let Some(revision) = unflushed {
+        if let Some(revision) = run.unflushed.take() {
             let wait_started = Instant::now();
             scene
                 .wait_flushed(revision)
@@ -1006,6 +997,9 @@ struct GlobalRun {
     blocked_here: Vec<EdgeId>,
     /// Where the time of the event being decided went so far.
     spent: EventTiming,
+    /// The revision of the event's status write, committed and flushing while the replan
+    /// runs: waited for before the event is logged.
+    unflushed: Option<u64>,
 }
 
 impl GlobalRun {

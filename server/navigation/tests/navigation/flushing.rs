@@ -6,7 +6,7 @@ use std::convert::Infallible;
 use std::sync::Arc;
 
 use spade_model::read::{SceneRead, SceneWrite, StatusWrite};
-use spade_model::{CsrGraph, Edge, EdgeId, Node, NodeId, Scope, TaskMode, TraversalStatus};
+use spade_model::{CsrGraph, Edge, Node, NodeId, Scope, TaskMode};
 use spade_navigation::{EventKind, Navigation, Obstruction};
 use spade_planner::{MemorySceneError, Planner, PlannerKind};
 
@@ -78,19 +78,6 @@ impl SceneRead for Deferred {
 
 impl SceneWrite for Deferred {
     type WriteError = MemorySceneError;
-
-    fn set_edge_status(
-        &mut self,
-        edge_id: EdgeId,
-        status: TraversalStatus,
-        reason: &str,
-    ) -> Result<u64, MemorySceneError> {
-        self.set_edge_statuses(&[StatusWrite {
-            edge_id,
-            status,
-            reason,
-        }])
-    }
 
     fn set_edge_statuses(&mut self, writes: &[StatusWrite<'_>]) -> Result<u64, MemorySceneError> {
         let revision = self.scene.set_edge_statuses(writes)?;
