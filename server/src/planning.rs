@@ -71,7 +71,8 @@ fn timeout_status(limit: Duration) -> Status {
     )
 }
 
-/// Plans `goal` from `start` and answers with the route and the revision it was planned at.
+/// Plans `goal` from `start` with `planner`, gives the planner back to `state`, and answers with
+/// the route and the revision it was planned at.
 fn plan_with(
     state: &State,
     mut planner: Planner,
@@ -79,10 +80,10 @@ fn plan_with(
     goal: &str,
     options: &PlanOptions,
 ) -> Result<v1::PlanResponse, Status> {
-    let revision = state.store.revision().map_err(status::store)?;
-    let route = planner
-        .plan(&state.scene(), start, goal, options)
-        .map_err(|error| status::plan(&error))?;
+    let revision = state.store.revision().map_err(status::store);
+    let route = planner.plan(&state.scene(), start, goal, options);
+    state.give_back(planner);
+    let (revision, route) = (revision?, route.map_err(|error| status::plan(&error))?);
     Ok(v1::PlanResponse {
         route: Some(route_to_wire(&route)),
         revision,
@@ -125,7 +126,9 @@ impl PlannerRpc for PlannerService {
             && let Some((_slot, index)) = self.state.inline_plan()
         {
             // The fast path: a spade plan on this worker (see `State::inline_plan`).
-            let planner = Planner::with_index(&self.state.scene(), index, kind)
+            let planner = self
+                .state
+                .planner_over(index, kind)
                 .map_err(|error| status::plan(&error))?;
             return late(plan_with(
                 &self.state,

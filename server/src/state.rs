@@ -19,6 +19,19 @@ struct IndexEntry {
     index: Arc<PoseIndex>,
 }
 
+/// The most planners kept between plans: as many as plan at once on a busy server of a few
+/// cores. A spade planner keeps buffers of its largest search (a few MB on a city of 10,000
+/// targets); a flat one, of the whole pose layer.
+const IDLE_PLANNERS: usize = 8;
+
+/// `mutex`, locked; a panic while it was held left it consistent (the lists are only pushed to,
+/// filtered and popped).
+fn lock<T>(mutex: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    mutex
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// The state of one server.
 pub(crate) struct State {
     pub store: Store,
@@ -32,6 +45,11 @@ pub(crate) struct State {
     /// The flat baselines' planners, whose graph of the whole pose layer is built once per
     /// index; each plan takes a clone (shared graph, own search state).
     flat_planners: Mutex<Vec<Planner>>,
+    /// Planners between two plans ([`State::planner`], [`State::give_back`]): a plan reuses one's
+    /// search buffers, sized to the largest graph it has searched, instead of allocating and
+    /// zeroing them anew (a fresh spade planner's plan took 20-40 % longer at 1,000 targets,
+    /// BENCHMARKS.md).
+    idle_planners: Mutex<Vec<Planner>>,
     writes_in_flight: AtomicUsize,
     writes_done: Notify,
     pub navigations: AtomicUsize,
@@ -66,6 +84,7 @@ impl State {
             })),
             rebuilding: Mutex::new(()),
             flat_planners: Mutex::new(Vec::new()),
+            idle_planners: Mutex::new(Vec::new()),
             writes_in_flight: AtomicUsize::new(0),
             writes_done: Notify::new(),
             navigations: AtomicUsize::new(0),
@@ -121,14 +140,31 @@ impl State {
     /// # Errors
     /// As [`Planner::with_index`] and [`State::index`].
     pub fn planner(&self, kind: PlannerKind) -> Result<Planner, PlanError> {
-        let index = self.index()?;
+        self.planner_over(self.index()?, kind)
+    }
+
+    /// A planner of `kind` over `index`: an idle one if one is over that index, else a new one.
+    /// Give it back when its plan is done.
+    ///
+    /// # Errors
+    /// As [`FlatGraph::build`](spade_planner::FlatGraph::build) for a flat baseline's first
+    /// planner over an index.
+    pub fn planner_over(
+        &self,
+        index: Arc<PoseIndex>,
+        kind: PlannerKind,
+    ) -> Result<Planner, PlanError> {
+        {
+            let mut idle = lock(&self.idle_planners);
+            idle.retain(|planner| Arc::ptr_eq(planner.index(), &index));
+            if let Some(at) = idle.iter().position(|planner| planner.kind() == kind) {
+                return Ok(idle.swap_remove(at));
+            }
+        }
         if kind == PlannerKind::Spade {
             return Planner::with_index(&self.scene(), index, kind);
         }
-        let mut planners = self
-            .flat_planners
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut planners = lock(&self.flat_planners);
         planners.retain(|planner| Arc::ptr_eq(planner.index(), &index));
         if let Some(planner) = planners.iter().find(|planner| planner.kind() == kind) {
             return Ok(planner.clone());
@@ -136,6 +172,18 @@ impl State {
         let planner = Planner::with_index(&self.scene(), index, kind)?;
         planners.push(planner.clone());
         Ok(planner)
+    }
+
+    /// Keeps `planner` for the next plan of its kind, unless its index is no longer current or
+    /// [`IDLE_PLANNERS`] are kept already.
+    pub fn give_back(&self, planner: Planner) {
+        let current = self.current_index(self.node_generation.load(Ordering::SeqCst));
+        if current.is_some_and(|index| Arc::ptr_eq(planner.index(), &index)) {
+            let mut idle = lock(&self.idle_planners);
+            if idle.len() < IDLE_PLANNERS {
+                idle.push(planner);
+            }
+        }
     }
 
     /// Leave to plan with spade on the async worker that took the request, with the current
@@ -273,5 +321,86 @@ impl SceneWrite for SharedScene<'_> {
 
     fn wait_flushed(&mut self, revision: u64) -> Result<(), Self::WriteError> {
         self.0.wait_flushed(revision)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(dir: &std::path::Path) -> State {
+        let store = spade_migrations::open(dir).expect("a new store");
+        let (_stop, stopping) = watch::channel(false);
+        State::new(store, Limits::default(), stopping, 1).expect("the state of an empty map")
+    }
+
+    fn idle(state: &State) -> usize {
+        lock(&state.idle_planners).len()
+    }
+
+    #[test]
+    fn a_planner_given_back_is_taken_again_by_the_next_plan_of_its_kind() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let state = state(dir.path());
+        let spade = state.planner(PlannerKind::Spade).expect("a spade planner");
+        let flat = state.planner(PlannerKind::Flat).expect("a flat planner");
+        state.give_back(spade);
+        state.give_back(flat);
+        assert_eq!(idle(&state), 2);
+
+        let again = state
+            .planner(PlannerKind::Flat)
+            .expect("the idle flat planner");
+        assert_eq!(again.kind(), PlannerKind::Flat);
+        assert_eq!(
+            idle(&state),
+            1,
+            "the flat planner was taken, the spade one left"
+        );
+        let again = state
+            .planner(PlannerKind::Spade)
+            .expect("the idle spade planner");
+        assert_eq!(again.kind(), PlannerKind::Spade);
+        assert_eq!(idle(&state), 0);
+    }
+
+    #[test]
+    fn a_planner_over_an_old_index_is_not_kept() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let state = state(dir.path());
+        let old = state.planner(PlannerKind::Spade).expect("a spade planner");
+        let kept = state
+            .planner(PlannerKind::Spade)
+            .expect("a second spade planner");
+        state.give_back(kept);
+        state.nodes_changed();
+        // Not current until the next plan rebuilds the index: neither kept nor handed out.
+        state.give_back(old);
+        assert_eq!(idle(&state), 1);
+        let fresh = state
+            .planner(PlannerKind::Spade)
+            .expect("a planner over the new index");
+        assert_eq!(
+            idle(&state),
+            0,
+            "the idle planner over the old index was dropped"
+        );
+        assert!(Arc::ptr_eq(
+            fresh.index(),
+            &state.index().expect("the rebuilt index")
+        ));
+    }
+
+    #[test]
+    fn at_most_idle_planners_are_kept() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let state = state(dir.path());
+        let planners: Vec<Planner> = (0..IDLE_PLANNERS + 3)
+            .map(|_| state.planner(PlannerKind::Spade).expect("a spade planner"))
+            .collect();
+        for planner in planners {
+            state.give_back(planner);
+        }
+        assert_eq!(idle(&state), IDLE_PLANNERS);
     }
 }

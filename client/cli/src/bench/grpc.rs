@@ -9,7 +9,13 @@
 //!    [`spade_server::serve`] on `127.0.0.1:0` in its own runtime; each client is its own
 //!    [`Client`] connection (real TCP over loopback) in a second runtime, planning back to back;
 //! 3. **in-process, after**: the store reopened and step 1 again, so that drift of the shared
-//!    machine between the steps shows (the in-process figures pool both runs).
+//!    machine between the steps shows (the in-process figures pool both runs);
+//! 4. **in-process, paced** (1 client): step 1 again, but the thread sleeps between two plans as
+//!    long as the server's worker waited between two gRPC plans (the 1-client gRPC median minus
+//!    the server's plan median). A CPU that idles between requests plans slower: on a VM whose
+//!    idle vCPUs halt, the plan on the server's worker costs 1.4-1.9 times the back-to-back plan.
+//!    This run shows how much of the gRPC request's added time the idling costs by itself,
+//!    without any gRPC; the goal is read against the back-to-back figures.
 //!
 //! Queries are the planner suite's cross-city `GoTo <target>` queries, request `i` of client `c`
 //! asking query `(c + i) mod n`. Every client first plans every query once (warm-up: caches,
@@ -107,6 +113,11 @@ pub struct GrpcRow {
     pub in_process_after_p50_us: f64,
     /// gRPC median minus in-process median, microseconds.
     pub overhead_p50_us: f64,
+    /// In-process with the thread idle between plans as long as the server's worker was (1
+    /// client only): median, microseconds.
+    pub in_process_paced_p50_us: Option<f64>,
+    /// gRPC median minus the paced in-process median, microseconds.
+    pub overhead_vs_paced_p50_us: Option<f64>,
     /// gRPC: median of the plan's own time on the server, as its planner measured it (the
     /// route's `stats.micros`), microseconds: the rest of a request's time is the transport and
     /// the handler around the plan.
@@ -215,19 +226,24 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
         let costs = reference_costs(&store, &index, &queries)?;
         let before = CLIENTS
             .iter()
-            .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients)))
+            .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients), None))
             .collect::<Result<Vec<_>>>()?;
         (before, costs)
     };
     let served = serve_and_measure(&dir, &queries, &costs, &requests, None)?;
     let pooled_plans = serve_and_measure(&dir, &queries, &costs, &requests, Some(0))?;
-    let after = {
+    let (after, paced) = {
         let store = spade_migrations::open(&dir)?;
         let index = Arc::new(PoseIndex::build(&store)?);
-        CLIENTS
+        let after = CLIENTS
             .iter()
-            .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients)))
-            .collect::<Result<Vec<_>>>()?
+            .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients), None))
+            .collect::<Result<Vec<_>>>()?;
+        let (one_client, _) = &served.samples[0];
+        let idle = percentile(&sorted(&one_client.times), 50)
+            .saturating_sub(percentile(&sorted(&one_client.server_plan), 50));
+        let paced = in_process(&store, &index, &queries, 1, requests(1), Some(idle))?;
+        (after, paced)
     };
     std::fs::remove_dir_all(&dir).ok();
 
@@ -242,6 +258,7 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
         let mut pooled: Vec<Duration> = before.times.iter().chain(&after.times).copied().collect();
         pooled.sort_unstable();
         let grpc_sorted = sorted(&grpc.times);
+        let paced_p50_us = (*clients == 1).then(|| us(percentile(&sorted(&paced.times), 50)));
         let row = GrpcRow {
             targets,
             extra_edges: config.extra_edges,
@@ -256,6 +273,9 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
             in_process_before_p50_us: us(percentile(&sorted(&before.times), 50)),
             in_process_after_p50_us: us(percentile(&sorted(&after.times), 50)),
             overhead_p50_us: us(percentile(&grpc_sorted, 50)) - us(percentile(&pooled, 50)),
+            in_process_paced_p50_us: paced_p50_us,
+            overhead_vs_paced_p50_us: paced_p50_us
+                .map(|paced| us(percentile(&grpc_sorted, 50)) - paced),
             server_plan_p50_us: us(percentile(&sorted(&grpc.server_plan), 50)),
             empty_call_p50_us: us(percentile(&sorted(&empty.times), 50)),
             route_bytes_p50: served.route_bytes_p50,
@@ -264,11 +284,14 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
         };
         eprintln!(
             "grpc {targets} targets, {clients} clients: p50 {:.0} us (in-process {:.0}), \
-             overhead {:.0} us, plan on the server {:.0} us, {:.0} plans/s; empty call {:.0} us; \
-             route {} bytes; plans on the blocking pool: p50 {:.0} us, {:.0} plans/s",
+             overhead {:.0} us (over the paced in-process plan: {}), plan on the server {:.0} us, \
+             {:.0} plans/s; empty call {:.0} us; route {} bytes; plans on the blocking pool: \
+             p50 {:.0} us, {:.0} plans/s",
             row.grpc_p50_us,
             row.in_process_p50_us,
             row.overhead_p50_us,
+            row.overhead_vs_paced_p50_us
+                .map_or("-".to_owned(), |overhead| format!("{overhead:.0} us")),
             row.server_plan_p50_us,
             row.grpc_plans_per_s,
             row.empty_call_p50_us,
@@ -297,13 +320,14 @@ fn reference_costs(store: &Store, index: &Arc<PoseIndex>, queries: &[Query]) -> 
 }
 
 /// `clients` threads, each with its own spade planner over `store`, each planning every query
-/// once and then `requests` of them back to back.
+/// once and then `requests` of them: back to back, or each after sleeping `idle_between`.
 fn in_process(
     store: &Store,
     index: &Arc<PoseIndex>,
     queries: &[Query],
     clients: usize,
     requests: usize,
+    idle_between: Option<Duration>,
 ) -> Result<Samples> {
     let options = PlanOptions::default();
     let start_line = Barrier::new(clients + 1);
@@ -320,6 +344,9 @@ fn in_process(
                     let mut times = Vec::with_capacity(requests);
                     for i in 0..requests {
                         let query = &queries[(client + i) % queries.len()];
+                        if let Some(idle) = idle_between {
+                            std::thread::sleep(idle);
+                        }
                         let started = Instant::now();
                         planner.plan(store, query.start, &query.goal, options)?;
                         times.push(started.elapsed());
