@@ -12,10 +12,10 @@
 //!    machine between the steps shows (the in-process figures pool both runs);
 //! 4. **in-process, paced** (1 client): step 1 again, but the thread sleeps between two plans as
 //!    long as the server's worker waited between two gRPC plans (the 1-client gRPC median minus
-//!    the server's plan median). A CPU that idles between requests plans slower: on a VM whose
-//!    idle vCPUs halt, the plan on the server's worker costs 1.4-1.9 times the back-to-back plan.
-//!    This run shows how much of the gRPC request's added time the idling costs by itself,
-//!    without any gRPC; the goal is read against the back-to-back figures.
+//!    the server's plan median). The plan on the server's worker has cost 1.2-2 times the
+//!    back-to-back plan on this VM, whose idle vCPUs halt; this run shows how much of that the
+//!    idling costs by itself, without any gRPC. The goal is read against the back-to-back
+//!    figures.
 //!
 //! Queries are the planner suite's cross-city `GoTo <target>` queries, request `i` of client `c`
 //! asking query `(c + i) mod n`. Every client first plans every query once (warm-up: caches,
