@@ -11,6 +11,7 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    quiet_on_closed_stdout();
     let cli = match spade_cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(error) if error.use_stderr() => {
@@ -45,4 +46,27 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// Ends the process quietly, with success, when a print finds stdout closed: the reader of a
+/// pipe stopped reading (`spade navigate ... | head -1`), as `yes | head -1` ends `yes`.
+/// `println!` panics on that error, and the default hook would print a panic and a backtrace.
+/// Stopping here is as safe as a kill: every write this binary has acknowledged or printed is
+/// durable already, and sled recovers the rest at the next open.
+fn quiet_on_closed_stdout() {
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied());
+        let closed_stdout = message.is_some_and(|message| {
+            message.starts_with("failed printing to stdout") && message.contains("os error 32")
+        });
+        if closed_stdout {
+            std::process::exit(0);
+        }
+        default_hook(info);
+    }));
 }

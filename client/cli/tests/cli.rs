@@ -174,6 +174,34 @@ fn nodes_filters_and_sorts_by_id() {
 }
 
 #[test]
+fn a_reader_that_stops_reading_ends_spade_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("city");
+    generate(&db, 120, 3, 0);
+    // A listing far larger than a pipe's buffer: `spade nodes` is still printing when the
+    // reader goes away, as with `spade nodes --db DIR | head -1`.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_spade"))
+        .args(["nodes", "--db", &db.display().to_string()])
+        .env_remove("SPADE_LOG")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run spade");
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut first)
+        .expect("the first line");
+    assert!(first.contains("target"), "{first:?}");
+    let output = child.wait_with_output().expect("spade ends");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(output.status.success(), "{output:?}");
+}
+
+#[test]
 fn bad_arguments_and_missing_stores_are_one_line_errors() {
     let dir = tempfile::tempdir().expect("tempdir");
     let missing = dir.path().join("nothing-here").display().to_string();
