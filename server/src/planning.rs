@@ -71,8 +71,9 @@ fn timeout_status(limit: Duration) -> Status {
     )
 }
 
-/// Plans `goal` from `start` with `planner`, gives the planner back to `state`, and answers with
-/// the route and the revision it was planned at.
+/// Plans `goal` from `start` with `planner`, gives the planner back to `state` (a planner dropped
+/// on a store error is only a planner not reused), and answers with the route and the revision
+/// it was planned at.
 fn plan_with(
     state: &State,
     mut planner: Planner,
@@ -80,10 +81,10 @@ fn plan_with(
     goal: &str,
     options: &PlanOptions,
 ) -> Result<v1::PlanResponse, Status> {
-    let revision = state.store.revision().map_err(status::store);
+    let revision = state.store.revision().map_err(status::store)?;
     let route = planner.plan(&state.scene(), start, goal, options);
     state.give_back(planner);
-    let (revision, route) = (revision?, route.map_err(|error| status::plan(&error))?);
+    let route = route.map_err(|error| status::plan(&error))?;
     Ok(v1::PlanResponse {
         route: Some(route_to_wire(&route)),
         revision,
