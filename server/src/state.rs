@@ -20,8 +20,9 @@ struct IndexEntry {
 }
 
 /// The most planners kept between plans: as many as plan at once on a busy server of a few
-/// cores. A spade planner keeps buffers of its largest search (a few MB on a city of 10,000
-/// targets); a flat one, of the whole pose layer.
+/// cores. A planner keeps 28 bytes per node of the largest graph it has searched: about 280 KB
+/// for a spade planner on a city of 10,000 targets (its target graph), more for a flat one (the
+/// whole pose layer).
 const IDLE_PLANNERS: usize = 8;
 
 /// `mutex`, locked; a panic while it was held left it consistent (the lists are only pushed to,
@@ -47,8 +48,8 @@ pub(crate) struct State {
     flat_planners: Mutex<Vec<Planner>>,
     /// Planners between two plans ([`State::planner`], [`State::give_back`]): a plan reuses one's
     /// search buffers, sized to the largest graph it has searched, instead of allocating and
-    /// zeroing them anew (a fresh spade planner's plan took 20-40 % longer at 1,000 targets,
-    /// BENCHMARKS.md).
+    /// zeroing them anew (a fresh spade planner's plan took 117 against 109 µs at 1,000 targets,
+    /// 1,003 against 969 µs at 10,000: BENCHMARKS.md).
     idle_planners: Mutex<Vec<Planner>>,
     writes_in_flight: AtomicUsize,
     writes_done: Notify,
