@@ -107,10 +107,12 @@ pub struct BlockedEdge {
 }
 
 /// A status write committed but maybe not yet durable: its revision and the edges it
-/// blocked (the first is named by an error).
+/// blocked.
 #[derive(Debug)]
 struct Unflushed {
     revision: u64,
+    /// The first of `blocked`: an error of the write names it.
+    first: EdgeId,
     blocked: Vec<BlockedEdge>,
 }
 
@@ -780,7 +782,11 @@ impl Navigation {
             .map_err(write_error(first));
         self.spent.write_micros += micros_since(started);
         let revision = committed?;
-        Ok(Some(Unflushed { revision, blocked }))
+        Ok(Some(Unflushed {
+            revision,
+            first,
+            blocked,
+        }))
     }
 
     /// Waits until the write of [`Navigation::commit_all`] (if it wrote anything) is durable,
@@ -795,13 +801,9 @@ impl Navigation {
             return Ok(());
         };
         let started = Instant::now();
-        let first = unflushed
-            .blocked
-            .first()
-            .map_or(EdgeId(0), |edge| edge.edge_id);
         let flushed = scene
             .wait_flushed(unflushed.revision)
-            .map_err(write_error(first));
+            .map_err(write_error(unflushed.first));
         self.spent.write_micros += micros_since(started);
         flushed?;
         for edge in unflushed.blocked {

@@ -239,7 +239,12 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
             .iter()
             .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients), None))
             .collect::<Result<Vec<_>>>()?;
-        let (one_client, _) = &served.samples[0];
+        let one_client = CLIENTS
+            .iter()
+            .position(|&clients| clients == 1)
+            .and_then(|at| served.samples.get(at))
+            .map(|(plans, _)| plans)
+            .context("the suite measures one client")?;
         let idle = percentile(&sorted(&one_client.times), 50)
             .saturating_sub(percentile(&sorted(&one_client.server_plan), 50));
         let paced = in_process(&store, &index, &queries, 1, requests(1), Some(idle))?;
