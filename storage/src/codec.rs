@@ -2,7 +2,7 @@
 //!
 //! sled returns values at whatever alignment its pages give (8 mod 16 for most, 2 mod 16 for
 //! values stored inline), while rkyv's checked access needs the archive's own alignment. Every
-//! read therefore copies the value into an [`AlignedVec`] first (~33 ns for a node) and then
+//! read therefore copies the value into an [`AlignedVec`] first (one small memcpy) and then
 //! validates it: a value that does not check is reported as corrupt, never trusted.
 
 use rkyv::api::high::{HighSerializer, HighValidator};

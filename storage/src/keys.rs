@@ -69,8 +69,8 @@ pub mod tree {
 /// sled keeps up to 16 entries in a leaf and reads or rewrites a leaf whole: a status change
 /// committed after a bulk load landed in a leaf beside the load's last change records, a few
 /// megabytes each, so the first status writes of a session read those megabytes back and
-/// rewrote them (35 to 60 ms for one write at 10,000 targets, against about 1 ms; BENCHMARKS.md).
-/// With small records apart, a `changes` leaf stays under 16 x 4 KiB.
+/// rewrote them, at many times the cost of the write itself (the replanning suite's status
+/// writes, BENCHMARKS.md). With small records apart, a `changes` leaf stays under 16 x 4 KiB.
 pub const LARGE_CHANGE_BYTES: usize = 4 * 1024;
 
 /// Names of the `meta` tree's entries.

@@ -27,10 +27,10 @@ pub const CACHE_DIR: &str = "cache";
 /// * The **cache** database (its `cache` subfolder, [`CACHE_DIR`]) holds what readers compute
 ///   from the records and keep for the next read or the next process: the layer snapshots and
 ///   the derived data. It is never flushed by a write batch, so what a read stores does not
-///   ride on the next durable write's flush (in a mission at 10,000 targets it made that flush
-///   carry tens of kilobytes to megabytes; BENCHMARKS.md). Losing any of it loses nothing:
-///   every entry is stamped and rebuilt when missing, stale or damaged, and a cache database
-///   that does not open is removed and started again.
+///   ride on the next durable write's flush (the replanning suite's mission writes,
+///   BENCHMARKS.md). Losing any of it loses nothing: every entry is stamped and rebuilt when
+///   missing, stale or damaged, and a cache database that does not open is removed and
+///   started again.
 #[derive(Clone)]
 pub struct RawStore {
     db: sled::Db,

@@ -1,8 +1,8 @@
 //! Layer snapshots: a projected local graph as an rkyv-archived CSR.
 //!
 //! The planner reads a snapshot without deserialising it. sled hands values back at arbitrary
-//! alignment, so [`LayerSnapshot::from_bytes`] copies them into an aligned buffer (one memcpy,
-//! ~8.5 ms for 60 MB) and validates the archive once before anything reads it.
+//! alignment, so [`LayerSnapshot::from_bytes`] copies them into an aligned buffer (one memcpy)
+//! and validates the archive once before anything reads it.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -54,7 +54,7 @@ impl LayerSnapshot {
         Ok(snapshot)
     }
 
-    /// The archived graph, read in place (validated again: microseconds even for 60 MB).
+    /// The archived graph, read in place (validated again, which copies nothing).
     ///
     /// # Errors
     /// [`Error::Corrupt`] if the archive does not validate.
