@@ -26,7 +26,8 @@ impl std::fmt::Display for Entity {
 /// Everything the store can refuse or fail at.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// The embedded database failed (I/O, a corrupt file, another process holding the lock).
+    /// The embedded database failed (I/O, a corrupt file, another process holding the lock);
+    /// [`Error::is_data_loss`] tells a corrupt file from the rest.
     #[error("storage engine: {0}")]
     Engine(#[from] sled::Error),
     /// Another process (or another open handle in this one) holds the store.
@@ -35,13 +36,15 @@ pub enum Error {
         /// The store's folder.
         path: std::path::PathBuf,
     },
-    /// A sled transaction failed to commit.
+    /// A sled transaction did not run: a write to a tree the store does not have, or an abort.
+    /// What sled itself fails at while it commits (I/O, a corrupt file) is an [`Error::Engine`].
     #[error("transaction failed: {reason}")]
     Transaction {
         /// What sled said.
         reason: String,
     },
-    /// A stored value does not decode: the store is corrupt.
+    /// A stored value does not decode (rkyv validation fails, a key, counter or stamp has the
+    /// wrong length): the store is corrupt.
     #[error("corrupt store: {what}: {reason}")]
     Corrupt {
         /// Which value.
@@ -304,6 +307,18 @@ impl Error {
                 | Error::SchemaTooNew { .. }
                 | Error::SchemaOutdated { .. }
                 | Error::FormatMismatch { .. }
+        )
+    }
+
+    /// Whether a stored record is damaged: sled found its files corrupt ([`Error::Engine`]
+    /// holding `sled::Error::Corruption`), or a stored value or index entry does not decode
+    /// ([`Error::Corrupt`]). What was written is then lost or unreadable, not only out of reach
+    /// for now: a service reports it as data loss, apart from an I/O failure (any other
+    /// [`Error::Engine`]) or a held lock ([`Error::Locked`]), which may pass.
+    pub fn is_data_loss(&self) -> bool {
+        matches!(
+            self,
+            Error::Corrupt { .. } | Error::Engine(sled::Error::Corruption { .. })
         )
     }
 }

@@ -6,6 +6,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use sled::Transactional;
+use sled::transaction::TransactionError;
 use spade_model::{EdgeId, Scope};
 
 use crate::batch::{self, Prepared};
@@ -37,7 +38,8 @@ impl Store {
     ///
     /// # Errors
     /// The first validation error, naming the offending id and field; then nothing has been
-    /// written. [`Error::Engine`] / [`Error::Transaction`] if the commit or the flush fails.
+    /// written. [`Error::Engine`] if the commit or the flush fails ([`Error::is_data_loss`]
+    /// tells a corrupt file from an I/O failure).
     pub fn apply(&self, batch: &WriteBatch) -> Result<Commit> {
         self.apply_with(batch, Flush::Now)
     }
@@ -260,8 +262,13 @@ impl Store {
                 }
                 Ok::<(), sled::transaction::ConflictableTransactionError<()>>(())
             })
-            .map_err(|error| Error::Transaction {
-                reason: format!("{error:?}"),
+            .map_err(|error| match error {
+                // sled's own failure stays an engine error, so that a corrupt file is told
+                // from an I/O failure (`Error::is_data_loss`).
+                TransactionError::Storage(error) => Error::Engine(error),
+                TransactionError::Abort(()) => Error::Transaction {
+                    reason: "aborted".to_owned(),
+                },
             })
     }
 }

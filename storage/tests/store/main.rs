@@ -136,3 +136,33 @@ fn a_store_newer_than_the_code_is_refused() {
     );
     assert!(error.to_string().contains("newer"), "{error}");
 }
+
+#[test]
+fn a_damaged_record_is_data_loss_and_an_io_failure_or_a_refusal_is_not() {
+    use spade_storage::keys::{self, meta, tree};
+    use spade_storage::{Error, WriteBatch};
+
+    let (_dir, store) = open_temp();
+    store.apply(&small_city()).expect("valid batch");
+    let mut batch = WriteBatch::new("test");
+    batch.delete_node(NodeId(999));
+    let refused = store.apply(&batch).expect_err("no such node");
+    assert!(!refused.is_data_loss(), "{refused}");
+    let io = Error::Engine(sled::Error::Io(std::io::Error::other("disk gone")));
+    assert!(!io.is_data_loss(), "{io}");
+    let corrupt_file = Error::Engine(sled::Error::Corruption { at: None, bt: () });
+    assert!(corrupt_file.is_data_loss(), "{corrupt_file}");
+
+    let nodes = store.raw().tree(tree::NODES).expect("tree");
+    nodes
+        .insert(&keys::id(1), &[0xff; 3])
+        .expect("damage a node");
+    let node = store.node(NodeId(1)).expect_err("undecodable node");
+    assert!(node.is_data_loss(), "{node}");
+    let meta_tree = store.raw().tree(tree::META).expect("tree");
+    meta_tree
+        .insert(meta::REVISION, &[1])
+        .expect("damage the revision");
+    let revision = store.revision().expect_err("short revision counter");
+    assert!(revision.is_data_loss(), "{revision}");
+}
