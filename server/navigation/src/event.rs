@@ -1,6 +1,7 @@
 //! What a navigation session reports: one event per planning or repair decision.
 
 use std::fmt;
+use std::time::Instant;
 
 use spade_model::{EdgeId, NodeId};
 
@@ -106,6 +107,11 @@ impl EventTiming {
         self.write_micros += other.write_micros;
         self.plan_micros += other.plan_micros;
     }
+}
+
+/// Microseconds since `started`, for an [`EventTiming`] part or an [`Event::micros`].
+pub(crate) fn micros_since(started: Instant) -> u64 {
+    u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX)
 }
 
 /// One event of a session's log.
