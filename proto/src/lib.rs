@@ -34,4 +34,4 @@ pub mod rpc {
 /// The encoded file descriptor set of every SPADE proto, for server reflection.
 pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("spade_descriptor");
 
-pub use convert::{WireError, WireResult};
+pub use convert::{WireError, WireErrorKind, WireResult};

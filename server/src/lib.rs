@@ -39,74 +39,105 @@ use spade_proto::v1::{
 };
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tonic::Status;
 use tonic::transport::server::TcpIncoming;
 
 pub mod config;
+mod error;
 mod navigate;
 mod obstructions;
 mod planning;
 pub mod pose_index;
 mod scene_graph;
 mod state;
-mod status;
 mod store_service;
 mod tasks;
 
 pub use config::{Config, DEFAULT_ADDR, Limits};
+pub use error::{Result, ServerError};
+
+use error::RpcError;
 
 /// How long shutdown waits for writes in flight before it flushes anyway.
 const WRITE_DRAIN: Duration = Duration::from_secs(30);
 
-/// What serving can fail at.
-#[derive(Debug, thiserror::Error)]
-pub enum ServerError {
-    /// The configuration is unusable.
-    #[error("config: {reason}")]
-    Config {
-        /// What is wrong, naming the field.
-        reason: String,
-    },
-    /// The listener could not be bound.
-    #[error("cannot listen")]
-    Bind(#[source] std::io::Error),
-    /// The store could not be opened, migrated, read or flushed.
-    #[error("store")]
-    Store(#[from] spade_storage::Error),
-    /// The planner's index of the map could not be built.
-    #[error("building the planner's index")]
-    Index(#[from] spade_planner::PlanError),
-    /// Server reflection could not be set up from the descriptors.
-    #[error("server reflection")]
-    Reflection(#[from] tonic_reflection::server::Error),
-    /// The transport failed.
-    #[error("transport")]
-    Transport(#[from] tonic::transport::Error),
-    /// A blocking task of the server failed.
-    #[error("a server task failed")]
-    Task(#[from] tokio::task::JoinError),
-}
-
-/// The server's result type.
-pub type Result<T, E = ServerError> = std::result::Result<T, E>;
-
 /// Runs `work` on tokio's blocking pool: sled and the planner never run on the async executor.
-pub(crate) async fn blocking<T, F>(work: F) -> Result<T, Status>
+pub(crate) async fn blocking<T, F>(work: F) -> Result<T, RpcError>
 where
     T: Send + 'static,
-    F: FnOnce() -> Result<T, Status> + Send + 'static,
+    F: FnOnce() -> Result<T, RpcError> + Send + 'static,
 {
-    tokio::task::spawn_blocking(work)
-        .await
-        .map_err(status::join)?
+    tokio::task::spawn_blocking(work).await?
 }
 
 /// The connections of `listener`, with `TCP_NODELAY` set on each. `Server::tcp_nodelay` does not
 /// apply to a listener given to `serve_with_incoming`, and with Nagle's algorithm on, a response
-/// written in more than one piece waited for the client's delayed ACK: every unary call took
-/// about 44 ms on loopback (`spade bench --suite grpc`, BENCHMARKS.md).
+/// written in more than one piece waits for the client's delayed ACK (the gRPC suite,
+/// BENCHMARKS.md).
 fn incoming(listener: TcpListener) -> TcpIncoming {
     TcpIncoming::from(listener).with_nodelay(Some(true))
+}
+
+/// Plans that may run on the async workers at once: at most all but one of them (none outside a
+/// runtime), and at most [`Limits::plans_on_workers`].
+fn inline_plans(limits: &Limits) -> usize {
+    let spare_workers = tokio::runtime::Handle::try_current().map_or(0, |runtime| {
+        runtime.metrics().num_workers().saturating_sub(1)
+    });
+    limits
+        .plans_on_workers
+        .map_or(spare_workers, |most| most.min(spare_workers))
+}
+
+/// The five `spade.v1` services over one server's state: what [`serve`] answers, and what the
+/// handler tests call without the network.
+#[doc(hidden)]
+pub struct Services {
+    /// `spade.v1.SceneGraph`.
+    pub scene_graph: scene_graph::SceneGraphService,
+    /// `spade.v1.Planner`.
+    pub planner: planning::PlannerService,
+    /// `spade.v1.Obstructions`.
+    pub obstructions: obstructions::ObstructionsService,
+    /// `spade.v1.Tasks`.
+    pub tasks: tasks::TasksService,
+    /// `spade.v1.Store`.
+    pub store: store_service::StoreService,
+    /// Sends true when the server shuts down: navigation streams end.
+    stop: watch::Sender<bool>,
+}
+
+impl Services {
+    /// The services over `store` with `limits`, as [`serve`] builds them, for tests that call
+    /// the handlers directly.
+    ///
+    /// # Errors
+    /// [`ServerError::Config`] for unusable limits; [`ServerError::Index`] if the map is
+    /// inconsistent.
+    #[doc(hidden)]
+    pub fn open(store: spade_storage::Store, limits: Limits) -> Result<Services> {
+        limits.validate()?;
+        let (stop, stopping) = watch::channel(false);
+        let inline_plans = inline_plans(&limits);
+        let state = state::State::new(store, limits, stopping, inline_plans)?;
+        Ok(Services::over(&Arc::new(state), stop))
+    }
+
+    /// Ends the navigation streams, as shutdown does.
+    #[doc(hidden)]
+    pub fn shut_down(&self) {
+        let _ = self.stop.send(true);
+    }
+
+    fn over(state: &Arc<state::State>, stop: watch::Sender<bool>) -> Services {
+        Services {
+            scene_graph: scene_graph::SceneGraphService::new(state.clone()),
+            planner: planning::PlannerService::new(state.clone()),
+            obstructions: obstructions::ObstructionsService::new(state.clone()),
+            tasks: tasks::TasksService::new(state.clone()),
+            store: store_service::StoreService::new(state.clone()),
+            stop,
+        }
+    }
 }
 
 /// Serves the store of `config` on `listener` until `shutdown` resolves; then finishes the calls
@@ -125,15 +156,7 @@ pub async fn serve(
     let (stop, stopping) = watch::channel(false);
     let db = config.db.clone();
     let limits = config.limits.clone();
-    // Plans that may run on the async workers at once: at most all but one of them.
-    let spare_workers = tokio::runtime::Handle::current()
-        .metrics()
-        .num_workers()
-        .saturating_sub(1);
-    let inline_plans = config
-        .limits
-        .plans_on_workers
-        .map_or(spare_workers, |most| most.min(spare_workers));
+    let inline_plans = inline_plans(&config.limits);
     let state = tokio::task::spawn_blocking(move || -> Result<state::State> {
         let store = spade_migrations::open(&db)?;
         Ok(state::State::new(store, limits, stopping, inline_plans)?)
@@ -172,6 +195,14 @@ pub async fn serve(
                 .max_encoding_message_size(bytes)
         };
     }
+    let Services {
+        scene_graph,
+        planner,
+        obstructions,
+        tasks,
+        store,
+        stop,
+    } = Services::over(&state, stop);
     let signal = async move {
         shutdown.await;
         tracing::info!("shutting down: finishing calls in flight");
@@ -183,25 +214,11 @@ pub async fn serve(
         .max_concurrent_streams(Some(config.limits.max_concurrent_streams))
         .add_service(health_service)
         .add_service(reflection)
-        .add_service(sized!(SceneGraphServer::new(
-            scene_graph::SceneGraphService {
-                state: state.clone()
-            }
-        )))
-        .add_service(sized!(PlannerServer::new(planning::PlannerService {
-            state: state.clone()
-        })))
-        .add_service(sized!(ObstructionsServer::new(
-            obstructions::ObstructionsService {
-                state: state.clone()
-            }
-        )))
-        .add_service(sized!(TasksServer::new(tasks::TasksService {
-            state: state.clone()
-        })))
-        .add_service(sized!(StoreServer::new(store_service::StoreService {
-            state: state.clone()
-        })))
+        .add_service(sized!(SceneGraphServer::new(scene_graph)))
+        .add_service(sized!(PlannerServer::new(planner)))
+        .add_service(sized!(ObstructionsServer::new(obstructions)))
+        .add_service(sized!(TasksServer::new(tasks)))
+        .add_service(sized!(StoreServer::new(store)))
         .serve_with_incoming_shutdown(incoming(listener), signal)
         .await?;
 

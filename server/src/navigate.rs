@@ -19,9 +19,9 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Status, Streaming};
 
+use crate::error::RpcError;
 use crate::planning::options;
 use crate::state::{NavigationSlot, State};
-use crate::status;
 
 /// Messages buffered towards a client that reads slowly.
 const OUTBOX: usize = 64;
@@ -40,13 +40,12 @@ const DETOUR_MAX_EXPANSIONS: u64 = 2_000;
 pub(crate) fn open(
     state: Arc<State>,
     inbound: Streaming<v1::NavigateRequest>,
-) -> Result<ReceiverStream<Result<v1::NavigateResponse, Status>>, Status> {
-    let Some(slot) = NavigationSlot::take(&state) else {
-        return Err(Status::resource_exhausted(format!(
-            "{} navigation streams are open, this server's limit: close one first",
-            state.limits.max_navigations
-        )));
-    };
+) -> Result<ReceiverStream<Result<v1::NavigateResponse, Status>>, RpcError> {
+    let slot = state
+        .navigation_slot()
+        .ok_or(RpcError::TooManyNavigations {
+            limit: state.navigations_limit(),
+        })?;
     let (outbox, receiver) = mpsc::channel(OUTBOX);
     tokio::spawn(run(state, slot, inbound, outbox));
     Ok(ReceiverStream::new(receiver))
@@ -82,7 +81,7 @@ async fn run(
         let message = tokio::select! {
             message = inbound.message() => message,
             _ = shutdown.changed() => {
-                let _ = outbox.send(Err(Status::unavailable("the server is shutting down"))).await;
+                let _ = outbox.send(Err(RpcError::ShuttingDown.into())).await;
                 break;
             }
             () = outbox.closed() => break,
@@ -113,7 +112,7 @@ async fn run(
         let handled = match handled {
             Ok(handled) => handled,
             Err(error) => {
-                let _ = outbox.send(Err(status::join(error))).await;
+                let _ = outbox.send(Err(RpcError::from(error).into())).await;
                 break;
             }
         };
@@ -168,7 +167,7 @@ fn result(
 fn navigation_failure(error: &NavigationError, field: &str) -> (v1::PlanFailure, bool) {
     match error {
         NavigationError::Plan(plan) => {
-            let (_, mut failure) = plan_failure(plan);
+            let mut failure = plan_failure(plan);
             if failure.field.is_empty() {
                 field.clone_into(&mut failure.field);
             }
@@ -231,14 +230,16 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
             },
         },
         In::RobotState(pose) => with_goal(goal, seq, "robot_state", |goal| {
-            let pose = robot_pose_from_wire(&Some(pose), "robot_state")
-                .map_err(|error| Box::new(rejected(goal.seq, &error.field, &error.reason)))?;
+            let pose = robot_pose_from_wire(&Some(pose), "robot_state").map_err(|error| {
+                Box::new(rejected(goal.seq, &error.field, &error.kind.to_string()))
+            })?;
             let mut scene = state.scene();
             Ok(goal.navigation.robot_localised(&mut scene, pose))
         }),
         In::Obstruction(report) => with_goal(goal, seq, "obstruction", |goal| {
-            let obstruction = obstruction_from_wire(&report, "obstruction")
-                .map_err(|error| Box::new(rejected(goal.seq, &error.field, &error.reason)))?;
+            let obstruction = obstruction_from_wire(&report, "obstruction").map_err(|error| {
+                Box::new(rejected(goal.seq, &error.field, &error.kind.to_string()))
+            })?;
             if let spade_navigation::Obstruction::Points(points) = &obstruction
                 && points.len() > state.limits.max_points_per_report
             {
@@ -260,8 +261,9 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
             Ok(outcome)
         }),
         In::Clear(aabb) => with_goal(goal, seq, "clear", |goal| {
-            let (min_m, max_m) = aabb_from_wire(&Some(aabb), "clear")
-                .map_err(|error| Box::new(rejected(goal.seq, &error.field, &error.reason)))?;
+            let (min_m, max_m) = aabb_from_wire(&Some(aabb), "clear").map_err(|error| {
+                Box::new(rejected(goal.seq, &error.field, &error.kind.to_string()))
+            })?;
             let mut scene = state.scene();
             let outcome = goal
                 .navigation
@@ -332,7 +334,7 @@ fn start(state: &State, request: &v1::NavigateGoal, seq: u64) -> Handled {
     };
     let start = match robot_pose_from_wire(&request.start, "start") {
         Ok(start) => start,
-        Err(error) => return invalid(&error.field, error.reason),
+        Err(error) => return invalid(&error.field, error.kind.to_string()),
     };
     let or_default = |value: f64, default: f64| if value == 0.0 { default } else { value };
     let speed_m_per_s = or_default(request.speed_m_per_s, DEFAULT_SPEED_M_PER_S);
@@ -356,7 +358,7 @@ fn start(state: &State, request: &v1::NavigateGoal, seq: u64) -> Handled {
     config.search.max_expansions = DETOUR_MAX_EXPANSIONS;
     let planner = match state.planner(PlannerKind::Spade) {
         Ok(planner) => planner,
-        Err(error) => return failed(plan_failure(&error).1),
+        Err(error) => return failed(plan_failure(&error)),
     };
     let mut scene = state.scene();
     match Navigation::start(&mut scene, planner, config, &request.goal, start) {

@@ -11,24 +11,41 @@ use std::sync::Arc;
 use spade_geometry::{MapConfig, OccupancyMap, Robot};
 use spade_model::{EdgeId, Layer, Relation, TraversalStatus};
 use spade_proto::convert::{aabb_from_wire, points_from_wire, status_from_wire};
-use spade_proto::v1::{self, obstructions_server::Obstructions, report_obstacle_request::Obstacle};
+use spade_proto::v1::{
+    self, obstructions_server::Obstructions, report_obstacle_request::Obstacle as ReportedObstacle,
+};
 use spade_storage::{STATUS_SESSION, WriteBatch};
 use tonic::{Request, Response, Status};
 
+use crate::blocking;
+use crate::error::{InRequest, RpcError};
 use crate::state::State;
-use crate::{blocking, status};
 
 const DEFAULT_RADIUS_M: f64 = 0.3;
 const RESOLUTION_M: f64 = 0.2;
 
-pub(crate) struct ObstructionsService {
-    pub state: Arc<State>,
+/// `spade.v1.Obstructions` over one server's state.
+pub struct ObstructionsService {
+    state: Arc<State>,
+}
+
+impl ObstructionsService {
+    pub(crate) fn new(state: Arc<State>) -> ObstructionsService {
+        ObstructionsService { state }
+    }
 }
 
 /// What the obstacle is, in the map frame.
 enum Shape {
     Box([f64; 3], [f64; 3]),
     Points(Vec<[f64; 3]>),
+}
+
+/// A shape and where in the request it is: the message and field its errors name.
+struct Obstacle {
+    shape: Shape,
+    message: &'static str,
+    field: &'static str,
 }
 
 impl Shape {
@@ -50,43 +67,57 @@ impl Shape {
     }
 }
 
-fn robot(radius_m: f64, message: &str) -> Result<Robot, Status> {
+fn robot(radius_m: f64, message: &'static str) -> Result<Robot, RpcError> {
     let radius_m = if radius_m == 0.0 {
         DEFAULT_RADIUS_M
     } else {
         radius_m
     };
-    Robot::capsule(radius_m, (2.0 * radius_m).max(1.2))
-        .map_err(|error| status::invalid(message, "robot_radius_m", error))
+    Robot::capsule(radius_m, (2.0 * radius_m).max(1.2)).map_err(|source| RpcError::Geometry {
+        message,
+        field: "robot_radius_m",
+        source,
+    })
 }
 
-fn check_extent(
-    (min, max): ([f64; 3], [f64; 3]),
-    limit_m: f64,
-    message: &str,
-    field: &str,
-) -> Result<(), Status> {
-    for (axis, name) in ["x", "y", "z"].iter().enumerate() {
-        let extent = max[axis] - min[axis];
-        if extent > limit_m {
-            return Err(Status::resource_exhausted(format!(
-                "spade.v1.{message}.{field}: {extent} m along {name}, more than this server's \
-                 limit of {limit_m} m: report it in parts"
-            )));
+impl Obstacle {
+    /// The obstacle, unless it is larger than `limit_m` along an axis.
+    fn within(self, limit_m: f64) -> Result<Obstacle, RpcError> {
+        let (min, max) = self.shape.bounds();
+        for (axis, name) in ["x", "y", "z"].into_iter().enumerate() {
+            let extent_m = max[axis] - min[axis];
+            if extent_m > limit_m {
+                return Err(RpcError::ObstacleTooLarge {
+                    message: self.message,
+                    field: self.field,
+                    axis: name,
+                    extent_m,
+                    limit_m,
+                });
+            }
+        }
+        Ok(self)
+    }
+
+    /// What the geometric layer refused of it.
+    fn refused(&self, source: spade_geometry::GeometryError) -> RpcError {
+        RpcError::Geometry {
+            message: self.message,
+            field: self.field,
+            source,
         }
     }
-    Ok(())
 }
 
 /// The traversable pose edges near `shape` whose stretch the robot, swept along it, would
 /// collide with the shape; of status `wanted` only.
 fn edges_meeting(
     state: &State,
-    shape: &Shape,
+    obstacle: &Obstacle,
     robot: &Robot,
     wanted: impl Fn(&TraversalStatus) -> bool,
-) -> Result<Vec<spade_model::Edge>, Status> {
-    let (min, max) = shape.bounds();
+) -> Result<Vec<spade_model::Edge>, RpcError> {
+    let (min, max) = obstacle.shape.bounds();
     let centre = [0, 1, 2].map(|axis| 0.5 * (min[axis] + max[axis]));
     let half = [0, 1, 2].map(|axis| 0.5 * (max[axis] - min[axis]));
     let reach = robot
@@ -99,26 +130,24 @@ fn edges_meeting(
         half_extents_m: half.map(|half| half + reach + 1.0),
         ..MapConfig::default()
     };
-    let invalid = |error: spade_geometry::GeometryError| {
-        Status::invalid_argument(format!("the obstacle: {error}"))
+    let refused = |error| obstacle.refused(error);
+    let mut map = OccupancyMap::new(config, centre).map_err(refused)?;
+    match &obstacle.shape {
+        Shape::Box(min, max) => map.insert_box(*min, *max).map_err(refused)?,
+        Shape::Points(points) => map.insert_points(points).map_err(refused)?,
     };
-    let mut map = OccupancyMap::new(config, centre).map_err(invalid)?;
-    match shape {
-        Shape::Box(min, max) => map.insert_box(*min, *max).map_err(invalid)?,
-        Shape::Points(points) => map.insert_points(points).map_err(invalid)?,
-    };
-    let index = state.index().map_err(|error| status::plan(&error))?;
+    let index = state.index()?;
     let half_diagonal = half.iter().map(|half| half * half).sum::<f64>().sqrt();
     let radius = half_diagonal + state.limits.max_pose_edge_m;
     let poses = index.nodes_within(centre, radius, Some(Layer::Pose), usize::MAX);
     let mut seen = BTreeSet::new();
     let mut meeting = Vec::new();
     for (pose, _) in poses {
-        for edge_id in state.store.edges_of(pose).map_err(status::store)? {
+        for edge_id in state.store.edges_of(pose)? {
             if !seen.insert(edge_id) {
                 continue;
             }
-            let Some(edge) = state.store.edge(edge_id).map_err(status::store)? else {
+            let Some(edge) = state.store.edge(edge_id)? else {
                 continue;
             };
             let Relation::Traversable { status, .. } = &edge.relation else {
@@ -133,7 +162,7 @@ fn edges_meeting(
             }
             let check = map
                 .check_route(robot, &[src.position, dst.position])
-                .map_err(invalid)?;
+                .map_err(refused)?;
             if !check.is_free() {
                 meeting.push(edge);
             }
@@ -148,7 +177,7 @@ fn write_statuses(
     edges: Vec<spade_model::Edge>,
     status_to: TraversalStatus,
     reason: &str,
-) -> Result<v1::StatusChange, Status> {
+) -> Result<v1::StatusChange, RpcError> {
     let mut batch = WriteBatch::new(STATUS_SESSION).with_reason(reason);
     let mut ids: Vec<EdgeId> = Vec::new();
     for mut edge in edges {
@@ -159,10 +188,51 @@ fn write_statuses(
         batch.upsert_edge(edge);
     }
     ids.sort_unstable();
-    let commit = state.store.apply(&batch).map_err(status::store)?;
+    let commit = state.store.apply(&batch)?;
     Ok(v1::StatusChange {
         revision: commit.revision,
         edge_ids: ids.into_iter().map(|edge| edge.0).collect(),
+    })
+}
+
+/// The obstacle of a report: a box, or a cloud of at most `max_points` points.
+fn obstacle_from_wire(
+    obstacle: &Option<ReportedObstacle>,
+    max_points: usize,
+) -> Result<Obstacle, RpcError> {
+    const MESSAGE: &str = "ReportObstacleRequest";
+    let (shape, field) = match obstacle {
+        None => {
+            return Err(RpcError::invalid(
+                MESSAGE,
+                "obstacle",
+                "required: box or points",
+            ));
+        }
+        Some(ReportedObstacle::Box(aabb)) => {
+            let (min, max) = aabb_from_wire(&Some(*aabb), "box").in_request(MESSAGE)?;
+            (Shape::Box(min, max), "box")
+        }
+        Some(ReportedObstacle::Points(cloud)) => {
+            if cloud.points.len() > max_points {
+                return Err(RpcError::TooManyPoints {
+                    message: MESSAGE,
+                    field: "points",
+                    count: cloud.points.len(),
+                    limit: max_points,
+                });
+            }
+            if cloud.points.is_empty() {
+                return Err(RpcError::invalid(MESSAGE, "points", "no points"));
+            }
+            let points = points_from_wire(cloud, "points").in_request(MESSAGE)?;
+            (Shape::Points(points), "points")
+        }
+    };
+    Ok(Obstacle {
+        shape,
+        message: MESSAGE,
+        field,
     })
 }
 
@@ -173,18 +243,17 @@ impl Obstructions for ObstructionsService {
         request: Request<v1::SetEdgeStatusRequest>,
     ) -> Result<Response<v1::StatusChange>, Status> {
         let request = request.into_inner();
-        let status_to = status_from_wire(request.status, "status", None)
-            .map_err(|error| status::wire("SetEdgeStatusRequest", error))?;
+        let status_to =
+            status_from_wire(request.status, "status", None).in_request("SetEdgeStatusRequest")?;
         let edge_id = EdgeId(request.edge_id);
         let state = self.state.clone();
         let guard = state.write_guard();
         let change = blocking(move || {
             let _guard = guard;
-            let before = state.store.revision().map_err(status::store)?;
+            let before = state.store.revision()?;
             let revision = state
                 .store
-                .set_edge_status(edge_id, status_to, &request.reason)
-                .map_err(status::store)?;
+                .set_edge_status(edge_id, status_to, &request.reason)?;
             let changed = revision != before;
             Ok(v1::StatusChange {
                 revision,
@@ -199,50 +268,11 @@ impl Obstructions for ObstructionsService {
         &self,
         request: Request<v1::ReportObstacleRequest>,
     ) -> Result<Response<v1::StatusChange>, Status> {
-        const MESSAGE: &str = "ReportObstacleRequest";
         let request = request.into_inner();
-        let shape = match &request.obstacle {
-            None => {
-                return Err(status::invalid(
-                    MESSAGE,
-                    "obstacle",
-                    "required: box or points",
-                ));
-            }
-            Some(Obstacle::Box(aabb)) => {
-                let (min, max) = aabb_from_wire(&Some(*aabb), "box")
-                    .map_err(|error| status::wire(MESSAGE, error))?;
-                Shape::Box(min, max)
-            }
-            Some(Obstacle::Points(cloud)) => {
-                let limit = self.state.limits.max_points_per_report;
-                if cloud.points.len() > limit {
-                    return Err(Status::resource_exhausted(format!(
-                        "spade.v1.{MESSAGE}.points: {} points, more than this server's limit \
-                         of {limit}",
-                        cloud.points.len()
-                    )));
-                }
-                if cloud.points.is_empty() {
-                    return Err(status::invalid(MESSAGE, "points", "no points"));
-                }
-                Shape::Points(
-                    points_from_wire(cloud, "points")
-                        .map_err(|error| status::wire(MESSAGE, error))?,
-                )
-            }
-        };
-        let field = match &shape {
-            Shape::Box(..) => "box",
-            Shape::Points(_) => "points",
-        };
-        check_extent(
-            shape.bounds(),
-            self.state.limits.max_obstacle_extent_m,
-            MESSAGE,
-            field,
-        )?;
-        let robot = robot(request.robot_radius_m, MESSAGE)?;
+        let limits = &self.state.limits;
+        let obstacle = obstacle_from_wire(&request.obstacle, limits.max_points_per_report)?
+            .within(limits.max_obstacle_extent_m)?;
+        let robot = robot(request.robot_radius_m, obstacle.message)?;
         let reason = if request.reason.is_empty() {
             "obstacle reported".to_owned()
         } else {
@@ -252,7 +282,7 @@ impl Obstructions for ObstructionsService {
         let guard = state.write_guard();
         let change = blocking(move || {
             let _guard = guard;
-            let edges = edges_meeting(&state, &shape, &robot, |status| {
+            let edges = edges_meeting(&state, &obstacle, &robot, |status| {
                 *status != TraversalStatus::Blocked
             })?;
             write_statuses(&state, edges, TraversalStatus::Blocked, &reason)
@@ -267,14 +297,13 @@ impl Obstructions for ObstructionsService {
     ) -> Result<Response<v1::StatusChange>, Status> {
         const MESSAGE: &str = "ClearRegionRequest";
         let request = request.into_inner();
-        let (min, max) = aabb_from_wire(&request.region, "region")
-            .map_err(|error| status::wire(MESSAGE, error))?;
-        check_extent(
-            (min, max),
-            self.state.limits.max_obstacle_extent_m,
-            MESSAGE,
-            "region",
-        )?;
+        let (min, max) = aabb_from_wire(&request.region, "region").in_request(MESSAGE)?;
+        let region = Obstacle {
+            shape: Shape::Box(min, max),
+            message: MESSAGE,
+            field: "region",
+        }
+        .within(self.state.limits.max_obstacle_extent_m)?;
         let robot = robot(request.robot_radius_m, MESSAGE)?;
         let reason = if request.reason.is_empty() {
             "region reported free".to_owned()
@@ -285,7 +314,7 @@ impl Obstructions for ObstructionsService {
         let guard = state.write_guard();
         let change = blocking(move || {
             let _guard = guard;
-            let edges = edges_meeting(&state, &Shape::Box(min, max), &robot, |status| {
+            let edges = edges_meeting(&state, &region, &robot, |status| {
                 *status == TraversalStatus::Blocked
             })?;
             write_statuses(&state, edges, TraversalStatus::Traversable, &reason)

@@ -4,17 +4,25 @@ use std::pin::Pin;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use spade_planner::{PlanOptions, Planner, PlannerKind};
+use spade_planner::{PlanError, PlanOptions, Planner, PlannerKind};
 use spade_proto::convert::{planner_from_wire, robot_pose_from_wire, route_to_wire};
 use spade_proto::v1::{self, planner_server::Planner as PlannerRpc};
 use tokio_stream::Stream;
-use tonic::{Code, Request, Response, Status, Streaming};
+use tonic::{Request, Response, Status, Streaming};
 
+use crate::error::{InRequest, RpcError};
 use crate::state::State;
-use crate::{blocking, navigate, status};
+use crate::{blocking, navigate};
 
-pub(crate) struct PlannerService {
-    pub state: Arc<State>,
+/// `spade.v1.Planner` over one server's state.
+pub struct PlannerService {
+    state: Arc<State>,
+}
+
+impl PlannerService {
+    pub(crate) fn new(state: Arc<State>) -> PlannerService {
+        PlannerService { state }
+    }
 }
 
 /// Options of a plan request: 0 means the default.
@@ -60,31 +68,21 @@ fn parse_grpc_timeout(text: &str) -> Option<Duration> {
     })
 }
 
-fn timeout_status(limit: Duration) -> Status {
-    status::with_failure(
-        Code::DeadlineExceeded,
-        v1::PlanFailure {
-            reason: v1::FailureReason::Timeout.into(),
-            message: format!("the plan did not finish within the deadline of {limit:?}"),
-            ..v1::PlanFailure::default()
-        },
-    )
-}
-
-/// Plans `goal` from `start` with `planner`, gives the planner back to `state` (a planner dropped
-/// on a store error is only a planner not reused), and answers with the route and the revision
-/// it was planned at.
+/// Plans `goal` from `start` with the planner `take` answers, gives the planner back to `state`
+/// (a planner dropped on a store error is only a planner not reused), and answers with the route
+/// and the revision it was planned at.
 fn plan_with(
     state: &State,
-    mut planner: Planner,
+    take: impl FnOnce() -> Result<Planner, PlanError>,
     start: [f64; 4],
     goal: &str,
     options: &PlanOptions,
-) -> Result<v1::PlanResponse, Status> {
-    let revision = state.store.revision().map_err(status::store)?;
+) -> Result<v1::PlanResponse, RpcError> {
+    let mut planner = take()?;
+    let revision = state.store.revision()?;
     let route = planner.plan(&state.scene(), start, goal, options);
     state.give_back(planner);
-    let route = route.map_err(|error| status::plan(&error))?;
+    let route = route?;
     Ok(v1::PlanResponse {
         route: Some(route_to_wire(&route)),
         revision,
@@ -100,24 +98,23 @@ impl PlannerRpc for PlannerService {
         const MESSAGE: &str = "PlanRequest";
         let limit = deadline(&request, self.state.limits.default_timeout_ms);
         let request = request.into_inner();
-        let start = robot_pose_from_wire(&request.start, "start")
-            .map_err(|error| status::wire(MESSAGE, error))?;
-        let kind = planner_from_wire(request.planner, "planner")
-            .map_err(|error| status::wire(MESSAGE, error))?;
+        let start = robot_pose_from_wire(&request.start, "start").in_request(MESSAGE)?;
+        let kind = planner_from_wire(request.planner, "planner").in_request(MESSAGE)?;
         let options = options(request.max_distance_m, request.alternatives);
         if kind != PlannerKind::Spade && options.alternatives > 0 {
-            return Err(status::invalid(
+            return Err(RpcError::invalid(
                 MESSAGE,
                 "alternatives",
                 "only the spade planner gives alternatives",
-            ));
+            )
+            .into());
         }
         // A plan that ends past the deadline is refused like one the deadline cut short: the
         // client has stopped waiting.
         let started = Instant::now();
         let late = |answer: v1::PlanResponse| {
             if started.elapsed() > limit {
-                Err(timeout_status(limit))
+                Err(RpcError::Timeout { limit }.into())
             } else {
                 Ok(Response::new(answer))
             }
@@ -127,13 +124,10 @@ impl PlannerRpc for PlannerService {
             && let Some((_slot, index)) = self.state.inline_plan()
         {
             // The fast path: a spade plan on this worker (see `State::inline_plan`).
-            let planner = self
-                .state
-                .planner_over(index, kind)
-                .map_err(|error| status::plan(&error))?;
+            let take = || self.state.planner_over(index, kind);
             return late(plan_with(
                 &self.state,
-                planner,
+                take,
                 start,
                 &request.goal,
                 &options,
@@ -141,12 +135,17 @@ impl PlannerRpc for PlannerService {
         }
         let state = self.state.clone();
         let work = blocking(move || {
-            let planner = state.planner(kind).map_err(|error| status::plan(&error))?;
-            plan_with(&state, planner, start, &request.goal, &options)
+            plan_with(
+                &state,
+                || state.planner(kind),
+                start,
+                &request.goal,
+                &options,
+            )
         });
         match tokio::time::timeout(limit, work).await {
             Ok(answer) => late(answer?),
-            Err(_) => Err(timeout_status(limit)),
+            Err(_) => Err(RpcError::Timeout { limit }.into()),
         }
     }
 

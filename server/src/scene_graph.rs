@@ -2,32 +2,41 @@
 
 use std::sync::Arc;
 
-use spade_model::{Layer, NodeId, Scope};
+use spade_model::{EdgeId, Layer, NodeId, Scope};
 use spade_proto::convert::{
     edge_from_wire, edge_to_wire, layer_from_wire, node_from_wire, node_to_wire, optional_id,
     required_point, scope_from_wire,
 };
 use spade_proto::v1::{self, batch_op::Op, scene_graph_server::SceneGraph};
+use spade_proto::{WireError, WireErrorKind};
 use spade_storage::{Error as StoreError, WriteBatch};
 use tonic::{Request, Response, Status};
 
+use crate::blocking;
+use crate::error::{InRequest, RpcError};
 use crate::state::State;
-use crate::{blocking, status};
 
 /// Page size when a request asks for none.
 const DEFAULT_PAGE: u32 = 1_000;
 /// The largest page.
 const MAX_PAGE: u32 = 10_000;
 
-pub(crate) struct SceneGraphService {
-    pub state: Arc<State>,
+/// `spade.v1.SceneGraph` over one server's state.
+pub struct SceneGraphService {
+    state: Arc<State>,
 }
 
-fn page_size(limit: u32, message: &str) -> Result<usize, Status> {
+impl SceneGraphService {
+    pub(crate) fn new(state: Arc<State>) -> SceneGraphService {
+        SceneGraphService { state }
+    }
+}
+
+fn page_size(limit: u32, message: &'static str) -> Result<usize, RpcError> {
     match limit {
         0 => Ok(DEFAULT_PAGE as usize),
         limit if limit <= MAX_PAGE => Ok(limit as usize),
-        limit => Err(status::invalid(
+        limit => Err(RpcError::invalid(
             message,
             "limit",
             format!("at most {MAX_PAGE}, got {limit}"),
@@ -36,14 +45,16 @@ fn page_size(limit: u32, message: &str) -> Result<usize, Status> {
 }
 
 /// The batch of a request, converted; the ops are the store's to validate.
-fn batch_from_wire(request: &v1::ApplyBatchRequest, max_ops: usize) -> Result<WriteBatch, Status> {
+fn batch_from_wire(
+    request: &v1::ApplyBatchRequest,
+    max_ops: usize,
+) -> Result<WriteBatch, RpcError> {
     const MESSAGE: &str = "ApplyBatchRequest";
     if request.ops.len() > max_ops {
-        return Err(Status::resource_exhausted(format!(
-            "spade.v1.{MESSAGE}.ops: {} operations, more than this server's limit of {max_ops} \
-             per batch; split the batch",
-            request.ops.len()
-        )));
+        return Err(RpcError::TooManyOps {
+            count: request.ops.len(),
+            limit: max_ops,
+        });
     }
     let mut batch = WriteBatch::new(&request.session);
     if !request.reason.is_empty() {
@@ -52,17 +63,18 @@ fn batch_from_wire(request: &v1::ApplyBatchRequest, max_ops: usize) -> Result<Wr
     for (index, op) in request.ops.iter().enumerate() {
         let path = format!("ops[{index}]");
         let Some(op) = &op.op else {
-            return Err(status::invalid(
-                MESSAGE,
-                &path,
-                "required: one of upsert_node, delete_node_id, delete_node_cascade_id, \
-                 upsert_edge, delete_edge_id",
-            ));
+            let options = "upsert_node, delete_node_id, delete_node_cascade_id, upsert_edge, \
+                           delete_edge_id";
+            let source = WireError::new(path, WireErrorKind::MissingOneOf { options });
+            return Err(RpcError::Wire {
+                message: MESSAGE,
+                source,
+            });
         };
         match op {
             Op::UpsertNode(node) => {
-                let node = node_from_wire(node, &format!("{path}.upsert_node"))
-                    .map_err(|error| status::wire(MESSAGE, error))?;
+                let node =
+                    node_from_wire(node, &format!("{path}.upsert_node")).in_request(MESSAGE)?;
                 batch.upsert_node(node);
             }
             Op::DeleteNodeId(node_id) => {
@@ -72,12 +84,12 @@ fn batch_from_wire(request: &v1::ApplyBatchRequest, max_ops: usize) -> Result<Wr
                 batch.delete_node_cascade(NodeId(*node_id));
             }
             Op::UpsertEdge(edge) => {
-                let edge = edge_from_wire(edge, &format!("{path}.upsert_edge"))
-                    .map_err(|error| status::wire(MESSAGE, error))?;
+                let edge =
+                    edge_from_wire(edge, &format!("{path}.upsert_edge")).in_request(MESSAGE)?;
                 batch.upsert_edge(edge);
             }
             Op::DeleteEdgeId(edge_id) => {
-                batch.delete_edge(spade_model::EdgeId(*edge_id));
+                batch.delete_edge(EdgeId(*edge_id));
             }
         }
     }
@@ -137,7 +149,7 @@ impl SceneGraph for SceneGraphService {
         let guard = state.write_guard();
         let commit = blocking(move || {
             let _guard = guard;
-            let commit = state.store.apply(&batch).map_err(status::store)?;
+            let commit = state.store.apply(&batch)?;
             if nodes && commit.nodes_changed > 0 {
                 state.nodes_changed();
             }
@@ -158,48 +170,44 @@ impl SceneGraph for SceneGraphService {
     ) -> Result<Response<v1::Node>, Status> {
         let node_id = NodeId(request.get_ref().node_id);
         let state = self.state.clone();
-        let node = blocking(move || state.store.node(node_id).map_err(status::store)).await?;
-        match node {
-            Some(node) => Ok(Response::new(node_to_wire(&node))),
-            None => Err(Status::not_found(format!("node {node_id} not found"))),
-        }
+        let node = blocking(move || Ok(state.store.node(node_id)?)).await?;
+        let node = node.ok_or(RpcError::NodeNotFound { node_id })?;
+        Ok(Response::new(node_to_wire(&node)))
     }
 
     async fn get_edge(
         &self,
         request: Request<v1::GetEdgeRequest>,
     ) -> Result<Response<v1::Edge>, Status> {
-        let edge_id = spade_model::EdgeId(request.get_ref().edge_id);
+        let edge_id = EdgeId(request.get_ref().edge_id);
         let state = self.state.clone();
-        let edge = blocking(move || state.store.edge(edge_id).map_err(status::store)).await?;
-        match edge {
-            Some(edge) => Ok(Response::new(edge_to_wire(&edge))),
-            None => Err(Status::not_found(format!("edge {edge_id} not found"))),
-        }
+        let edge = blocking(move || Ok(state.store.edge(edge_id)?)).await?;
+        let edge = edge.ok_or(RpcError::EdgeNotFound { edge_id })?;
+        Ok(Response::new(edge_to_wire(&edge)))
     }
 
     async fn list_children(
         &self,
         request: Request<v1::ListChildrenRequest>,
     ) -> Result<Response<v1::NodeList>, Status> {
-        let scope = scope_from_wire(&request.get_ref().scope, "scope")
-            .map_err(|error| status::wire("ListChildrenRequest", error))?;
+        const MESSAGE: &str = "ListChildrenRequest";
+        let scope = scope_from_wire(&request.get_ref().scope, "scope").in_request(MESSAGE)?;
         let state = self.state.clone();
         let list = blocking(move || {
             if let Scope::Within(parent) = scope
-                && state.store.node(parent).map_err(status::store)?.is_none()
+                && state.store.node(parent)?.is_none()
             {
-                return Err(Status::not_found(format!("node {parent} not found")));
+                return Err(RpcError::NodeNotFound { node_id: parent });
             }
             if let Scope::Between(..) = scope {
-                return Err(status::invalid(
-                    "ListChildrenRequest",
+                return Err(RpcError::invalid(
+                    MESSAGE,
                     "scope",
                     "a between scope has no children: give within_id or global",
                 ));
             }
-            let ids = state.store.children(scope).map_err(status::store)?;
-            node_list(&state.store, &ids).map_err(status::store)
+            let ids = state.store.children(scope)?;
+            Ok(node_list(&state.store, &ids)?)
         })
         .await?;
         Ok(Response::new(list))
@@ -213,21 +221,19 @@ impl SceneGraph for SceneGraphService {
         let scope = optional_id(request.parent_id).map_or(Scope::Global, Scope::Within);
         let state = self.state.clone();
         let node = blocking(move || {
-            let Some(node_id) = state
+            let name = request.name;
+            let node_id = state
                 .store
-                .child_by_name(scope, &request.name)
-                .map_err(status::store)?
-            else {
-                return Err(Status::not_found(format!(
-                    "no node named `{}` in {scope}",
-                    request.name
-                )));
-            };
-            state.store.node(node_id).map_err(status::store)
+                .child_by_name(scope, &name)?
+                .ok_or(RpcError::NameNotFound { name, scope })?;
+            // Found by name, then deleted before it was read.
+            state
+                .store
+                .node(node_id)?
+                .ok_or(RpcError::NodeNotFound { node_id })
         })
         .await?;
-        node.map(|node| Response::new(node_to_wire(&node)))
-            .ok_or_else(|| Status::not_found("the node was deleted while it was read"))
+        Ok(Response::new(node_to_wire(&node)))
     }
 
     async fn find_by_class(
@@ -240,14 +246,12 @@ impl SceneGraph for SceneGraphService {
         let list = blocking(move || {
             let ids: Vec<NodeId> = state
                 .store
-                .nodes_by_class(&request.semantic_class)
-                .map_err(status::store)?
+                .nodes_by_class(&request.semantic_class)?
                 .into_iter()
                 .filter(|node| node.0 > request.after_id)
                 .collect();
             let more = ids.len() > limit;
-            let mut list =
-                node_list(&state.store, ids.get(..limit).unwrap_or(&ids)).map_err(status::store)?;
+            let mut list = node_list(&state.store, ids.get(..limit).unwrap_or(&ids))?;
             if more {
                 list.next_after_id = list.nodes.last().map_or(0, |last| last.id);
             }
@@ -261,14 +265,14 @@ impl SceneGraph for SceneGraphService {
         &self,
         request: Request<v1::FindByLayerRequest>,
     ) -> Result<Response<v1::NodeList>, Status> {
+        const MESSAGE: &str = "FindByLayerRequest";
         let request = request.into_inner();
-        let layer = layer_from_wire(request.layer, "layer")
-            .map_err(|error| status::wire("FindByLayerRequest", error))?;
-        let limit = page_size(request.limit, "FindByLayerRequest")?;
+        let layer = layer_from_wire(request.layer, "layer").in_request(MESSAGE)?;
+        let limit = page_size(request.limit, MESSAGE)?;
         let state = self.state.clone();
         let list = blocking(move || {
             let nodes = state.store.nodes_after(NodeId(request.after_id));
-            page(nodes, limit, |node| node.layer() == layer).map_err(status::store)
+            Ok(page(nodes, limit, |node| node.layer() == layer)?)
         })
         .await?;
         Ok(Response::new(list))
@@ -280,28 +284,26 @@ impl SceneGraph for SceneGraphService {
     ) -> Result<Response<v1::NodeList>, Status> {
         const MESSAGE: &str = "NodesWithinRadiusRequest";
         let request = request.into_inner();
-        let center = required_point(&request.center, "center")
-            .map_err(|error| status::wire(MESSAGE, error))?;
+        let center = required_point(&request.center, "center").in_request(MESSAGE)?;
         if !(request.radius_m.is_finite() && request.radius_m > 0.0) {
-            return Err(status::invalid(
+            return Err(RpcError::invalid(
                 MESSAGE,
                 "radius_m",
                 format!("must be finite and > 0, got {}", request.radius_m),
-            ));
+            )
+            .into());
         }
         let layer: Option<Layer> = match request.layer {
             0 => None,
-            layer => Some(
-                layer_from_wire(layer, "layer").map_err(|error| status::wire(MESSAGE, error))?,
-            ),
+            layer => Some(layer_from_wire(layer, "layer").in_request(MESSAGE)?),
         };
         let limit = page_size(request.limit, MESSAGE)?;
         let state = self.state.clone();
         let list = blocking(move || {
-            let index = state.index().map_err(|error| status::plan(&error))?;
+            let index = state.index()?;
             let hits = index.nodes_within(center, request.radius_m, layer, limit);
             let ids: Vec<NodeId> = hits.into_iter().map(|(node, _)| node).collect();
-            node_list(&state.store, &ids).map_err(status::store)
+            Ok(node_list(&state.store, &ids)?)
         })
         .await?;
         Ok(Response::new(list))
@@ -314,12 +316,12 @@ impl SceneGraph for SceneGraphService {
         let node_id = NodeId(request.get_ref().node_id);
         let state = self.state.clone();
         let list = blocking(move || {
-            if state.store.node(node_id).map_err(status::store)?.is_none() {
-                return Err(Status::not_found(format!("node {node_id} not found")));
+            if state.store.node(node_id)?.is_none() {
+                return Err(RpcError::NodeNotFound { node_id });
             }
             let mut edges = Vec::new();
-            for edge_id in state.store.edges_of(node_id).map_err(status::store)? {
-                if let Some(edge) = state.store.edge(edge_id).map_err(status::store)? {
+            for edge_id in state.store.edges_of(node_id)? {
+                if let Some(edge) = state.store.edge(edge_id)? {
                     edges.push(edge_to_wire(&edge));
                 }
             }

@@ -1,17 +1,24 @@
 //! `spade.v1.Store`: size, revision, history.
 
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
 
 use spade_model::{Layer, RelationKind, TaskMode};
 use spade_proto::v1::{self, store_server::Store as StoreRpc};
 use tonic::{Request, Response, Status};
 
+use crate::blocking;
+use crate::error::RpcError;
 use crate::state::State;
-use crate::{blocking, status};
 
-pub(crate) struct StoreService {
-    pub state: Arc<State>,
+/// `spade.v1.Store` over one server's state.
+pub struct StoreService {
+    state: Arc<State>,
+}
+
+impl StoreService {
+    pub(crate) fn new(state: Arc<State>) -> StoreService {
+        StoreService { state }
+    }
 }
 
 #[tonic::async_trait]
@@ -21,7 +28,7 @@ impl StoreRpc for StoreService {
         _request: Request<v1::GetStatsRequest>,
     ) -> Result<Response<v1::StoreStats>, Status> {
         let state = self.state.clone();
-        let stats = blocking(move || state.store.stats().map_err(status::store)).await?;
+        let stats = blocking(move || Ok(state.store.stats()?)).await?;
         let global = stats
             .projected_global
             .iter()
@@ -39,7 +46,7 @@ impl StoreRpc for StoreService {
             traversable_edges: counts.edges_of(RelationKind::Traversable),
             observational_edges: counts.edges_of(RelationKind::Observational),
             global_path_finding_edges: global,
-            active_navigations: self.state.navigations.load(Ordering::SeqCst) as u64,
+            active_navigations: self.state.navigations_open() as u64,
         }))
     }
 
@@ -48,7 +55,7 @@ impl StoreRpc for StoreService {
         _request: Request<v1::GetRevisionRequest>,
     ) -> Result<Response<v1::Revision>, Status> {
         let state = self.state.clone();
-        let revision = blocking(move || state.store.revision().map_err(status::store)).await?;
+        let revision = blocking(move || Ok(state.store.revision()?)).await?;
         Ok(Response::new(v1::Revision { revision }))
     }
 
@@ -58,12 +65,8 @@ impl StoreRpc for StoreService {
     ) -> Result<Response<v1::ChangeRecord>, Status> {
         let revision = request.get_ref().revision;
         let state = self.state.clone();
-        let record = blocking(move || state.store.change(revision).map_err(status::store)).await?;
-        let Some(record) = record else {
-            return Err(Status::not_found(format!(
-                "no revision {revision} in the store"
-            )));
-        };
+        let record = blocking(move || Ok(state.store.change(revision)?)).await?;
+        let record = record.ok_or(RpcError::RevisionNotFound { revision })?;
         Ok(Response::new(v1::ChangeRecord {
             revision: record.revision,
             session: record.session,

@@ -9,14 +9,22 @@ use spade_proto::v1::{self, tasks_server::Tasks};
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status};
 
+use crate::blocking;
+use crate::error::{InRequest, RpcError};
 use crate::state::State;
-use crate::{blocking, status};
 
 const DEFAULT_CHUNK_EDGES: u32 = 4_096;
 const MAX_CHUNK_EDGES: u32 = 65_536;
 
-pub(crate) struct TasksService {
-    pub state: Arc<State>,
+/// `spade.v1.Tasks` over one server's state.
+pub struct TasksService {
+    state: Arc<State>,
+}
+
+impl TasksService {
+    pub(crate) fn new(state: Arc<State>) -> TasksService {
+        TasksService { state }
+    }
 }
 
 #[tonic::async_trait]
@@ -30,30 +38,25 @@ impl Tasks for TasksService {
     ) -> Result<Response<Self::SubsampleStream>, Status> {
         const MESSAGE: &str = "SubsampleRequest";
         let request = request.into_inner();
-        let scope = scope_from_wire(&request.scope, "scope")
-            .map_err(|error| status::wire(MESSAGE, error))?;
-        let mode =
-            mode_from_wire(request.mode, "mode").map_err(|error| status::wire(MESSAGE, error))?;
+        let scope = scope_from_wire(&request.scope, "scope").in_request(MESSAGE)?;
+        let mode = mode_from_wire(request.mode, "mode").in_request(MESSAGE)?;
         let chunk_edges = match request.chunk_edges {
             0 => DEFAULT_CHUNK_EDGES,
             size if size <= MAX_CHUNK_EDGES => size,
             size => {
-                return Err(status::invalid(
-                    MESSAGE,
-                    "chunk_edges",
-                    format!("at most {MAX_CHUNK_EDGES}, got {size}"),
-                ));
+                let reason = format!("at most {MAX_CHUNK_EDGES}, got {size}");
+                return Err(RpcError::invalid(MESSAGE, "chunk_edges", reason).into());
             }
         };
         let state = self.state.clone();
         let chunks = blocking(move || {
-            for node in scope_nodes(scope) {
-                if state.store.node(node).map_err(status::store)?.is_none() {
-                    return Err(Status::not_found(format!("node {node} not found")));
+            for node_id in scope_nodes(scope) {
+                if state.store.node(node_id)?.is_none() {
+                    return Err(RpcError::NodeNotFound { node_id });
                 }
             }
-            let revision = state.store.revision().map_err(status::store)?;
-            let projection = state.store.project(scope, mode).map_err(status::store)?;
+            let revision = state.store.revision()?;
+            let projection = state.store.project(scope, mode)?;
             let total_edges = projection.edges.len() as u64;
             let mut chunks: Vec<Result<v1::SubsampleChunk, Status>> = projection
                 .edges

@@ -1,0 +1,235 @@
+//! What every handler shares, one mechanism per module: the store and the limits here; the
+//! planner's index of the nodes ([`index_cache`]); the planners kept between plans
+//! ([`planners`]); the slots of plans on the async workers ([`inline_plans`]); the writes in
+//! flight that shutdown waits for ([`writes`]); the navigation streams open ([`navigations`]);
+//! and the store as the planner's scene ([`scene`]).
+
+mod index_cache;
+mod inline_plans;
+mod navigations;
+mod planners;
+mod scene;
+mod writes;
+
+use std::sync::Arc;
+
+use spade_planner::{PlanError, Planner, PlannerKind, PoseIndex};
+use spade_storage::Store;
+use tokio::sync::{SemaphorePermit, watch};
+
+use crate::config::Limits;
+use crate::pose_index::load_or_build_index;
+use index_cache::IndexCache;
+use inline_plans::InlinePlans;
+pub(crate) use navigations::NavigationSlot;
+use navigations::Navigations;
+use planners::Planners;
+pub(crate) use scene::SharedScene;
+pub(crate) use writes::WriteGuard;
+use writes::Writes;
+
+/// The state of one server.
+pub(crate) struct State {
+    pub store: Store,
+    pub limits: Limits,
+    index: IndexCache,
+    planners: Planners,
+    inline_plans: InlinePlans,
+    writes: Writes,
+    navigations: Navigations,
+    /// Turns true when the server starts shutting down: navigation streams end.
+    pub shutdown: watch::Receiver<bool>,
+}
+
+impl State {
+    /// The state over an open store, with its index loaded from the store's current copy of
+    /// its parts, or built (and the copy written); at most `inline_plans` plans on the async
+    /// workers at once.
+    ///
+    /// # Errors
+    /// As [`load_or_build_index`].
+    pub fn new(
+        store: Store,
+        limits: Limits,
+        shutdown: watch::Receiver<bool>,
+        inline_plans: usize,
+    ) -> Result<State, PlanError> {
+        let (index, source) = load_or_build_index(&store)?;
+        tracing::info!(?source, poses = index.pose_count(), "pose index ready");
+        let navigations = Navigations::new(limits.max_navigations);
+        Ok(State {
+            store,
+            limits,
+            index: IndexCache::new(index),
+            planners: Planners::default(),
+            inline_plans: InlinePlans::new(inline_plans),
+            writes: Writes::default(),
+            navigations,
+            shutdown,
+        })
+    }
+
+    /// The store as the planner reads and the navigation writes it.
+    pub fn scene(&self) -> SharedScene<'_> {
+        SharedScene(&self.store)
+    }
+
+    /// Records that nodes changed: the next plan rebuilds the index.
+    pub fn nodes_changed(&self) {
+        self.index.nodes_changed();
+    }
+
+    /// The index of the current nodes, rebuilt first if a batch changed nodes since it was
+    /// built (one rebuild however many plans ask at once).
+    ///
+    /// # Errors
+    /// As [`PoseIndex::build`].
+    pub fn index(&self) -> Result<Arc<PoseIndex>, PlanError> {
+        self.index.get(|| PoseIndex::build(&self.scene()))
+    }
+
+    /// A planner of `kind` over the current index: an idle one, or a new one (a flat baseline's
+    /// cloned from the one kept for this index). Give it back when its plan is done.
+    ///
+    /// # Errors
+    /// As [`State::index`] and [`State::planner_over`].
+    pub fn planner(&self, kind: PlannerKind) -> Result<Planner, PlanError> {
+        self.planner_over(self.index()?, kind)
+    }
+
+    /// A planner of `kind` over `index`: an idle one if one is over that index, else a new one.
+    /// Give it back when its plan is done.
+    ///
+    /// # Errors
+    /// As [`FlatGraph::build`](spade_planner::FlatGraph::build) for a flat baseline's first
+    /// planner over an index.
+    pub fn planner_over(
+        &self,
+        index: Arc<PoseIndex>,
+        kind: PlannerKind,
+    ) -> Result<Planner, PlanError> {
+        self.planners.take(&self.scene(), index, kind)
+    }
+
+    /// Keeps `planner` for the next plan of its kind, unless its index is no longer current or
+    /// enough planners are kept already.
+    pub fn give_back(&self, planner: Planner) {
+        self.planners.give_back(planner, self.index.current());
+    }
+
+    /// Leave to plan with spade on the async worker that took the request, with the current
+    /// index, or `None`: every inline slot is taken, or the index must be rebuilt first (seconds
+    /// on a big map), and the plan goes to the blocking pool.
+    pub fn inline_plan(&self) -> Option<(SemaphorePermit<'_>, Arc<PoseIndex>)> {
+        let permit = self.inline_plans.try_take()?;
+        let index = self.index.current()?;
+        Some((permit, index))
+    }
+
+    /// Counts a write in flight until the guard drops: shutdown waits for it.
+    pub fn write_guard(&self) -> WriteGuard {
+        self.writes.guard()
+    }
+
+    /// Waits until no write is in flight.
+    pub async fn writes_finished(&self) {
+        self.writes.finished().await;
+    }
+
+    /// A navigation slot, or `None` when [`Limits::max_navigations`] streams are open.
+    pub fn navigation_slot(&self) -> Option<NavigationSlot> {
+        self.navigations.take()
+    }
+
+    /// How many navigation streams are open now.
+    pub fn navigations_open(&self) -> usize {
+        self.navigations.open()
+    }
+
+    /// The most navigation streams open at once.
+    pub fn navigations_limit(&self) -> usize {
+        self.navigations.limit()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::planners::IDLE_PLANNERS;
+    use super::*;
+
+    fn state(dir: &std::path::Path) -> State {
+        let store = spade_migrations::open(dir).expect("a new store");
+        let (_stop, stopping) = watch::channel(false);
+        State::new(store, Limits::default(), stopping, 1).expect("the state of an empty map")
+    }
+
+    fn idle(state: &State) -> usize {
+        state.planners.idle_count()
+    }
+
+    #[test]
+    fn a_planner_given_back_is_taken_again_by_the_next_plan_of_its_kind() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let state = state(dir.path());
+        let spade = state.planner(PlannerKind::Spade).expect("a spade planner");
+        let flat = state.planner(PlannerKind::Flat).expect("a flat planner");
+        state.give_back(spade);
+        state.give_back(flat);
+        assert_eq!(idle(&state), 2);
+
+        let again = state
+            .planner(PlannerKind::Flat)
+            .expect("the idle flat planner");
+        assert_eq!(again.kind(), PlannerKind::Flat);
+        assert_eq!(
+            idle(&state),
+            1,
+            "the flat planner was taken, the spade one left"
+        );
+        let again = state
+            .planner(PlannerKind::Spade)
+            .expect("the idle spade planner");
+        assert_eq!(again.kind(), PlannerKind::Spade);
+        assert_eq!(idle(&state), 0);
+    }
+
+    #[test]
+    fn a_planner_over_an_old_index_is_not_kept() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let state = state(dir.path());
+        let old = state.planner(PlannerKind::Spade).expect("a spade planner");
+        let kept = state
+            .planner(PlannerKind::Spade)
+            .expect("a second spade planner");
+        state.give_back(kept);
+        state.nodes_changed();
+        // Not current until the next plan rebuilds the index: neither kept nor handed out.
+        state.give_back(old);
+        assert_eq!(idle(&state), 1);
+        let fresh = state
+            .planner(PlannerKind::Spade)
+            .expect("a planner over the new index");
+        assert_eq!(
+            idle(&state),
+            0,
+            "the idle planner over the old index was dropped"
+        );
+        assert!(Arc::ptr_eq(
+            fresh.index(),
+            &state.index().expect("the rebuilt index")
+        ));
+    }
+
+    #[test]
+    fn at_most_idle_planners_are_kept() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let state = state(dir.path());
+        let planners: Vec<Planner> = (0..IDLE_PLANNERS + 3)
+            .map(|_| state.planner(PlannerKind::Spade).expect("a spade planner"))
+            .collect();
+        for planner in planners {
+            state.give_back(planner);
+        }
+        assert_eq!(idle(&state), IDLE_PLANNERS);
+    }
+}
