@@ -349,3 +349,6 @@ fn with_failure(code: Code, failure: v1::PlanFailure) -> Status {
     };
     Status::with_details(code, message, details.encode_to_vec().into())
 }
+
+#[cfg(test)]
+mod tests;
