@@ -2,10 +2,9 @@
 //! message is decoded from one contiguous slice.
 //!
 //! tonic hands a decoder the whole message in a `BytesMut` behind its `DecodeBuf`; prost reading
-//! it as a `Buf` pays `BytesMut::advance` on every field. A cross-city route is 15 KB at 1,000
-//! targets and 51 KB at 10,000, hundreds of poses of six fields each: read through the buffer it
-//! decoded in about 1.6 times the time it takes from a slice (48 vs 30 µs at 1,000 targets,
-//! measured on the suite's routes; BENCHMARKS.md). The bytes and the messages are the same.
+//! it as a `Buf` pays `BytesMut::advance` on every field, and a cross-city route has hundreds of
+//! poses of six fields each: decoding from a slice is faster (the gRPC suite's route decoding,
+//! BENCHMARKS.md). The bytes and the messages are the same.
 
 use std::marker::PhantomData;
 

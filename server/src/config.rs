@@ -39,8 +39,7 @@ pub struct Limits {
     /// The largest request or response message, bytes (gRPC's default is 4 MiB).
     pub max_message_bytes: usize,
     /// The most operations in one `ApplyBatch`: sled holds readers up while a transaction
-    /// commits (about 0.25 s per 10,000 records measured), so large imports go in several
-    /// batches.
+    /// commits, the longer the larger the batch, so large imports go in several batches.
     pub max_batch_ops: usize,
     /// The most concurrent HTTP/2 streams per client connection.
     pub max_concurrent_streams: u32,

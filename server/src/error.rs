@@ -275,8 +275,8 @@ fn wire_code(kind: &WireErrorKind) -> Code {
 
 /// The store's errors: bad input is INVALID_ARGUMENT (naming the id and field), missing things
 /// NOT_FOUND, a state that forbids the operation FAILED_PRECONDITION, a damaged record DATA_LOSS,
-/// the disk's and the engine's failures UNAVAILABLE (they may pass; retrying is safe, since a
-/// refused batch changes nothing), a value this build cannot encode INTERNAL (a bug).
+/// the disk's and the engine's failures UNAVAILABLE (they may pass: the call may succeed later),
+/// a value this build cannot encode INTERNAL (a bug).
 ///
 /// `Engine` wraps every sled error, its I/O failures and its detected corruption alike: the
 /// store does not tell them apart, so both answer UNAVAILABLE.

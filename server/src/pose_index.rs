@@ -1,9 +1,9 @@
 //! The planner's pose index at open: from the copy of its parts the store keeps, when that copy
 //! reflects the store's current nodes, else read from every node (and the copy refreshed).
 //!
-//! Reading and decoding every node is most of a cold start at a million nodes (2.4 s of 4.7 s on
-//! a 10,000-target city); the stored [`PoseIndexParts`] are one value, validated and
-//! deserialised in a fraction of that. The planner stays pure and the store generic: this is
+//! Reading and decoding every node is most of a cold start of a large map; the stored
+//! [`PoseIndexParts`] are one value, validated and deserialised in a fraction of that (the
+//! cold suite, BENCHMARKS.md). The planner stays pure and the store generic: this is
 //! the one place that knows both. A missing, stale or damaged copy is never an error: the index
 //! is built from the nodes as without a copy.
 
