@@ -81,18 +81,6 @@ pub(crate) enum RpcError {
         /// What the geometric layer said.
         source: GeometryError,
     },
-    /// A node asked for by id that does not exist: NOT_FOUND.
-    #[error("node {node_id} not found")]
-    NodeNotFound {
-        /// The node.
-        node_id: NodeId,
-    },
-    /// An edge asked for by id that does not exist: NOT_FOUND.
-    #[error("edge {edge_id} not found")]
-    EdgeNotFound {
-        /// The edge.
-        edge_id: EdgeId,
-    },
     /// No child of the scope has the name: NOT_FOUND.
     #[error("no node named `{name}` in {scope}")]
     NameNotFound {
@@ -175,6 +163,18 @@ pub(crate) enum RpcError {
 }
 
 impl RpcError {
+    /// A node asked for by id that does not exist: the store's
+    /// [`NodeNotFound`](StoreError::NodeNotFound), NOT_FOUND.
+    pub(crate) fn node_not_found(node_id: NodeId) -> RpcError {
+        RpcError::Store(StoreError::NodeNotFound { node_id })
+    }
+
+    /// An edge asked for by id that does not exist: the store's
+    /// [`EdgeNotFound`](StoreError::EdgeNotFound), NOT_FOUND.
+    pub(crate) fn edge_not_found(edge_id: EdgeId) -> RpcError {
+        RpcError::Store(StoreError::EdgeNotFound { edge_id })
+    }
+
     /// [`RpcError::Invalid`].
     pub(crate) fn invalid(
         message: &'static str,
@@ -206,10 +206,9 @@ impl From<RpcError> for Status {
         let (code, failure) = match &error {
             RpcError::Wire { source, .. } => (wire_code(&source.kind), None),
             RpcError::Invalid { .. } | RpcError::Geometry { .. } => (Code::InvalidArgument, None),
-            RpcError::NodeNotFound { .. }
-            | RpcError::EdgeNotFound { .. }
-            | RpcError::NameNotFound { .. }
-            | RpcError::RevisionNotFound { .. } => (Code::NotFound, None),
+            RpcError::NameNotFound { .. } | RpcError::RevisionNotFound { .. } => {
+                (Code::NotFound, None)
+            }
             RpcError::TooManyOps { .. }
             | RpcError::TooManyPoints { .. }
             | RpcError::ObstacleTooLarge { .. }

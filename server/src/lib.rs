@@ -1,7 +1,8 @@
 //! SPADE's gRPC service over one store.
 //!
 //! [`serve`] opens the store (migrating it if it is of an older schema), gets the planner's
-//! index (from its stored parts when they are current: [`pose_index::load_or_build_index`]), and answers the `spade.v1` services on a bound listener until `shutdown` resolves:
+//! index (from its stored parts when they are current: [`pose_index::load_or_build_index`]),
+//! and answers the `spade.v1` services on a bound listener until `shutdown` resolves:
 //!
 //! * `SceneGraph`: batch upserts and deletes (the store's validation), node and edge reads,
 //!   children, find by name, class or layer, nodes within a radius.
@@ -15,8 +16,10 @@
 //! client work without the protos at hand.
 //!
 //! Handlers read as validate -> convert (in `spade-proto`) -> call the core off the async
-//! executor ([`blocking`]) -> convert back. Shutdown stops accepting calls, ends navigation
-//! streams, lets in-flight calls finish, waits for every write in flight, and flushes the store.
+//! executor ([`blocking`]) -> convert back; every error they answer is an `RpcError`, which one
+//! exhaustive map in `error.rs` turns into a gRPC status (code, message, typed details).
+//! Shutdown stops accepting calls, ends navigation streams, lets in-flight calls finish, waits
+//! for every write in flight, and flushes the store.
 //!
 //! ```no_run
 //! # async fn run() -> Result<(), spade_server::ServerError> {

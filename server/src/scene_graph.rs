@@ -171,7 +171,7 @@ impl SceneGraph for SceneGraphService {
         let node_id = NodeId(request.get_ref().node_id);
         let state = self.state.clone();
         let node = blocking(move || Ok(state.store.node(node_id)?)).await?;
-        let node = node.ok_or(RpcError::NodeNotFound { node_id })?;
+        let node = node.ok_or_else(|| RpcError::node_not_found(node_id))?;
         Ok(Response::new(node_to_wire(&node)))
     }
 
@@ -182,7 +182,7 @@ impl SceneGraph for SceneGraphService {
         let edge_id = EdgeId(request.get_ref().edge_id);
         let state = self.state.clone();
         let edge = blocking(move || Ok(state.store.edge(edge_id)?)).await?;
-        let edge = edge.ok_or(RpcError::EdgeNotFound { edge_id })?;
+        let edge = edge.ok_or_else(|| RpcError::edge_not_found(edge_id))?;
         Ok(Response::new(edge_to_wire(&edge)))
     }
 
@@ -197,7 +197,7 @@ impl SceneGraph for SceneGraphService {
             if let Scope::Within(parent) = scope
                 && state.store.node(parent)?.is_none()
             {
-                return Err(RpcError::NodeNotFound { node_id: parent });
+                return Err(RpcError::node_not_found(parent));
             }
             if let Scope::Between(..) = scope {
                 return Err(RpcError::invalid(
@@ -230,7 +230,7 @@ impl SceneGraph for SceneGraphService {
             state
                 .store
                 .node(node_id)?
-                .ok_or(RpcError::NodeNotFound { node_id })
+                .ok_or_else(|| RpcError::node_not_found(node_id))
         })
         .await?;
         Ok(Response::new(node_to_wire(&node)))
@@ -317,7 +317,7 @@ impl SceneGraph for SceneGraphService {
         let state = self.state.clone();
         let list = blocking(move || {
             if state.store.node(node_id)?.is_none() {
-                return Err(RpcError::NodeNotFound { node_id });
+                return Err(RpcError::node_not_found(node_id));
             }
             let mut edges = Vec::new();
             for edge_id in state.store.edges_of(node_id)? {

@@ -52,7 +52,7 @@ impl Tasks for TasksService {
         let chunks = blocking(move || {
             for node_id in scope_nodes(scope) {
                 if state.store.node(node_id)?.is_none() {
-                    return Err(RpcError::NodeNotFound { node_id });
+                    return Err(RpcError::node_not_found(node_id));
                 }
             }
             let revision = state.store.revision()?;

@@ -115,26 +115,24 @@ fn covers<T>(samples: &[T], position: impl Fn(&T) -> usize, count: usize) -> Res
     }
 }
 
-const RPC_VARIANTS: usize = 16;
+const RPC_VARIANTS: usize = 14;
 
 fn rpc_position(error: &RpcError) -> usize {
     match error {
         RpcError::Wire { .. } => 0,
         RpcError::Invalid { .. } => 1,
         RpcError::Geometry { .. } => 2,
-        RpcError::NodeNotFound { .. } => 3,
-        RpcError::EdgeNotFound { .. } => 4,
-        RpcError::NameNotFound { .. } => 5,
-        RpcError::RevisionNotFound { .. } => 6,
-        RpcError::TooManyOps { .. } => 7,
-        RpcError::TooManyPoints { .. } => 8,
-        RpcError::ObstacleTooLarge { .. } => 9,
-        RpcError::TooManyNavigations { .. } => 10,
-        RpcError::Timeout { .. } => 11,
-        RpcError::ShuttingDown => 12,
-        RpcError::Store(_) => 13,
-        RpcError::Plan(_) => 14,
-        RpcError::Task(_) => 15,
+        RpcError::NameNotFound { .. } => 3,
+        RpcError::RevisionNotFound { .. } => 4,
+        RpcError::TooManyOps { .. } => 5,
+        RpcError::TooManyPoints { .. } => 6,
+        RpcError::ObstacleTooLarge { .. } => 7,
+        RpcError::TooManyNavigations { .. } => 8,
+        RpcError::Timeout { .. } => 9,
+        RpcError::ShuttingDown => 10,
+        RpcError::Store(_) => 11,
+        RpcError::Plan(_) => 12,
+        RpcError::Task(_) => 13,
     }
 }
 
@@ -313,16 +311,12 @@ async fn rpc_samples() -> Vec<Sample> {
             "spade.v1.ReportObstacleRequest.robot_radius_m: radius_m: must be positive",
         ),
         sample(
-            RpcError::NodeNotFound {
-                node_id: NodeId(77),
-            },
+            RpcError::node_not_found(NodeId(77)),
             Code::NotFound,
             "node 77",
         ),
         sample(
-            RpcError::EdgeNotFound {
-                edge_id: EdgeId(78),
-            },
+            RpcError::edge_not_found(EdgeId(78)),
             Code::NotFound,
             "edge 78",
         ),
@@ -769,60 +763,46 @@ fn plan_samples() -> Vec<Sample<PlanError>> {
     ]
 }
 
+/// Checks that `samples` cover every variant `position` numbers below `count`, and that each,
+/// wrapped as the server error it travels in, answers what it must.
+fn check_all<E>(
+    samples: Vec<Sample<E>>,
+    position: impl Fn(&E) -> usize,
+    count: usize,
+    wrap: impl Fn(E) -> RpcError,
+) {
+    covers(&samples, |sample| position(&sample.error), count).expect("a sample of every variant");
+    let wrapped = samples.into_iter().map(|sample| sample.wrapped(&wrap));
+    let wrong = mismatches(wrapped.collect());
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}
+
 #[tokio::test]
 async fn every_error_the_server_answers_has_its_code_and_names_what_is_wrong() {
-    let samples = rpc_samples().await;
-    covers(&samples, |sample| rpc_position(&sample.error), RPC_VARIANTS).expect("every variant");
-    let wrong = mismatches(samples);
-    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    check_all(rpc_samples().await, rpc_position, RPC_VARIANTS, |error| {
+        error
+    });
 }
 
 #[test]
 fn every_wire_error_is_invalid_argument_naming_the_message_and_field() {
-    let samples = wire_samples();
-    covers(
-        &samples,
-        |sample| wire_position(&sample.error.kind),
-        WIRE_VARIANTS,
-    )
-    .expect("every kind");
-    let wrapped = samples
-        .into_iter()
-        .map(|sample| sample.wrapped(in_plan_request));
-    let wrong = mismatches(wrapped.collect());
-    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    let position = |error: &WireError| wire_position(&error.kind);
+    check_all(wire_samples(), position, WIRE_VARIANTS, in_plan_request);
 }
 
 #[test]
 fn every_store_error_has_its_code_and_a_damaged_record_is_data_loss() {
-    let samples = store_samples();
-    covers(
-        &samples,
-        |sample| store_position(&sample.error),
+    check_all(
+        store_samples(),
+        store_position,
         STORE_VARIANTS,
-    )
-    .expect("every variant");
-    let wrapped = samples
-        .into_iter()
-        .map(|sample| sample.wrapped(RpcError::Store));
-    let wrong = mismatches(wrapped.collect());
-    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+        RpcError::Store,
+    );
 }
 
 #[test]
 fn every_plan_error_has_its_code_and_typed_reason() {
-    let samples = plan_samples();
-    covers(
-        &samples,
-        |sample| plan_position(&sample.error),
-        PLAN_VARIANTS,
-    )
-    .expect("every variant");
-    let wrapped = samples
-        .into_iter()
-        .map(|sample| sample.wrapped(RpcError::Plan));
-    let wrong = mismatches(wrapped.collect());
-    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    check_all(plan_samples(), plan_position, PLAN_VARIANTS, RpcError::Plan);
 }
 
 #[test]
