@@ -10,6 +10,7 @@ use std::time::Instant;
 use spade_geometry::Robot;
 use spade_navigation::{EventKind, Navigation, NavigationConfig, NavigationError, Outcome};
 use spade_planner::{PlannerKind, RoutePose};
+use spade_proto::WireError;
 use spade_proto::convert::{
     aabb_from_wire, event_to_wire, global_route_to_wire, obstruction_from_wire, plan_failure,
     point_to_wire, robot_pose_from_wire, route_pose_to_wire,
@@ -148,6 +149,11 @@ fn rejected(goal_seq: u64, field: &str, reason: &str) -> v1::NavigateResponse {
     )
 }
 
+/// The rejection of a request field that does not convert.
+fn wire_rejected(goal_seq: u64, error: &WireError) -> Box<v1::NavigateResponse> {
+    Box::new(rejected(goal_seq, &error.field, &error.kind.to_string()))
+}
+
 fn result(
     goal_seq: u64,
     code: v1::ResultCode,
@@ -230,16 +236,14 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
             },
         },
         In::RobotState(pose) => with_goal(goal, seq, "robot_state", |goal| {
-            let pose = robot_pose_from_wire(&Some(pose), "robot_state").map_err(|error| {
-                Box::new(rejected(goal.seq, &error.field, &error.kind.to_string()))
-            })?;
+            let pose = robot_pose_from_wire(&Some(pose), "robot_state")
+                .map_err(|error| wire_rejected(goal.seq, &error))?;
             let mut scene = state.scene();
             Ok(goal.navigation.robot_localised(&mut scene, pose))
         }),
         In::Obstruction(report) => with_goal(goal, seq, "obstruction", |goal| {
-            let obstruction = obstruction_from_wire(&report, "obstruction").map_err(|error| {
-                Box::new(rejected(goal.seq, &error.field, &error.kind.to_string()))
-            })?;
+            let obstruction = obstruction_from_wire(&report, "obstruction")
+                .map_err(|error| wire_rejected(goal.seq, &error))?;
             if let spade_navigation::Obstruction::Points(points) = &obstruction
                 && points.len() > state.limits.max_points_per_report
             {
@@ -261,9 +265,8 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
             Ok(outcome)
         }),
         In::Clear(aabb) => with_goal(goal, seq, "clear", |goal| {
-            let (min_m, max_m) = aabb_from_wire(&Some(aabb), "clear").map_err(|error| {
-                Box::new(rejected(goal.seq, &error.field, &error.kind.to_string()))
-            })?;
+            let (min_m, max_m) = aabb_from_wire(&Some(aabb), "clear")
+                .map_err(|error| wire_rejected(goal.seq, &error))?;
             let mut scene = state.scene();
             let outcome = goal
                 .navigation
