@@ -277,10 +277,11 @@ fn wire_code(kind: &WireErrorKind) -> Code {
 /// the disk's and the engine's failures UNAVAILABLE (they may pass: the call may succeed later),
 /// a value this build cannot encode INTERNAL (a bug).
 ///
-/// `Engine` wraps every sled error, its I/O failures and its detected corruption alike: the
-/// store does not tell them apart, so both answer UNAVAILABLE.
+/// `Engine` wraps every sled error: the corruption sled detects is DATA_LOSS
+/// ([`StoreError::is_data_loss`]), the rest (its I/O failures) UNAVAILABLE.
 pub(crate) fn store_code(error: &StoreError) -> Code {
     match error {
+        StoreError::Engine(_) if error.is_data_loss() => Code::DataLoss,
         StoreError::Engine(_) | StoreError::Transaction { .. } | StoreError::Locked { .. } => {
             Code::Unavailable
         }
