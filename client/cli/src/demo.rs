@@ -17,13 +17,15 @@ use anyhow::{Context, Result, bail};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use spade_client::{Client, Navigator, v1};
-use spade_model::{Layer, NodeId, Relation};
+use spade_model::NodeId;
 use spade_planner::PoseIndex;
 use spade_sim::{City, CityConfig, HiddenObstruction, SimRobot, place_obstructions};
 use v1::navigate_request::Request as In;
 use v1::navigate_response::Response as Out;
 
 use crate::ingest::{DEFAULT_BATCH_RECORDS, load_city};
+
+mod draw;
 
 /// What the demo does.
 #[derive(Clone, Debug)]
@@ -162,7 +164,7 @@ pub fn run(config: &DemoConfig) -> Result<()> {
     })?;
 
     eprintln!("[4/4] drawing the city and the route travelled");
-    let svg = draw(&city, &mission, &obstructions);
+    let svg = draw::draw(&city, &mission, &obstructions);
     std::fs::write(&config.out, svg)
         .with_context(|| format!("cannot write {}", config.out.display()))?;
     print_summary(&mission, &obstructions, started);
@@ -446,176 +448,4 @@ fn print_summary(mission: &Mission, obstructions: &[HiddenObstruction], started:
         "  wall time        {:.1} s",
         started.elapsed().as_secs_f64()
     );
-}
-
-/// The SVG: streets (ground-level traversable pose edges), targets, obstructions (perceived ones
-/// filled), the trajectory, and the repair markers.
-fn draw(city: &City, mission: &Mission, obstructions: &[HiddenObstruction]) -> String {
-    use svg::Document;
-    use svg::node::element::{Circle, Line, Polyline, Rectangle, Text};
-
-    let positions: BTreeMap<NodeId, [f64; 3]> = city
-        .nodes
-        .iter()
-        .map(|node| (node.id, node.position))
-        .collect();
-    let layer_of: BTreeMap<NodeId, Layer> = city
-        .nodes
-        .iter()
-        .map(|node| (node.id, node.layer()))
-        .collect();
-    let (mut min_x, mut min_y, mut max_x, mut max_y) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for node in &city.nodes {
-        min_x = min_x.min(node.position[0]);
-        max_x = max_x.max(node.position[0]);
-        min_y = min_y.min(node.position[1]);
-        max_y = max_y.max(node.position[1]);
-    }
-    let margin = 20.0;
-    let width = max_x - min_x + 2.0 * margin;
-    // Text is sized to the drawing, so that it reads the same for any city size.
-    let font = width / 60.0;
-    let header = 3.5 * font;
-    let height = max_y - min_y + 2.0 * margin + header;
-    // SVG's y grows downwards; the map's y grows northwards.
-    let sx = |x: f64| x - min_x + margin;
-    let sy = |y: f64| max_y - y + margin + header;
-    let stroke = (width.max(height) / 800.0).max(0.3);
-    let marker_r = (width / 180.0).max(3.0);
-
-    let mut document = Document::new()
-        .set("viewBox", (0.0, 0.0, width, height))
-        .set("width", 1000)
-        .set("height", (1000.0 * height / width).round())
-        .set("font-family", "sans-serif")
-        .add(
-            Rectangle::new()
-                .set("width", width)
-                .set("height", height)
-                .set("fill", "#fbfbf8"),
-        );
-
-    for edge in &city.edges {
-        let Relation::Traversable { .. } = edge.relation else {
-            continue;
-        };
-        let ends = (positions.get(&edge.src), positions.get(&edge.dst));
-        let (Some(a), Some(b)) = ends else { continue };
-        let poses = layer_of.get(&edge.src) == Some(&Layer::Pose)
-            && layer_of.get(&edge.dst) == Some(&Layer::Pose);
-        if !poses || a[2] > 3.0 || b[2] > 3.0 {
-            continue;
-        }
-        document = document.add(
-            Line::new()
-                .set("x1", sx(a[0]))
-                .set("y1", sy(a[1]))
-                .set("x2", sx(b[0]))
-                .set("y2", sy(b[1]))
-                .set("stroke", "#c8c8c8")
-                .set("stroke-width", stroke),
-        );
-    }
-    for node in city
-        .nodes
-        .iter()
-        .filter(|node| node.layer() == Layer::Target)
-    {
-        let goal = mission.goal_targets.contains(&node.id);
-        document = document.add(
-            Rectangle::new()
-                .set("x", sx(node.position[0]) - 6.0)
-                .set("y", sy(node.position[1]) - 6.0)
-                .set("width", 12.0)
-                .set("height", 12.0)
-                .set("fill", if goal { "#2e8b57" } else { "#9aa7b8" })
-                .set("opacity", 0.8),
-        );
-    }
-    for (slot, obstruction) in obstructions.iter().enumerate() {
-        let seen = mission.perceived.contains(&slot);
-        document = document.add(
-            Rectangle::new()
-                .set("x", sx(obstruction.min_m[0]))
-                .set("y", sy(obstruction.max_m[1]))
-                .set(
-                    "width",
-                    (obstruction.max_m[0] - obstruction.min_m[0]).max(0.5),
-                )
-                .set(
-                    "height",
-                    (obstruction.max_m[1] - obstruction.min_m[1]).max(0.5),
-                )
-                .set("fill", if seen { "#d62728" } else { "none" })
-                .set("stroke", "#d62728")
-                .set("stroke-width", stroke),
-        );
-    }
-    let points: Vec<String> = mission
-        .trajectory_m
-        .iter()
-        .map(|point| format!("{:.2},{:.2}", sx(point[0]), sy(point[1])))
-        .collect();
-    document = document.add(
-        Polyline::new()
-            .set("points", points.join(" "))
-            .set("fill", "none")
-            .set("stroke", "#1f5fbf")
-            .set("stroke-width", 2.5 * stroke)
-            .set("stroke-linejoin", "round"),
-    );
-    for marker in &mission.markers {
-        let colour = match marker.kind {
-            v1::EventKind::GeometricDetour => "#ff9f1c",
-            v1::EventKind::LocalReplan => "#8e44ad",
-            v1::EventKind::GlobalReplan => "#d62728",
-            v1::EventKind::Reached => "#2e8b57",
-            v1::EventKind::Unreachable => "#000000",
-            v1::EventKind::Plan | v1::EventKind::Unspecified => "#1f5fbf",
-        };
-        document = document.add(
-            Circle::new()
-                .set("cx", sx(marker.position_m[0]))
-                .set("cy", sy(marker.position_m[1]))
-                .set("r", marker_r)
-                .set("fill", colour)
-                .set("stroke", "white")
-                .set("stroke-width", stroke),
-        );
-    }
-    if let Some(start) = mission.trajectory_m.first() {
-        document = document.add(
-            Circle::new()
-                .set("cx", sx(start[0]))
-                .set("cy", sy(start[1]))
-                .set("r", 1.6 * marker_r)
-                .set("fill", "#1f5fbf"),
-        );
-    }
-    let legend = [
-        "blue: route travelled from the start (large dot) · green squares: targets inspected",
-        "red boxes: obstructions perceived (outline: never seen) · dots: geometric detour \
-         (orange), local replan (purple), global replan (red), goal reached (green)",
-    ];
-    document = document.add(
-        Text::new(format!(
-            "SPADE demo: {} targets, {} goals reached of {}",
-            city.config.targets,
-            mission.reached,
-            mission.goal_targets.len()
-        ))
-        .set("x", margin)
-        .set("y", 1.2 * font)
-        .set("font-size", 1.2 * font),
-    );
-    for (line, text) in legend.iter().enumerate() {
-        document = document.add(
-            Text::new(*text)
-                .set("x", margin)
-                .set("y", (2.2 + 0.9 * line as f64) * font)
-                .set("font-size", 0.7 * font)
-                .set("fill", "#444"),
-        );
-    }
-    document.to_string()
 }

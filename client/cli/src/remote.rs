@@ -11,7 +11,7 @@ use serde::Serialize;
 use spade_client::{Client, v1};
 
 /// A runtime for one command.
-pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {
+pub fn runtime() -> Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -32,7 +32,7 @@ async fn connect(addr: &str) -> Result<Client> {
 }
 
 /// A robot pose from `[x, y, z, yaw]`.
-pub(crate) fn robot_pose(start: [f64; 4]) -> v1::RobotPose {
+pub fn robot_pose(start: [f64; 4]) -> v1::RobotPose {
     let [x, y, z, yaw_rad] = start;
     v1::RobotPose {
         position: Some(v1::Vec3 { x, y, z }),

@@ -34,6 +34,8 @@ use spade_model::{Layer, Node, TraversalStatus};
 use spade_planner::{MemoryScene, PlanOptions, Planner, PlannerKind, PoseIndex, Route};
 use spade_sim::{City, CityConfig};
 
+use crate::stats::{Sorted, median, ms};
+
 /// Timed plans per planner and step, after one warm-up.
 const REPETITIONS: usize = 5;
 
@@ -158,11 +160,10 @@ pub fn fit(points: &[(f64, f64)]) -> ModelFit {
     let mean = points.iter().map(|(_, t)| t).sum::<f64>() / (points.len().max(1) as f64);
     let ss_res: f64 = points.iter().map(|(x, t)| (t - c * x).powi(2)).sum();
     let ss_tot: f64 = points.iter().map(|(_, t)| (t - mean).powi(2)).sum();
-    let mut relative: Vec<f64> = points
+    let relative: Vec<f64> = points
         .iter()
         .map(|(x, t)| (t - c * x).abs() / t.max(f64::MIN_POSITIVE))
         .collect();
-    relative.sort_by(f64::total_cmp);
     ModelFit {
         c_ns: c * 1e3, // t in microseconds
         r2: if ss_tot > 0.0 {
@@ -170,22 +171,9 @@ pub fn fit(points: &[(f64, f64)]) -> ModelFit {
         } else {
             f64::NAN
         },
-        median_relative_residual: relative
-            .get(relative.len() / 2)
-            .copied()
-            .unwrap_or(f64::NAN),
+        median_relative_residual: median(&relative).unwrap_or(f64::NAN),
         points: points.len(),
     }
-}
-
-fn percentile(sorted: &[f64], fraction: f64) -> f64 {
-    let at = ((sorted.len() as f64 * fraction) as usize).min(sorted.len().saturating_sub(1));
-    sorted.get(at).copied().unwrap_or(f64::NAN)
-}
-
-fn median_u64(values: &mut [u64]) -> u64 {
-    values.sort_unstable();
-    values.get(values.len() / 2).copied().unwrap_or(0)
 }
 
 /// Runs the mission.
@@ -193,7 +181,7 @@ fn median_u64(values: &mut [u64]) -> u64 {
 /// # Errors
 /// If a planner cannot be built or a status write fails; a step a planner cannot answer is
 /// recorded as unanswered, not an error.
-pub(super) fn bench_mission(config: &CityConfig, block_every: usize) -> Result<MissionReport> {
+pub fn bench_mission(config: &CityConfig, block_every: usize) -> Result<MissionReport> {
     let city = City::generate(config);
     let city_edges = city.edges.len();
     let mut order: Vec<String> = city
@@ -263,8 +251,7 @@ pub(super) fn bench_mission(config: &CityConfig, block_every: usize) -> Result<M
                     std::hint::black_box(again.is_ok());
                 }
             }
-            samples.sort_by(f64::total_cmp);
-            let micros = percentile(&samples, 0.5);
+            let micros = median(&samples).unwrap_or(f64::NAN);
             match result {
                 Ok(route) => {
                     if planner.kind() == PlannerKind::Spade {
@@ -289,6 +276,24 @@ pub(super) fn bench_mission(config: &CityConfig, block_every: usize) -> Result<M
         });
     }
 
+    let (summaries, pooled) = summarise(&steps);
+    Ok(MissionReport {
+        targets: config.targets,
+        extra_edges: config.extra_edges,
+        city_edges,
+        steps_run: steps.len(),
+        blocked,
+        block_every,
+        flat_rebuild_median_ms: ms(median(&rebuilds).unwrap_or_default()),
+        summaries,
+        pooled_model: fit(&pooled),
+        steps,
+    })
+}
+
+/// One summary per planner of [`MISSION_PLANNERS`], and every planner's `(model units,
+/// microseconds)` points together.
+fn summarise(steps: &[MissionStep]) -> (Vec<MissionSummary>, Vec<(f64, f64)>) {
     let mut summaries = Vec::new();
     let mut pooled = Vec::new();
     for (slot, kind) in MISSION_PLANNERS.iter().enumerate() {
@@ -300,17 +305,15 @@ pub(super) fn bench_mission(config: &CityConfig, block_every: usize) -> Result<M
                 Some((mine, optimum))
             })
             .collect();
-        let mut times: Vec<f64> = answered.iter().map(|(f, _)| f.micros).collect();
-        times.sort_by(f64::total_cmp);
-        let mut exposed: Vec<u64> = answered.iter().map(|(f, _)| f.edges_exposed).collect();
-        let mut relaxed: Vec<u64> = answered.iter().map(|(f, _)| f.edges_relaxed).collect();
-        let mut ratios: Vec<f64> = answered
+        let times: Sorted<f64> = answered.iter().map(|(f, _)| f.micros).collect();
+        let exposed: Vec<u64> = answered.iter().map(|(f, _)| f.edges_exposed).collect();
+        let relaxed: Vec<u64> = answered.iter().map(|(f, _)| f.edges_relaxed).collect();
+        let ratios: Vec<f64> = answered
             .iter()
             .filter_map(|(f, optimum)| {
                 optimum.map(|optimum| f.cost_m / optimum.cost_m.max(f64::MIN_POSITIVE))
             })
             .collect();
-        ratios.sort_by(f64::total_cmp);
         let points: Vec<(f64, f64)> = answered
             .iter()
             .map(|(f, _)| (model_units(f), f.micros))
@@ -319,27 +322,16 @@ pub(super) fn bench_mission(config: &CityConfig, block_every: usize) -> Result<M
         summaries.push(MissionSummary {
             planner: kind.as_str(),
             answered: answered.len(),
-            median_us: percentile(&times, 0.5),
-            p90_us: percentile(&times, 0.9),
-            total_s: times.iter().sum::<f64>() / 1e6,
-            median_edges_exposed: median_u64(&mut exposed),
-            median_edges_relaxed: median_u64(&mut relaxed),
-            median_cost_ratio: percentile(&ratios, 0.5),
+            median_us: times.median().unwrap_or(f64::NAN),
+            p90_us: times.percentile(90).unwrap_or(f64::NAN),
+            total_s: times.as_slice().iter().sum::<f64>() / 1e6,
+            median_edges_exposed: median(&exposed).unwrap_or(0),
+            median_edges_relaxed: median(&relaxed).unwrap_or(0),
+            median_cost_ratio: median(&ratios).unwrap_or(f64::NAN),
             model: fit(&points),
         });
     }
-    Ok(MissionReport {
-        targets: config.targets,
-        extra_edges: config.extra_edges,
-        city_edges,
-        steps_run: steps.len(),
-        blocked,
-        block_every,
-        flat_rebuild_median_ms: super::ms(super::median(&rebuilds)),
-        summaries,
-        pooled_model: fit(&pooled),
-        steps,
-    })
+    (summaries, pooled)
 }
 
 /// The steps as CSV: one line per step, per planner its time, edges exposed, relaxed, settled.

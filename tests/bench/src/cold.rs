@@ -6,7 +6,7 @@
 //! resident memory of that process (VmRSS and VmHWM of /proc/self/status) with the planner's
 //! caches warm.
 //!
-//! Each measurement is a child process (`spade bench --suite cold-child-*`, internal), so
+//! Each measurement is a child process (`spade-bench --cold-child <source>`, internal), so
 //! that "cold" means a new process (the OS page cache is warm: the store was just written or
 //! read) and the high-water mark is that of the store and planner alone. What a robot sees is
 //! a store its mapping session closed ([`Store::close`]): [`REPETITIONS`] children per graph
@@ -24,6 +24,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
+use spade_cli::ingest::{DEFAULT_BATCH_RECORDS, load_city};
 use spade_model::read::SceneRead;
 use spade_model::{CsrGraph, Edge, Node, NodeId, Scope, TaskMode};
 use spade_planner::{PlanOptions, Planner, PlannerKind, PoseIndex};
@@ -31,9 +32,11 @@ use spade_server::pose_index::{IndexSource, load_or_build_index};
 use spade_sim::{City, CityConfig};
 use spade_storage::Store;
 
-use super::planner::cross_city_queries;
-use super::{median, ms};
-use crate::ingest::{DEFAULT_BATCH_RECORDS, load_city};
+use crate::SEED;
+use crate::files::copy_dir;
+use crate::planner::{Query, cross_city_queries};
+use crate::report::Sizes;
+use crate::stats::{median, ms};
 
 /// The query a child answers, passed in the environment.
 const START_VAR: &str = "SPADE_BENCH_COLD_START";
@@ -55,7 +58,7 @@ pub enum StoreState {
 }
 
 /// How a child builds local graphs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum GraphSource {
     /// The store's rkyv snapshots: layer graphs (`Store::local_graph`) and the pose index
     /// parts (`load_or_build_index`).
@@ -124,12 +127,46 @@ pub struct ColdMedian {
     pub median: ColdRun,
 }
 
+/// Runs the suite on the cold-start city of `sizes`, with its stores in `work`.
+///
+/// # Errors
+/// If the store cannot be written, a child fails or prints no report.
+pub fn run(sizes: &Sizes, work: &Path) -> Result<ColdReport> {
+    let config = CityConfig {
+        targets: sizes.cold_targets,
+        seed: SEED,
+        extra_edges: sizes.extra_edges,
+    };
+    eprintln!(
+        "cold start: {} targets K={}",
+        config.targets, config.extra_edges
+    );
+    let cold = bench_cold(&config, work)?;
+    eprintln!("cold: close after the ingest {:.0} ms", cold.close_ms);
+    for row in &cold.medians {
+        let run = &row.median;
+        eprintln!(
+            "cold {:?} {:?} (median of {}): open {:.0} ms, open to first plan {:.0} ms, \
+             spawn to first plan {:.0} ms, RSS {:.0} MiB, HWM {:.0} MiB",
+            run.state,
+            run.source,
+            row.runs,
+            run.open_ms,
+            run.open_to_first_plan_ms,
+            run.spawn_to_first_plan_ms,
+            run.vm_rss_mib,
+            run.vm_hwm_mib
+        );
+    }
+    Ok(cold)
+}
+
 /// Generates and ingests the store, writes the snapshots of the query's route, then measures
 /// a child per graph source.
 ///
 /// # Errors
 /// If the store cannot be written, a child fails or prints no report.
-pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport> {
+pub fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport> {
     let dir = work.join(format!("cold-{}-{}", config.targets, config.extra_edges));
     let unclosed = work.join(format!(
         "cold-{}-{}-not-closed",
@@ -158,7 +195,7 @@ pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport>
         drop(planner);
         store.flush()?;
         // Flushed and idle: the copy is what a crash right now would leave.
-        super::copy_dir(&dir, &unclosed)?;
+        copy_dir(&dir, &unclosed)?;
         let closing = Instant::now();
         store.close()?;
         (report, closing.elapsed())
@@ -205,21 +242,16 @@ pub(super) fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport>
 }
 
 /// Runs one child on the store at `dir` and reads its report.
-fn run_child(
-    dir: &Path,
-    query: &super::planner::Query,
-    source: GraphSource,
-    state: StoreState,
-) -> Result<ColdRun> {
-    let suite = match source {
-        GraphSource::Snapshots => "cold-child-snapshots",
-        GraphSource::Records => "cold-child-records",
+fn run_child(dir: &Path, query: &Query, source: GraphSource, state: StoreState) -> Result<ColdRun> {
+    let source_name = match source {
+        GraphSource::Snapshots => "snapshots",
+        GraphSource::Records => "records",
     };
     let [x, y, z, _] = query.start;
-    let exe = std::env::current_exe().context("cannot find the spade binary")?;
+    let exe = std::env::current_exe().context("cannot find the spade-bench binary")?;
     let spawned_ns = unix_ns()?;
     let output = Command::new(&exe)
-        .args(["bench", "--suite", suite, "--work-dir"])
+        .args(["--cold-child", source_name, "--work-dir"])
         .arg(dir)
         .env(START_VAR, format!("{x},{y},{z}"))
         .env(GOAL_VAR, &query.goal)
@@ -253,9 +285,8 @@ fn run_child(
 fn median_run(runs: &[&ColdRun]) -> Option<ColdRun> {
     let first = runs.first()?;
     let of = |field: fn(&ColdRun) -> f64| {
-        let mut values: Vec<f64> = runs.iter().map(|run| field(run)).collect();
-        values.sort_by(f64::total_cmp);
-        values.get(values.len() / 2).copied().unwrap_or(f64::NAN)
+        let values: Vec<f64> = runs.iter().map(|run| field(run)).collect();
+        median(&values).unwrap_or(f64::NAN)
     };
     Some(ColdRun {
         state: first.state,
@@ -278,9 +309,11 @@ fn median_run(runs: &[&ColdRun]) -> Option<ColdRun> {
 ///
 /// # Errors
 /// If the environment has no query, or opening or planning fails.
-pub(super) fn child(dir: &Path, source: GraphSource) -> Result<()> {
+pub fn child(dir: &Path, source: GraphSource) -> Result<()> {
     let start: Vec<f64> = std::env::var(START_VAR)
-        .with_context(|| format!("{START_VAR} is not set (an internal suite)"))?
+        .with_context(|| {
+            format!("{START_VAR} is not set (--cold-child is internal to the cold suite)")
+        })?
         .split(',')
         .map(str::parse)
         .collect::<Result<_, _>>()
@@ -365,7 +398,7 @@ fn plan_cold<S: SceneRead>(
         first,
         answered_ns,
         route.touched().graphs_loaded,
-        median(&warm),
+        median(&warm).unwrap_or_default(),
     ))
 }
 

@@ -6,8 +6,8 @@ use std::path::Path;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 
-use super::mission::{MISSION_PLANNERS, MissionReport, fit, model_units};
-use super::peers::PeersReport;
+use crate::mission::{MISSION_PLANNERS, MissionReport, StepFigures, fit, model_units};
+use crate::peers::PeersReport;
 
 const COLORS: [RGBColor; 3] = [
     RGBColor(31, 119, 180),
@@ -25,7 +25,7 @@ fn step_series(
     report: &MissionReport,
     title: &str,
     y_label: &str,
-    value: impl Fn(&super::mission::StepFigures) -> f64,
+    value: impl Fn(&StepFigures) -> f64,
 ) -> Result<()> {
     let root = SVGBackend::new(path, (900, 420)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_error)?;
@@ -86,7 +86,7 @@ fn step_series(
 ///
 /// # Errors
 /// If a file cannot be written.
-pub(super) fn mission_plots(dir: &Path, report: &MissionReport) -> Result<Vec<String>> {
+pub fn mission_plots(dir: &Path, report: &MissionReport) -> Result<Vec<String>> {
     let size = "mission-graph-size.svg";
     step_series(
         &dir.join(size),
@@ -196,7 +196,7 @@ fn model_plot(path: &Path, report: &MissionReport) -> Result<()> {
 ///
 /// # Errors
 /// If the file cannot be written.
-pub(super) fn peers_plot(dir: &Path, report: &PeersReport) -> Result<String> {
+pub fn peers_plot(dir: &Path, report: &PeersReport) -> Result<String> {
     let name = "peers.svg";
     let path = dir.join(name);
     let root =

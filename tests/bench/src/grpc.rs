@@ -36,14 +36,16 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, ensure};
 use serde::Serialize;
+use spade_cli::ingest::{DEFAULT_BATCH_RECORDS, load_city};
+use spade_cli::remote::{robot_pose, runtime};
 use spade_client::Client;
 use spade_planner::{PlanOptions, Planner, PlannerKind, PoseIndex};
 use spade_sim::{City, CityConfig};
 use spade_storage::Store;
 
-use super::planner::{Query, cross_city_queries};
-use crate::ingest::{DEFAULT_BATCH_RECORDS, load_city};
-use crate::remote::robot_pose;
+use crate::meta::Meta;
+use crate::planner::{Query, cross_city_queries};
+use crate::stats::{Sorted, median, us};
 
 /// Extra non-traversable edges per traversable edge in every city of this suite.
 const EXTRA_EDGES: u32 = 2;
@@ -135,16 +137,18 @@ pub struct GrpcRow {
     pub blocking_pool_plans_per_s: f64,
 }
 
-/// The suite's JSON document.
+/// The suite's JSON document (`grpc.json`).
 #[derive(Debug, Serialize)]
-struct Report {
-    quick: bool,
-    seed: u64,
-    suite: &'static str,
-    /// Hardware threads the process may use (the server, the clients and the planners share
-    /// them).
-    available_parallelism: usize,
-    grpc: Vec<GrpcRow>,
+pub struct GrpcReport {
+    /// The run header (its `available_parallelism`: the hardware threads the server, the
+    /// clients and the planners share).
+    pub meta: Meta,
+    /// Seed of every city.
+    pub seed: u64,
+    /// `grpc`.
+    pub suite: &'static str,
+    /// One row per city size and number of clients.
+    pub grpc: Vec<GrpcRow>,
 }
 
 /// The request times of one measurement and its wall time.
@@ -162,11 +166,12 @@ impl Samples {
     }
 }
 
-/// Runs the suite and prints its JSON report (also to `out`).
+/// Runs the suite with its stores in `work` and returns its report.
 ///
 /// # Errors
 /// If a store cannot be written or read, the server fails, or a plan fails.
-pub(super) fn run(quick: bool, seed: u64, work: &Path, out: Option<&Path>) -> Result<()> {
+pub fn run(quick: bool, seed: u64, work: &Path) -> Result<GrpcReport> {
+    let meta = Meta::now(quick);
     let sizes = Sizes::new(quick);
     let mut rows = Vec::new();
     for &targets in &sizes.targets {
@@ -177,19 +182,12 @@ pub(super) fn run(quick: bool, seed: u64, work: &Path, out: Option<&Path>) -> Re
         };
         rows.extend(bench_city(&config, &sizes, work)?);
     }
-    let report = Report {
-        quick,
+    Ok(GrpcReport {
+        meta,
         seed,
         suite: "grpc",
-        available_parallelism: std::thread::available_parallelism().map_or(1, usize::from),
         grpc: rows,
-    };
-    let json = serde_json::to_string_pretty(&report)?;
-    println!("{json}");
-    if let Some(out) = out {
-        std::fs::write(out, &json).with_context(|| format!("cannot write {}", out.display()))?;
-    }
-    Ok(())
+    })
 }
 
 fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<GrpcRow>> {
@@ -212,6 +210,31 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
         "grpc {targets} targets: store generated in {:.1} s",
         started.elapsed().as_secs_f64()
     );
+    let measured = measure(&dir, &queries, sizes)?;
+    std::fs::remove_dir_all(&dir).ok();
+    let rows = measured.rows(config);
+    for row in &rows {
+        print_row(row);
+    }
+    Ok(rows)
+}
+
+/// Every measurement of one city, in the order taken.
+struct Measured {
+    /// In-process before serving, per number of clients.
+    before: Vec<Samples>,
+    /// Over gRPC, plans on the server's async workers where its limit allows.
+    served: Served,
+    /// Over gRPC, every plan on the blocking pool.
+    pooled_plans: Served,
+    /// In-process after serving, per number of clients.
+    after: Vec<Samples>,
+    /// In-process, one client idling between plans as the server's worker did.
+    paced: Samples,
+}
+
+/// Measures the store at `dir`: in-process, served twice, in-process again, then paced.
+fn measure(dir: &Path, queries: &[Query], sizes: &Sizes) -> Result<Measured> {
     let requests = |clients: usize| {
         if clients == 1 {
             sizes.requests_one_client
@@ -219,94 +242,115 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
             sizes.requests_per_client
         }
     };
-
     let (before, costs) = {
-        let store = spade_migrations::open(&dir)?;
+        let store = spade_migrations::open(dir)?;
         let index = Arc::new(PoseIndex::build(&store)?);
-        let costs = reference_costs(&store, &index, &queries)?;
+        let costs = reference_costs(&store, &index, queries)?;
         let before = CLIENTS
             .iter()
-            .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients), None))
+            .map(|&clients| in_process(&store, &index, queries, clients, requests(clients), None))
             .collect::<Result<Vec<_>>>()?;
         (before, costs)
     };
-    let served = serve_and_measure(&dir, &queries, &costs, &requests, None)?;
-    let pooled_plans = serve_and_measure(&dir, &queries, &costs, &requests, Some(0))?;
-    let (after, paced) = {
-        let store = spade_migrations::open(&dir)?;
-        let index = Arc::new(PoseIndex::build(&store)?);
-        let after = CLIENTS
-            .iter()
-            .map(|&clients| in_process(&store, &index, &queries, clients, requests(clients), None))
-            .collect::<Result<Vec<_>>>()?;
-        let one_client = CLIENTS
-            .iter()
-            .position(|&clients| clients == 1)
-            .and_then(|at| served.samples.get(at))
-            .map(|(plans, _)| plans)
-            .context("the suite measures one client")?;
-        let idle = percentile(&sorted(&one_client.times), 50)
-            .saturating_sub(percentile(&sorted(&one_client.server_plan), 50));
-        let paced = in_process(&store, &index, &queries, 1, requests(1), Some(idle))?;
-        (after, paced)
-    };
-    std::fs::remove_dir_all(&dir).ok();
-
-    let mut rows = Vec::new();
-    for ((((clients, (grpc, empty)), (pool, _)), before), after) in CLIENTS
+    let served = serve_and_measure(dir, queries, &costs, &requests, None)?;
+    let pooled_plans = serve_and_measure(dir, queries, &costs, &requests, Some(0))?;
+    let store = spade_migrations::open(dir)?;
+    let index = Arc::new(PoseIndex::build(&store)?);
+    let after = CLIENTS
         .iter()
-        .zip(served.samples)
-        .zip(pooled_plans.samples)
-        .zip(before)
-        .zip(after)
-    {
-        let mut pooled: Vec<Duration> = before.times.iter().chain(&after.times).copied().collect();
-        pooled.sort_unstable();
-        let grpc_sorted = sorted(&grpc.times);
-        let paced_p50_us = (*clients == 1).then(|| us(percentile(&sorted(&paced.times), 50)));
-        let row = GrpcRow {
-            targets,
-            extra_edges: config.extra_edges,
-            clients: *clients,
-            requests: grpc.times.len(),
-            grpc_p50_us: us(percentile(&grpc_sorted, 50)),
-            grpc_p99_us: us(percentile(&grpc_sorted, 99)),
-            grpc_plans_per_s: grpc.plans_per_s(),
-            in_process_p50_us: us(percentile(&pooled, 50)),
-            in_process_p99_us: us(percentile(&pooled, 99)),
-            in_process_plans_per_s: (before.plans_per_s() + after.plans_per_s()) / 2.0,
-            in_process_before_p50_us: us(percentile(&sorted(&before.times), 50)),
-            in_process_after_p50_us: us(percentile(&sorted(&after.times), 50)),
-            overhead_p50_us: us(percentile(&grpc_sorted, 50)) - us(percentile(&pooled, 50)),
-            in_process_paced_p50_us: paced_p50_us,
-            overhead_vs_paced_p50_us: paced_p50_us
-                .map(|paced| us(percentile(&grpc_sorted, 50)) - paced),
-            server_plan_p50_us: us(percentile(&sorted(&grpc.server_plan), 50)),
-            empty_call_p50_us: us(percentile(&sorted(&empty.times), 50)),
-            route_bytes_p50: served.route_bytes_p50,
-            blocking_pool_p50_us: us(percentile(&sorted(&pool.times), 50)),
-            blocking_pool_plans_per_s: pool.plans_per_s(),
-        };
-        eprintln!(
-            "grpc {targets} targets, {clients} clients: p50 {:.0} us (in-process {:.0}), \
-             overhead {:.0} us (over the paced in-process plan: {}), plan on the server {:.0} us, \
-             {:.0} plans/s; empty call {:.0} us; route {} bytes; plans on the blocking pool: \
-             p50 {:.0} us, {:.0} plans/s",
-            row.grpc_p50_us,
-            row.in_process_p50_us,
-            row.overhead_p50_us,
-            row.overhead_vs_paced_p50_us
-                .map_or("-".to_owned(), |overhead| format!("{overhead:.0} us")),
-            row.server_plan_p50_us,
-            row.grpc_plans_per_s,
-            row.empty_call_p50_us,
-            row.route_bytes_p50,
-            row.blocking_pool_p50_us,
-            row.blocking_pool_plans_per_s
-        );
-        rows.push(row);
+        .map(|&clients| in_process(&store, &index, queries, clients, requests(clients), None))
+        .collect::<Result<Vec<_>>>()?;
+    let one_client = CLIENTS
+        .iter()
+        .position(|&clients| clients == 1)
+        .and_then(|at| served.samples.get(at))
+        .map(|(plans, _)| plans)
+        .context("the suite measures one client")?;
+    let idle = median(&one_client.times)
+        .unwrap_or_default()
+        .saturating_sub(median(&one_client.server_plan).unwrap_or_default());
+    let paced = in_process(&store, &index, queries, 1, requests(1), Some(idle))?;
+    Ok(Measured {
+        before,
+        served,
+        pooled_plans,
+        after,
+        paced,
+    })
+}
+
+/// The median of `samples` in microseconds (0 without samples).
+fn p50_us(samples: &[Duration]) -> f64 {
+    us(median(samples).unwrap_or_default())
+}
+
+impl Measured {
+    /// One row per number of clients.
+    fn rows(self, config: &CityConfig) -> Vec<GrpcRow> {
+        let route_bytes_p50 = self.served.route_bytes_p50;
+        let paced = &self.paced;
+        let mut rows = Vec::new();
+        for ((((clients, (grpc, empty)), (pool, _)), before), after) in CLIENTS
+            .iter()
+            .zip(self.served.samples)
+            .zip(self.pooled_plans.samples)
+            .zip(self.before)
+            .zip(self.after)
+        {
+            let pooled: Sorted<Duration> =
+                before.times.iter().chain(&after.times).copied().collect();
+            let grpc_times = Sorted::from_slice(&grpc.times);
+            let at = |sorted: &Sorted<Duration>, percent| {
+                us(sorted.percentile(percent).unwrap_or_default())
+            };
+            let paced_p50_us = (*clients == 1).then(|| p50_us(&paced.times));
+            rows.push(GrpcRow {
+                targets: config.targets,
+                extra_edges: config.extra_edges,
+                clients: *clients,
+                requests: grpc.times.len(),
+                grpc_p50_us: at(&grpc_times, 50),
+                grpc_p99_us: at(&grpc_times, 99),
+                grpc_plans_per_s: grpc.plans_per_s(),
+                in_process_p50_us: at(&pooled, 50),
+                in_process_p99_us: at(&pooled, 99),
+                in_process_plans_per_s: (before.plans_per_s() + after.plans_per_s()) / 2.0,
+                in_process_before_p50_us: p50_us(&before.times),
+                in_process_after_p50_us: p50_us(&after.times),
+                overhead_p50_us: at(&grpc_times, 50) - at(&pooled, 50),
+                in_process_paced_p50_us: paced_p50_us,
+                overhead_vs_paced_p50_us: paced_p50_us.map(|paced| at(&grpc_times, 50) - paced),
+                server_plan_p50_us: p50_us(&grpc.server_plan),
+                empty_call_p50_us: p50_us(&empty.times),
+                route_bytes_p50,
+                blocking_pool_p50_us: p50_us(&pool.times),
+                blocking_pool_plans_per_s: pool.plans_per_s(),
+            });
+        }
+        rows
     }
-    Ok(rows)
+}
+
+fn print_row(row: &GrpcRow) {
+    eprintln!(
+        "grpc {} targets, {} clients: p50 {:.0} us (in-process {:.0}), \
+         overhead {:.0} us (over the paced in-process plan: {}), plan on the server {:.0} us, \
+         {:.0} plans/s; empty call {:.0} us; route {} bytes; plans on the blocking pool: \
+         p50 {:.0} us, {:.0} plans/s",
+        row.targets,
+        row.clients,
+        row.grpc_p50_us,
+        row.in_process_p50_us,
+        row.overhead_p50_us,
+        row.overhead_vs_paced_p50_us
+            .map_or("-".to_owned(), |overhead| format!("{overhead:.0} us")),
+        row.server_plan_p50_us,
+        row.grpc_plans_per_s,
+        row.empty_call_p50_us,
+        row.route_bytes_p50,
+        row.blocking_pool_p50_us,
+        row.blocking_pool_plans_per_s
+    );
 }
 
 /// The cost of each query's route, planned in-process: the gRPC answers must match.
@@ -415,8 +459,8 @@ fn serve_and_measure(
     plans_on_workers: Option<usize>,
 ) -> Result<Served> {
     // The server in a runtime of its own, as `spade serve` runs it; the clients in another.
-    let server_runtime = crate::remote::runtime()?;
-    let client_runtime = crate::remote::runtime()?;
+    let server_runtime = runtime()?;
+    let client_runtime = runtime()?;
     let listener = server_runtime
         .block_on(tokio::net::TcpListener::bind(SocketAddr::from((
             [127, 0, 0, 1],
@@ -459,7 +503,6 @@ fn serve_and_measure(
                 route_bytes.push(prost::Message::encoded_len(&route));
             }
         }
-        route_bytes.sort_unstable();
         let mut samples = Vec::new();
         for &count in &CLIENTS {
             let plans = over_grpc(&clients[..count], queries, requests(count)).await?;
@@ -468,7 +511,7 @@ fn serve_and_measure(
         }
         anyhow::Ok(Served {
             samples,
-            route_bytes_p50: route_bytes.get(route_bytes.len() / 2).copied().unwrap_or(0),
+            route_bytes_p50: median(&route_bytes).unwrap_or(0),
         })
     });
     let _ = stop.send(());
@@ -566,34 +609,4 @@ async fn gather(
         wall: started.elapsed(),
         server_plan,
     })
-}
-
-fn sorted(times: &[Duration]) -> Vec<Duration> {
-    let mut sorted = times.to_vec();
-    sorted.sort_unstable();
-    sorted
-}
-
-/// The `percent`th percentile of sorted samples (nearest rank).
-fn percentile(sorted: &[Duration], percent: usize) -> Duration {
-    let rank = (sorted.len() * percent).div_ceil(100).max(1);
-    sorted.get(rank - 1).copied().unwrap_or_default()
-}
-
-fn us(duration: Duration) -> f64 {
-    duration.as_secs_f64() * 1e6
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn percentiles_are_nearest_rank() {
-        let times: Vec<Duration> = (1..=100).map(Duration::from_micros).collect();
-        assert_eq!(percentile(&times, 50), Duration::from_micros(50));
-        assert_eq!(percentile(&times, 99), Duration::from_micros(99));
-        assert_eq!(percentile(&times[..1], 99), Duration::from_micros(1));
-        assert_eq!(percentile(&[], 50), Duration::ZERO);
-    }
 }

@@ -1,4 +1,4 @@
-//! The replanning benchmark (`spade bench --suite replanning`): spade's local-first cascade vs.
+//! The replanning benchmark (`spade-bench --suite replanning`): spade's local-first cascade vs.
 //! the global strategy (block the edge, replan the whole route over the flat pose graph) on
 //! missions with hidden obstructions, per city size and mission seed, in one run.
 //!
@@ -21,11 +21,14 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
+use spade_cli::ingest::{DEFAULT_BATCH_RECORDS, load_city};
 use spade_navigation::EventKind;
 use spade_sim::{City, CityConfig, MissionConfig, MissionEvent, MissionReport, Strategy};
 use spade_storage::Store;
 
-use crate::ingest::{DEFAULT_BATCH_RECORDS, load_city};
+use crate::files::copy_dir;
+use crate::meta::Meta;
+use crate::stats::median;
 
 /// The city seed (the README's `spade generate` default) and its extra edges per traversable
 /// edge.
@@ -160,8 +163,8 @@ pub struct RatioRow {
 /// The suite's JSON document.
 #[derive(Debug, Serialize)]
 pub struct ReplanningReport {
-    /// A quick (small) run.
-    pub quick: bool,
+    /// The run header.
+    pub meta: Meta,
     /// Seed of the generated cities.
     pub city_seed: u64,
     /// Extra non-traversable edges per traversable edge.
@@ -183,7 +186,7 @@ pub struct ReplanningReport {
 pub fn run(quick: bool, work: &Path) -> Result<ReplanningReport> {
     let plan = Plan::new(quick);
     let mut report = ReplanningReport {
-        quick,
+        meta: Meta::now(quick),
         city_seed: CITY_SEED,
         extra_edges: EXTRA_EDGES,
         load_s: BTreeMap::new(),
@@ -273,7 +276,7 @@ fn mission_on_copy(
         std::fs::remove_dir_all(copy)
             .with_context(|| format!("cannot remove {}", copy.display()))?;
     }
-    super::copy_dir(base, copy)?;
+    copy_dir(base, copy)?;
     let mut store = spade_migrations::open(copy)
         .with_context(|| format!("cannot open store {}", copy.display()))?;
     let config = MissionConfig::new(goals, obstructions, seed, strategy)?;
@@ -284,16 +287,6 @@ fn mission_on_copy(
     drop(store);
     std::fs::remove_dir_all(copy).with_context(|| format!("cannot remove {}", copy.display()))?;
     Ok((mission, mission_s))
-}
-
-fn median(mut values: Vec<u64>) -> Option<u64> {
-    values.sort_unstable();
-    values.get(values.len() / 2).copied()
-}
-
-fn median_f64(mut values: Vec<f64>) -> f64 {
-    values.sort_by(f64::total_cmp);
-    values.get(values.len() / 2).copied().unwrap_or(0.0)
 }
 
 fn is_replan(kind: &EventKind) -> bool {
@@ -325,7 +318,10 @@ fn mission_row(targets: usize, seed: u64, mission: &MissionReport, mission_s: f6
 
 fn event_stats<'a>(events: impl Iterator<Item = &'a MissionEvent>) -> EventStats {
     let events: Vec<&MissionEvent> = events.collect();
-    let of = |value: fn(&MissionEvent) -> u64| median(events.iter().map(|e| value(e)).collect());
+    let of = |value: fn(&MissionEvent) -> u64| {
+        let values: Vec<u64> = events.iter().map(|event| value(event)).collect();
+        median(&values)
+    };
     EventStats {
         events: events.len(),
         median_edges_exposed: of(|event| event.edges_exposed),
@@ -349,6 +345,7 @@ fn strategy_row(
             *counts.entry(kind).or_default() += count;
         }
     }
+    let planning_ms: Vec<f64> = missions.iter().map(|mission| mission.planning_ms).collect();
     let kind_is = |name: &'static str| move |event: &&MissionEvent| event.kind.name() == name;
     StrategyRow {
         targets,
@@ -357,9 +354,7 @@ fn strategy_row(
         goals: missions.iter().map(|mission| mission.goals).sum(),
         reached: missions.iter().map(|mission| mission.reached).sum(),
         counts,
-        median_planning_ms_per_mission: median_f64(
-            missions.iter().map(|mission| mission.planning_ms).collect(),
-        ),
+        median_planning_ms_per_mission: median(&planning_ms).unwrap_or(0.0),
         replans: event_stats(events.iter().filter(|event| is_replan(&event.kind))),
         local_replans: event_stats(events.iter().filter(kind_is("local-replan"))),
         global_replans: event_stats(events.iter().filter(kind_is("global-replan"))),

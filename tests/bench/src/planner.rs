@@ -16,7 +16,12 @@ use spade_model::{Layer, Node};
 use spade_planner::{MemoryScene, PlanOptions, Planner, PlannerKind, PoseIndex};
 use spade_sim::{City, CityConfig};
 
-use super::median;
+use crate::SEED;
+use crate::report::Sizes;
+use crate::stats::{Sorted, median, us};
+
+/// The K of every city size.
+const EXTRA_EDGES: [u32; 3] = [0, 2, 8];
 
 /// One row of the table.
 #[derive(Debug, Serialize)]
@@ -48,13 +53,18 @@ pub struct PlannerRow {
 }
 
 /// Cross-city query endpoints: a start pose position and a target name.
-pub(super) struct Query {
+pub struct Query {
+    /// The robot's start: a pose's position, yaw 0.
     pub start: [f64; 4],
+    /// `GoTo <target>`.
     pub goal: String,
 }
 
 /// `count` queries from the south-west to the north-east of the city.
-pub(super) fn cross_city_queries(city: &City, count: usize) -> Result<Vec<Query>> {
+///
+/// # Errors
+/// If the city has no targets or a start target no pose.
+pub fn cross_city_queries(city: &City, count: usize) -> Result<Vec<Query>> {
     let mut targets: Vec<&Node> = city
         .nodes
         .iter()
@@ -87,11 +97,36 @@ pub(super) fn cross_city_queries(city: &City, count: usize) -> Result<Vec<Query>
     Ok(queries)
 }
 
+/// Runs every planner on every city size and K of `sizes`.
+///
+/// # Errors
+/// If a planner cannot be built or a query fails.
+pub fn run(sizes: &Sizes) -> Result<Vec<PlannerRow>> {
+    let mut rows = Vec::new();
+    for &targets in &sizes.planner_targets {
+        for extra_edges in EXTRA_EDGES {
+            let config = CityConfig {
+                targets,
+                seed: SEED,
+                extra_edges,
+            };
+            for row in bench_city(&config, sizes.planner_queries, sizes.planner_repetitions)? {
+                eprintln!(
+                    "plan {targets} targets K={extra_edges} {}: {:.0} us, {} edges exposed, cost x{:.3}",
+                    row.planner, row.median_us, row.median_edges_exposed, row.median_cost_ratio
+                );
+                rows.push(row);
+            }
+        }
+    }
+    Ok(rows)
+}
+
 /// Runs every planner on one city.
 ///
 /// # Errors
 /// If a planner cannot be built or a query fails.
-pub(super) fn bench_city(
+pub fn bench_city(
     config: &CityConfig,
     queries: usize,
     repetitions: usize,
@@ -139,23 +174,20 @@ pub(super) fn bench_city(
                 debug_assert_eq!(again.cost_m, route.cost_m);
             }
         }
-        times.sort_unstable();
-        exposed.sort_unstable();
-        settled.sort_unstable();
-        ratios.sort_by(f64::total_cmp);
-        let p90 = times.get(times.len() * 9 / 10).copied().unwrap_or_default();
+        let times = Sorted::from_slice(&times);
+        let ratios = Sorted::from_slice(&ratios);
         rows.push(PlannerRow {
             targets: config.targets,
             extra_edges: config.extra_edges,
             city_edges,
             planner: kind.as_str(),
             queries: queries.len(),
-            median_us: median(&times).as_secs_f64() * 1e6,
-            p90_us: p90.as_secs_f64() * 1e6,
-            median_edges_exposed: exposed.get(exposed.len() / 2).copied().unwrap_or(0),
-            median_nodes_settled: settled.get(settled.len() / 2).copied().unwrap_or(0),
-            median_cost_ratio: ratios.get(ratios.len() / 2).copied().unwrap_or(f64::NAN),
-            max_cost_ratio: ratios.last().copied().unwrap_or(f64::NAN),
+            median_us: us(times.median().unwrap_or_default()),
+            p90_us: us(times.percentile(90).unwrap_or_default()),
+            median_edges_exposed: median(&exposed).unwrap_or(0),
+            median_nodes_settled: median(&settled).unwrap_or(0),
+            median_cost_ratio: ratios.median().unwrap_or(f64::NAN),
+            max_cost_ratio: ratios.max().unwrap_or(f64::NAN),
             build_s,
         });
     }

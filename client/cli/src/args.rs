@@ -1,0 +1,268 @@
+//! The command line's grammar: every subcommand, its arguments and their help, as clap
+//! derives them. What each one does is in [`crate::run`] and the modules it dispatches to.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+use spade_model::{Layer, Scope, TaskMode};
+
+use crate::{ingest, plan, remote};
+
+/// SPADE: scene-graph storage and path planning for robots.
+#[derive(Debug, Parser)]
+#[command(name = "spade", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: TopCommand,
+}
+
+/// Every subcommand: the store's and the service's.
+#[derive(Debug, Subcommand)]
+pub enum TopCommand {
+    /// A store's subcommands.
+    #[command(flatten)]
+    Store(Command),
+    /// The service's subcommands.
+    #[command(flatten)]
+    Service(ServiceCommand),
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate a procedural city into a new embedded store, then print its statistics.
+    Generate {
+        /// Folder of the store; must not hold a map yet (created if missing).
+        #[arg(long)]
+        db: PathBuf,
+        /// Number of inspection targets.
+        #[arg(long, default_value_t = 100)]
+        targets: usize,
+        /// Seed of the city.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Non-traversable edges per traversable edge.
+        #[arg(long, default_value_t = 2)]
+        extra_edges: u32,
+        /// Records (nodes and edges) per write batch; each batch is one revision and one flush.
+        #[arg(long, default_value_t = ingest::DEFAULT_BATCH_RECORDS)]
+        batch_records: usize,
+        /// Print the statistics as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a store's statistics (of a running server's store with --addr).
+    Stats {
+        /// Folder of the store.
+        #[arg(long, required_unless_present = "addr", conflicts_with = "addr")]
+        db: Option<PathBuf>,
+        /// Ask the server at this address instead (`127.0.0.1:50051`); prints JSON.
+        #[arg(long)]
+        addr: Option<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List nodes, sorted by id.
+    Nodes {
+        /// Folder of the store.
+        #[arg(long)]
+        db: PathBuf,
+        /// Only nodes of this layer: target, level, pose or feature.
+        #[arg(long, value_parser = parse_layer)]
+        layer: Option<Layer>,
+        /// Only children of this node id.
+        #[arg(long)]
+        parent: Option<u64>,
+        /// Only nodes with this exact name.
+        #[arg(long)]
+        name: Option<String>,
+        /// Print one JSON array.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Plan a route for a robot at a position to a goal.
+    ///
+    /// Goals: `GoTo <target>`, `GoTo <level> of <target>`, `Inspect <feature or class> in
+    /// <level> of <target>`, `Inspect <class>` (nearest instance), and ids as `#123`.
+    Plan {
+        /// Folder of the store.
+        #[arg(long, required_unless_present = "addr", conflicts_with = "addr")]
+        db: Option<PathBuf>,
+        /// Ask the server at this address instead (`127.0.0.1:50051`).
+        #[arg(long)]
+        addr: Option<String>,
+        /// The robot's position and heading: x,y,z[,yaw] in metres and radians, map frame.
+        #[arg(long, value_parser = plan::parse_start, allow_hyphen_values = true)]
+        from: [f64; 4],
+        /// The goal.
+        goal: String,
+        /// spade (hierarchical), flat (the whole original pose graph) or flat-subsampled (its
+        /// traversable edges only).
+        #[arg(long, default_value = "spade")]
+        planner: spade_planner::PlannerKind,
+        /// Also report this many next-best global routes (spade only).
+        #[arg(long, default_value_t = 0)]
+        alternatives: usize,
+        /// The farthest the robot may be from every pose, metres.
+        #[arg(long, default_value_t = 10.0)]
+        max_distance_m: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate a robot on a mission through the store's city with hidden obstructions: one
+    /// JSON record per planning event, then a summary.
+    ///
+    /// Status changes are durable writes to the store (the edges found Blocked stay so): run
+    /// it on a copy of a store you want to keep.
+    Simulate {
+        /// Folder of the store.
+        #[arg(long)]
+        db: PathBuf,
+        /// Goals: `GoTo` this many seeded targets in order.
+        #[arg(long, default_value_t = 5)]
+        goals: usize,
+        /// Hidden obstructions across streets and around targets.
+        #[arg(long, default_value_t = 10)]
+        obstructions: usize,
+        /// Seed of the start, the goals and the obstructions.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// spade (local-first cascade) or global (block the edge and replan the whole route
+        /// over the entire graph).
+        #[arg(long, default_value = "spade")]
+        strategy: spade_sim::Strategy,
+        /// One JSON record per event line, then the summary line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Check every index against the primary data.
+    Check {
+        /// Folder of the store.
+        #[arg(long)]
+        db: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// The subcommands of a running server (`spade serve`) and of the demo.
+#[derive(Debug, Subcommand)]
+pub enum ServiceCommand {
+    /// Serve a store over gRPC (loopback by default) until SIGINT or SIGTERM.
+    Serve {
+        /// Folder of the store (created empty if missing).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Address to listen on; the default is loopback only.
+        #[arg(long)]
+        addr: Option<String>,
+        /// A TOML config file (addr, db, [limits]).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// The demo: generate a city into an embedded store, serve it in-process, drive a robot's
+    /// inspection mission with hidden obstructions over gRPC, print the live event log and a
+    /// summary, and draw the city with the route travelled as SVG.
+    Demo {
+        /// Where to write the SVG.
+        #[arg(long, default_value = "spade-demo.svg")]
+        out: PathBuf,
+        /// Inspection targets of the city.
+        #[arg(long, default_value_t = 200)]
+        targets: usize,
+        /// Targets to inspect, in order.
+        #[arg(long, default_value_t = 4)]
+        goals: usize,
+        /// Hidden obstructions across streets and around targets.
+        #[arg(long, default_value_t = 60)]
+        obstructions: usize,
+        /// Seed of the city, the goals and the obstructions.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        /// Keep the store in this folder (default: a temporary folder, removed at the end).
+        #[arg(long)]
+        db: Option<PathBuf>,
+    },
+    /// Report an obstacle box (edges it meets become Blocked), or mark one edge Blocked.
+    Obstruct {
+        /// The server.
+        #[arg(long)]
+        addr: String,
+        /// min_x,min_y,min_z,max_x,max_y,max_z in metres, map frame.
+        #[arg(long = "box", value_parser = remote::parse_box, allow_hyphen_values = true)]
+        aabb: Option<spade_client::v1::Aabb>,
+        /// A traversable edge id.
+        #[arg(long)]
+        edge: Option<u64>,
+        /// The robot's radius the edges are swept with, metres.
+        #[arg(long, default_value_t = 0.3)]
+        radius_m: f64,
+        /// Why (recorded with the status change).
+        #[arg(long, default_value = "reported from the command line")]
+        reason: String,
+    },
+    /// Report a region free again (Blocked edges crossing it become Traversable), or clear one
+    /// edge.
+    Clear {
+        /// The server.
+        #[arg(long)]
+        addr: String,
+        /// min_x,min_y,min_z,max_x,max_y,max_z in metres, map frame.
+        #[arg(long = "box", value_parser = remote::parse_box, allow_hyphen_values = true)]
+        aabb: Option<spade_client::v1::Aabb>,
+        /// A traversable edge id.
+        #[arg(long)]
+        edge: Option<u64>,
+        /// The robot's radius the edges are swept with, metres.
+        #[arg(long, default_value_t = 0.3)]
+        radius_m: f64,
+        /// Why (recorded with the status change).
+        #[arg(long, default_value = "cleared from the command line")]
+        reason: String,
+    },
+    /// Print the subgraph one task mode needs of one local graph.
+    Subsample {
+        /// The server.
+        #[arg(long)]
+        addr: String,
+        /// `global`, `within:<id>` or `between:<id>:<id>`.
+        #[arg(long, default_value = "global")]
+        scope: Scope,
+        /// path_finding, anomaly_detection or scene_understanding.
+        #[arg(long, default_value = "path_finding", value_parser = parse_mode)]
+        mode: TaskMode,
+    },
+    /// Navigate to a goal on a server with a robot that walks the route pose by pose; one JSON
+    /// line per message of the stream.
+    Navigate {
+        /// The server.
+        #[arg(long)]
+        addr: String,
+        /// The robot's position and heading: x,y,z[,yaw].
+        #[arg(long, value_parser = plan::parse_start, allow_hyphen_values = true)]
+        from: [f64; 4],
+        /// The goal.
+        goal: String,
+        /// Give up after this many messages.
+        #[arg(long, default_value_t = 100_000)]
+        max_messages: usize,
+    },
+}
+
+fn parse_mode(text: &str) -> Result<TaskMode, String> {
+    TaskMode::ALL
+        .into_iter()
+        .find(|mode| mode.as_str() == text)
+        .ok_or_else(|| {
+            format!("unknown mode {text:?}: expected path_finding, anomaly_detection or scene_understanding")
+        })
+}
+
+fn parse_layer(text: &str) -> Result<Layer, String> {
+    Layer::from_name(text)
+        .ok_or_else(|| format!("unknown layer {text:?}: expected target, level, pose or feature"))
+}

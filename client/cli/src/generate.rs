@@ -1,0 +1,72 @@
+//! `spade generate`: a procedural city into a new embedded store, in durable batches.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use spade_sim::{City, CityConfig};
+
+use crate::{ingest, inspect};
+
+/// Generates the city of `config` into the empty store at `db` in batches of `batch_records`,
+/// prints the store's statistics, and closes the store.
+///
+/// # Errors
+/// A zero batch size, a path that is not a folder, a store that already holds a map, or a
+/// store that cannot be written or closed.
+pub fn run(db: &Path, config: CityConfig, batch_records: usize, json: bool) -> Result<()> {
+    if batch_records == 0 {
+        bail!("--batch-records must be at least 1");
+    }
+    if db.exists() && !db.is_dir() {
+        bail!("{} is not a folder", db.display());
+    }
+    let store = spade_migrations::open(db)
+        .with_context(|| format!("cannot open store {}", db.display()))?;
+    let revision = store.revision()?;
+    if revision > 0 {
+        bail!(
+            "store {} already holds a map (revision {revision}); generate into an empty folder",
+            db.display()
+        );
+    }
+    let started = Instant::now();
+    let city = City::generate(&config);
+    let generated_s = started.elapsed().as_secs_f64();
+    if !json {
+        eprintln!(
+            "generated {} targets: {} ({generated_s:.2} s)",
+            config.targets,
+            city.counts()
+        );
+    }
+    let report = ingest::load_city(&store, &city, batch_records, &mut |done, total| {
+        if !json && (done == total || done % (batch_records * 20) < batch_records) {
+            eprintln!("  ingested {done} / {total} records");
+        }
+    })
+    .with_context(|| format!("ingest into {} failed", db.display()))?;
+    if !json {
+        eprintln!(
+            "ingested {} records in {} batches: {:.2} s, {:.0} records/s (durable)",
+            report.records,
+            report.batches,
+            report.seconds,
+            report.records_per_second()
+        );
+    }
+    inspect::print_stats(&store.stats()?, json)?;
+    // The first open after a bulk load replays sled's log; closing does it now, once, so the
+    // next start of whoever opens the map is fast.
+    let closing = Instant::now();
+    store
+        .close()
+        .with_context(|| format!("cannot close store {}", db.display()))?;
+    if !json {
+        eprintln!(
+            "closed the store ({:.2} s; its next open does not replay the ingest)",
+            closing.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,28 @@
+//! `spade-bench`: SPADE's benchmark suites (see the library's documentation). Errors are
+//! printed once, on one line, with exit code 2.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+/// The `spade` binary's allocator, so that the suites time what users run (BENCHMARKS.md).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+fn main() -> ExitCode {
+    let args = spade_bench::Args::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("SPADE_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,sled=off")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match spade_bench::run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("spade-bench: error: {error:#}");
+            ExitCode::from(2)
+        }
+    }
+}
