@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Installs the Python peers of `spade bench --suite peers` (networkx, rustworkx, python-igraph)
-# into a git-ignored venv, .venv-peers/ at the repository root. `spade bench` finds it there
+# Installs the Python peers of `spade-bench --suite peers` (networkx, rustworkx, python-igraph)
+# into a git-ignored venv, .venv-peers/ at the repository root. `spade-bench` finds it there
 # (or wherever SPADE_PEERS_PYTHON points) and skips the Python peers with a message without it.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"

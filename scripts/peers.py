@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Python peers of `spade bench --suite peers`: point-to-point Dijkstra in networkx, rustworkx
+"""Python peers of `spade-bench --suite peers`: point-to-point Dijkstra in networkx, rustworkx
 and python-igraph on the graph spade exported.
 
     peers.py EDGES QUERIES REPETITIONS

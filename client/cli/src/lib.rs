@@ -28,6 +28,18 @@ pub mod simulate;
 pub use args::{Cli, Command, ServiceCommand, TopCommand};
 pub use inspect::{LayerCounts, ModeCounts, NodeJson, RelationCounts, StatsJson, find_nodes};
 
+/// Logs to stderr: warnings and errors, sled's own silenced, unless `SPADE_LOG` says otherwise
+/// (`SPADE_LOG=debug`). For the binaries, once, before anything logs.
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("SPADE_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,sled=off")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+}
+
 /// Runs one command.
 ///
 /// # Errors

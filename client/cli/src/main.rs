@@ -32,13 +32,7 @@ fn main() -> ExitCode {
             return ExitCode::SUCCESS;
         }
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("SPADE_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,sled=off")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    spade_cli::init_logging();
     match spade_cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

@@ -34,6 +34,7 @@ use spade_storage::Store;
 
 use crate::SEED;
 use crate::files::copy_dir;
+use crate::meta::proc_kib;
 use crate::planner::{Query, cross_city_queries};
 use crate::report::Sizes;
 use crate::stats::{median, ms};
@@ -413,19 +414,7 @@ fn unix_ns() -> Result<u128> {
 /// VmRSS and VmHWM of this process, MiB (NaN where /proc is not there).
 pub fn memory_mib() -> (f64, f64) {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    let field = |name: &str| {
-        status
-            .lines()
-            .find_map(|line| line.strip_prefix(name))
-            .and_then(|rest| {
-                rest.trim()
-                    .trim_end_matches("kB")
-                    .trim()
-                    .parse::<f64>()
-                    .ok()
-            })
-            .map_or(f64::NAN, |kib| kib / 1024.0)
-    };
+    let field = |name: &str| proc_kib(&status, name).map_or(f64::NAN, |kib| kib / 1024.0);
     (field("VmRSS:"), field("VmHWM:"))
 }
 

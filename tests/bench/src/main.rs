@@ -11,13 +11,7 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
     let args = spade_bench::Args::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("SPADE_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,sled=off")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    spade_cli::init_logging();
     match spade_bench::run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

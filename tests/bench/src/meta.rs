@@ -109,17 +109,8 @@ impl Machine {
             })
             .count();
         let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
-        let memory_gib = meminfo
-            .lines()
-            .find_map(|line| line.strip_prefix("MemTotal:"))
-            .and_then(|rest| {
-                rest.trim()
-                    .trim_end_matches("kB")
-                    .trim()
-                    .parse::<f64>()
-                    .ok()
-            })
-            .map_or(f64::NAN, |kib| kib / 1024.0 / 1024.0);
+        let memory_gib =
+            proc_kib(&meminfo, "MemTotal:").map_or(f64::NAN, |kib| kib / 1024.0 / 1024.0);
         let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
             .map(|name| name.trim().to_owned())
             .unwrap_or_else(|_| "unknown".to_owned());
@@ -131,6 +122,20 @@ impl Machine {
             memory_gib,
         }
     }
+}
+
+/// The value of the line `field` (`MemTotal:`, `VmRSS:`) of a `/proc` file's `text`, in the
+/// kibibytes (`kB`) such files count in.
+pub fn proc_kib(text: &str, field: &str) -> Option<f64> {
+    text.lines()
+        .find_map(|line| line.strip_prefix(field))
+        .and_then(|rest| {
+            rest.trim()
+                .trim_end_matches("kB")
+                .trim()
+                .parse::<f64>()
+                .ok()
+        })
 }
 
 /// `time` as `YYYY-MM-DDTHH:MM:SSZ` (civil-from-days, Howard Hinnant's algorithm).

@@ -14,23 +14,18 @@ pub trait Sample: Copy {
     fn rank(&self, other: &Self) -> Ordering;
 }
 
-impl Sample for Duration {
-    fn rank(&self, other: &Self) -> Ordering {
-        self.cmp(other)
-    }
+/// Types whose own total order ranks them.
+macro_rules! ranked_by_ord {
+    ($($sample:ty),*) => {
+        $(impl Sample for $sample {
+            fn rank(&self, other: &Self) -> Ordering {
+                self.cmp(other)
+            }
+        })*
+    };
 }
 
-impl Sample for u64 {
-    fn rank(&self, other: &Self) -> Ordering {
-        self.cmp(other)
-    }
-}
-
-impl Sample for usize {
-    fn rank(&self, other: &Self) -> Ordering {
-        self.cmp(other)
-    }
-}
+ranked_by_ord!(Duration, u64, usize);
 
 impl Sample for f64 {
     fn rank(&self, other: &Self) -> Ordering {
