@@ -1,9 +1,14 @@
 //! Collision checks of a route polyline with the robot's shape against the occupied voxels.
 
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use crate::chunk::{CHUNK_SHIFT, ChunkBits, VoxelRange, chunk_masks, chunk_voxels};
 use crate::error::{AXES, GeometryError, Result, finite_point};
-use crate::key::{KeySet, VoxelKey};
-use crate::map::{OccupancyMap, VoxelRange};
+use crate::key::VoxelKey;
+use crate::map::OccupancyMap;
 use crate::robot::{ParryShape, Robot};
+use crate::sweep::{self, Contact};
 
 /// The farthest a waypoint may be from the origin, metres: f64 keeps sub-micrometre precision
 /// there.
@@ -59,8 +64,105 @@ impl RouteCheck {
 /// Reusable buffers of segment checks.
 #[derive(Default)]
 pub(crate) struct Scratch {
-    seen: KeySet<VoxelKey>,
-    candidates: Vec<(f64, VoxelKey)>,
+    /// The voxel ranges of the segment's pieces so far: a voxel in one was a candidate there.
+    earlier: Vec<VoxelRange>,
+    /// The current piece's occupied chunks, with their voxels in no earlier piece's range.
+    chunks: Vec<(VoxelKey, ChunkBits)>,
+    /// The current piece's candidates, lowest first.
+    queue: BinaryHeap<Candidate>,
+}
+
+/// A candidate of a piece's narrow phase: a voxel, or a chunk whose voxels are not listed yet,
+/// with a lower bound of the fraction of the motion at which the robot's bounding box meets it
+/// and the lowest voxel key it stands for.
+#[derive(Copy, Clone, Debug)]
+struct Candidate {
+    entry: f64,
+    key: VoxelKey,
+    /// The chunk's index in [`Scratch::chunks`]; `None` for a voxel.
+    chunk: Option<usize>,
+}
+
+impl PartialEq for Candidate {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+
+impl Eq for Candidate {}
+
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Candidate {
+    /// The heap pops the lowest entry, then the lowest key, chunks before voxels.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .entry
+            .total_cmp(&self.entry)
+            .then(other.key.cmp(&self.key))
+            .then(self.chunk.is_some().cmp(&other.chunk.is_some()))
+    }
+}
+
+/// How much a chunk's bounding box is grown beyond its voxels', metres, so that rounding never
+/// makes it a tighter bound than theirs.
+const CHUNK_BOUND_SLACK_M: f64 = 1e-6;
+
+/// One segment clipped to the window and cut into pieces: what both the first-contact check and
+/// the free-or-not check walk.
+struct Sweep {
+    from: [f64; 3],
+    motion: [f64; 3],
+    /// The clipped stretch, as fractions of the motion.
+    t0: f64,
+    t1: f64,
+    /// The clipped start: the narrow phase runs relative to it, near the window, so a segment
+    /// from far away keeps its precision.
+    origin: [f64; 3],
+    clipped_motion: [f64; 3],
+    pieces: u64,
+    reach: [f64; 3],
+    resolution_m: f64,
+}
+
+impl Sweep {
+    /// The voxels piece `piece`'s swept bounding box covers.
+    fn piece_range(&self, piece: u64) -> VoxelRange {
+        let (t0, t1, pieces) = (self.t0, self.t1, self.pieces as f64);
+        let ta = t0 + (t1 - t0) * piece as f64 / pieces;
+        let tb = t0 + (t1 - t0) * (piece + 1) as f64 / pieces;
+        let (pa, pb) = (
+            along(self.from, self.motion, ta),
+            along(self.from, self.motion, tb),
+        );
+        let r = self.resolution_m;
+        let mut range = VoxelRange {
+            lo: [0; 3],
+            hi: [0; 3],
+        };
+        for axis in 0..3 {
+            // Clipped to the grown window, so these indices are bounded.
+            range.lo[axis] = ((pa[axis].min(pb[axis]) - self.reach[axis]) / r).floor() as i32;
+            range.hi[axis] = ((pa[axis].max(pb[axis]) + self.reach[axis]) / r).floor() as i32;
+        }
+        range
+    }
+
+    /// The fraction of the clipped motion at which a box of half size `half` around
+    /// `centre_m`, grown by the robot's reach, first meets the robot's centre.
+    fn entry(&self, centre_m: [f64; 3], half: [f64; 3]) -> Option<f64> {
+        let grown = [0, 1, 2].map(|a| self.reach[a] + half[a]);
+        box_entry(sub(centre_m, self.origin), self.clipped_motion, grown)
+    }
+
+    /// A clipped-motion fraction as a fraction of the whole segment.
+    fn fraction(&self, entry: f64) -> f64 {
+        self.t0 + entry * (self.t1 - self.t0)
+    }
 }
 
 impl OccupancyMap {
@@ -125,9 +227,70 @@ impl OccupancyMap {
             stats,
         })
     }
+}
+
+impl OccupancyMap {
+    /// The segment from `from` to `to` clipped to where the robot's swept box can meet the
+    /// window, and cut into pieces; `None` if it cannot.
+    fn sweep(&self, robot: &Robot, from: [f64; 3], to: [f64; 3]) -> Option<Sweep> {
+        let r = self.resolution_m();
+        let reach = robot.reach_m();
+        let motion = sub(to, from);
+        let window = self.window();
+        let grow = reach.map(|g| g + r);
+        let lo = [0, 1, 2].map(|a| window.min_m[a] - grow[a]);
+        let hi = [0, 1, 2].map(|a| window.max_m[a] + grow[a]);
+        let (t0, t1) = clip(from, motion, lo, hi)?;
+        // One chunk's length, or the robot's reach if longer: a piece's swept box is then at
+        // most twice the robot's, and a segment across the window at most ~900 pieces.
+        let piece_m = (r * 8.0).max(reach.iter().fold(0.0, |a: f64, b| a.max(*b)));
+        let pieces = ((norm(motion) * (t1 - t0) / piece_m).ceil() as u64).max(1);
+        Some(Sweep {
+            from,
+            motion,
+            t0,
+            t1,
+            origin: along(from, motion, t0),
+            clipped_motion: motion.map(|m| m * (t1 - t0)),
+            pieces,
+            reach,
+            resolution_m: r,
+        })
+    }
+
+    /// Lists in `scratch.chunks` the occupied chunks of `range` with their voxels that lie in
+    /// no earlier piece's range, and records `range` as the latest piece's.
+    fn collect_chunks(&self, range: VoxelRange, scratch: &mut Scratch, stats: &mut CheckStats) {
+        let Scratch {
+            earlier, chunks, ..
+        } = scratch;
+        chunks.clear();
+        stats.chunks_visited += self.for_each_chunk_in(&range, |chunk, mut bits| {
+            // Pieces follow the segment, so their ranges move one way along every axis: once an
+            // earlier range misses this one, every range before it does too.
+            for before in earlier.iter().rev() {
+                if before.intersect(&range).is_none() {
+                    break;
+                }
+                for (word, mask) in bits.iter_mut().zip(chunk_masks(chunk, before)) {
+                    *word &= !mask;
+                }
+            }
+            if bits.iter().any(|w| *w != 0) {
+                chunks.push((chunk, bits));
+            }
+        });
+        earlier.push(range);
+    }
 
     /// The first contact of the robot moving from `from` to `to`, with `segment_index` 0.
     /// Coordinates must be finite.
+    ///
+    /// Per piece, candidates are taken lowest (entry, key) first from a heap that holds each
+    /// occupied chunk until the robot's bounding box could meet it: a chunk's voxels are
+    /// listed only when no contact already found comes before the chunk's own bound, so the
+    /// cost follows the chunks near the route and the voxels near the contact, not the volume
+    /// the robot's box sweeps (a big robot inside a big obstacle reads one chunk's voxels).
     pub(crate) fn check_segment(
         &self,
         robot: &Robot,
@@ -138,95 +301,182 @@ impl OccupancyMap {
         stats: &mut CheckStats,
     ) -> Option<Blocked> {
         stats.segments += 1;
-        let r = self.resolution_m();
-        let reach = robot.reach_m();
-        let margin = robot.margin_m();
-        let half_voxel = r / 2.0;
-        let motion = sub(to, from);
-        let length = norm(motion);
-        // The segment's points whose swept box can meet the window.
-        let window = self.window();
-        let grow = reach.map(|g| g + r);
-        let lo = [0, 1, 2].map(|a| window.min_m[a] - grow[a]);
-        let hi = [0, 1, 2].map(|a| window.max_m[a] + grow[a]);
-        let (t0, t1) = clip(from, motion, lo, hi)?;
-        // The narrow phase runs relative to the clipped start, which is near the window, so a
-        // segment from far away keeps its precision.
-        let origin = along(from, motion, t0);
-        let clipped_motion = motion.map(|m| m * (t1 - t0));
-
-        // One chunk's length, or the robot's reach if longer: a piece's swept box is then at
-        // most twice the robot's, and a segment across the window at most ~900 pieces.
-        let piece_m = (r * 8.0).max(reach.iter().fold(0.0, |a: f64, b| a.max(*b)));
-        let pieces = ((length * (t1 - t0) / piece_m).ceil() as u64).max(1);
-        scratch.seen.clear();
-        let mut best: Option<Blocked> = None;
-        for piece in 0..pieces {
-            let ta = t0 + (t1 - t0) * piece as f64 / pieces as f64;
-            let tb = t0 + (t1 - t0) * (piece + 1) as f64 / pieces as f64;
-            let (pa, pb) = (along(from, motion, ta), along(from, motion, tb));
-            let mut range = VoxelRange {
-                lo: [0; 3],
-                hi: [0; 3],
-            };
-            for axis in 0..3 {
-                // Clipped to the grown window above, so these indices are bounded.
-                range.lo[axis] = ((pa[axis].min(pb[axis]) - reach[axis]) / r).floor() as i32;
-                range.hi[axis] = ((pa[axis].max(pb[axis]) + reach[axis]) / r).floor() as i32;
-            }
-            // Candidates with the time the robot's bounding box first meets them: a lower bound
-            // of the time the shape does.
-            scratch.candidates.clear();
-            let chunks = self.for_each_occupied_in(&range, |voxel| {
-                if !scratch.seen.insert(voxel) {
-                    return;
-                }
-                stats.voxels_considered += 1;
-                let centre = self.voxel_centre_m(voxel);
-                let grown = reach.map(|g| g + half_voxel);
-                if let Some(entry) = box_entry(sub(centre, origin), clipped_motion, grown) {
-                    scratch.candidates.push((entry, voxel));
-                }
-            });
-            stats.chunks_visited += chunks;
-            scratch
-                .candidates
-                .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            for &(entry, voxel) in &scratch.candidates {
-                if best
-                    .as_ref()
-                    .is_some_and(|b| t0 + entry * (t1 - t0) > b.fraction)
-                {
-                    break;
-                }
-                stats.voxels_tested += 1;
-                let centre = self.voxel_centre_m(voxel);
-                let Some(hit) =
-                    shape.sweep(clipped_motion, sub(centre, origin), half_voxel, margin)
-                else {
-                    continue;
-                };
-                let fraction = t0 + hit.fraction * (t1 - t0);
-                let earlier = best.as_ref().is_none_or(|b| {
-                    fraction < b.fraction || (fraction == b.fraction && voxel < b.voxel)
-                });
-                if earlier {
-                    best = Some(Blocked {
-                        segment_index: 0,
-                        fraction,
-                        robot_centre_m: along(from, motion, fraction),
-                        contact_m: [0, 1, 2].map(|a| centre[a] + hit.on_voxel_m[a]),
-                        voxel,
-                    });
-                }
-            }
+        let sweep = self.sweep(robot, from, to)?;
+        scratch.earlier.clear();
+        for piece in 0..sweep.pieces {
+            let range = sweep.piece_range(piece);
+            self.collect_chunks(range, scratch, stats);
+            let best = self.first_contact_in_piece(robot, shape, &sweep, &range, scratch, stats);
             // A voxel first met in a later piece lies outside this piece's swept box, so the
             // robot can only reach it later than the contact found here.
             if best.is_some() {
-                break;
+                return best;
+            }
+        }
+        None
+    }
+
+    /// The first contact among the collected chunks of the piece `range`: the lowest
+    /// (fraction, voxel) that parry finds, candidates tested in (entry, key) order until one's
+    /// bound comes after the contact found.
+    fn first_contact_in_piece(
+        &self,
+        robot: &Robot,
+        shape: &ParryShape,
+        sweep: &Sweep,
+        range: &VoxelRange,
+        scratch: &mut Scratch,
+        stats: &mut CheckStats,
+    ) -> Option<Blocked> {
+        let r = self.resolution_m();
+        let half_voxel = r / 2.0;
+        let margin = robot.margin_m();
+        let Scratch { chunks, queue, .. } = scratch;
+        queue.clear();
+        for (index, (chunk, _)) in chunks.iter().enumerate() {
+            let Some(inside) = chunk_voxels(*chunk).intersect(range) else {
+                continue;
+            };
+            let lo = inside.lo.map(|v| f64::from(v) * r);
+            let hi = inside.hi.map(|v| (f64::from(v) + 1.0) * r);
+            let centre = [0, 1, 2].map(|a| (lo[a] + hi[a]) / 2.0);
+            let half = [0, 1, 2].map(|a| (hi[a] - lo[a]) / 2.0 + CHUNK_BOUND_SLACK_M);
+            if let Some(entry) = sweep.entry(centre, half) {
+                queue.push(Candidate {
+                    entry,
+                    key: VoxelKey::from_array(inside.lo),
+                    chunk: Some(index),
+                });
+            }
+        }
+        let mut best: Option<Blocked> = None;
+        while let Some(candidate) = queue.pop() {
+            if let Some(b) = &best {
+                let fraction = sweep.fraction(candidate.entry);
+                if fraction > b.fraction || (fraction == b.fraction && candidate.key > b.voxel) {
+                    break;
+                }
+            }
+            if let Some(index) = candidate.chunk {
+                let Some((chunk, bits)) = chunks.get(index) else {
+                    continue;
+                };
+                for_each_set_bit(*chunk, bits, |voxel| {
+                    stats.voxels_considered += 1;
+                    let centre = self.voxel_centre_m(voxel);
+                    if let Some(entry) = sweep.entry(centre, [half_voxel; 3]) {
+                        queue.push(Candidate {
+                            entry,
+                            key: voxel,
+                            chunk: None,
+                        });
+                    }
+                });
+                continue;
+            }
+            let voxel = candidate.key;
+            stats.voxels_tested += 1;
+            let centre = sub(self.voxel_centre_m(voxel), sweep.origin);
+            if sweep::contact(robot, sweep.clipped_motion, centre, half_voxel, margin)
+                == Contact::Miss
+            {
+                continue;
+            }
+            let Some(hit) = shape.sweep(sweep.clipped_motion, centre, half_voxel, margin) else {
+                continue;
+            };
+            let fraction = sweep.fraction(hit.fraction);
+            let earlier = best.as_ref().is_none_or(|b| {
+                fraction < b.fraction || (fraction == b.fraction && voxel < b.voxel)
+            });
+            if earlier {
+                let centre = self.voxel_centre_m(voxel);
+                best = Some(Blocked {
+                    segment_index: 0,
+                    fraction,
+                    robot_centre_m: along(sweep.from, sweep.motion, fraction),
+                    contact_m: [0, 1, 2].map(|a| centre[a] + hit.on_voxel_m[a]),
+                    voxel,
+                });
             }
         }
         best
+    }
+
+    /// Whether the robot moving from `from` to `to` keeps clear: the same answer as
+    /// [`check_segment`](Self::check_segment) being `None`, without finding where it is first
+    /// blocked, so any contact ends it and most are decided without parry
+    /// ([`sweep::contact`]). The detour search asks only this.
+    pub(crate) fn segment_is_free(
+        &self,
+        robot: &Robot,
+        shape: &ParryShape,
+        from: [f64; 3],
+        to: [f64; 3],
+        scratch: &mut Scratch,
+        stats: &mut CheckStats,
+    ) -> bool {
+        stats.segments += 1;
+        let Some(sweep) = self.sweep(robot, from, to) else {
+            return true;
+        };
+        let r = self.resolution_m();
+        let half_voxel = r / 2.0;
+        let margin = robot.margin_m();
+        scratch.earlier.clear();
+        for piece in 0..sweep.pieces {
+            let range = sweep.piece_range(piece);
+            self.collect_chunks(range, scratch, stats);
+            let mut blocked = false;
+            for (chunk, bits) in &scratch.chunks {
+                for_each_set_bit(*chunk, bits, |voxel| {
+                    if blocked {
+                        return;
+                    }
+                    stats.voxels_considered += 1;
+                    let centre = self.voxel_centre_m(voxel);
+                    if sweep.entry(centre, [half_voxel; 3]).is_none() {
+                        return;
+                    }
+                    stats.voxels_tested += 1;
+                    let centre = sub(centre, sweep.origin);
+                    blocked = match sweep::contact(
+                        robot,
+                        sweep.clipped_motion,
+                        centre,
+                        half_voxel,
+                        margin,
+                    ) {
+                        Contact::Hit => true,
+                        Contact::Miss => false,
+                        Contact::Unsure => shape
+                            .sweep(sweep.clipped_motion, centre, half_voxel, margin)
+                            .is_some(),
+                    };
+                });
+                if blocked {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
+/// Calls `visit` with every voxel whose bit is set in `bits` of `chunk`.
+fn for_each_set_bit(chunk: VoxelKey, bits: &ChunkBits, mut visit: impl FnMut(VoxelKey)) {
+    let base = chunk.to_array().map(|c| c << CHUNK_SHIFT);
+    for (z, word) in (0_i32..).zip(bits) {
+        let mut set = *word;
+        while set != 0 {
+            let bit = set.trailing_zeros() as i32;
+            set &= set - 1;
+            visit(VoxelKey::new(
+                base[0] + (bit & 7),
+                base[1] + (bit >> 3),
+                base[2] + z,
+            ));
+        }
     }
 }
 
@@ -249,7 +499,7 @@ fn along(from: [f64; 3], motion: [f64; 3], t: f64) -> [f64; 3] {
 /// The first fraction of `motion` (from the origin) at which a box of half size `half`,
 /// moving, overlaps the point `target` (a box of half size `half` around the moving centre
 /// meets it), if it does within `[0, 1]`; touching counts.
-fn box_entry(target: [f64; 3], motion: [f64; 3], half: [f64; 3]) -> Option<f64> {
+pub(crate) fn box_entry(target: [f64; 3], motion: [f64; 3], half: [f64; 3]) -> Option<f64> {
     let (mut enter, mut leave) = (0.0_f64, 1.0_f64);
     for axis in 0..3 {
         let (d, m, h) = (target[axis], motion[axis], half[axis] + 1e-9);

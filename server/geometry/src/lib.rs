@@ -45,12 +45,14 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod chunk;
 mod collision;
 mod error;
 mod key;
 mod map;
 mod robot;
 mod search;
+mod sweep;
 
 pub use collision::{Blocked, CheckStats, RouteCheck};
 pub use error::{GeometryError, Result};

@@ -1,12 +1,12 @@
 //! The local occupancy map: sparse voxels in a window that follows the robot.
 
+use crate::chunk::{
+    ChunkBits, VoxelRange, bit_of, chunk_masks, chunk_of, chunk_voxels, for_each_index,
+    push_set_bits,
+};
 use crate::error::{AXES, GeometryError, Result, finite_box, finite_point, positive};
 use crate::key::{KeyMap, VoxelKey};
 
-/// Voxels per chunk edge, as a shift: chunks are 8 x 8 x 8 voxels.
-const CHUNK_SHIFT: i32 = 3;
-/// Voxels per chunk edge.
-const CHUNK_EDGE: i32 = 1 << CHUNK_SHIFT;
 /// The largest voxel index magnitude the window may reach: far from `i32::MAX`, so that
 /// offsets by a robot stencil or a search lattice never overflow.
 const MAX_INDEX: f64 = (1 << 28) as f64;
@@ -16,9 +16,6 @@ pub const MAX_WINDOW_VOXELS_PER_AXIS: u64 = 4096;
 
 /// How near a voxel face, in voxels, a box corner counts as on it.
 const FACE_TOLERANCE: f64 = 1e-9;
-
-/// One chunk's occupancy: word `z` holds the 8 x 8 slice at local height `z`, bit `8 * y + x`.
-type ChunkBits = [u64; 8];
 
 /// The last chunk a run of lookups read, and its bits (`None`: nothing occupied in it), for
 /// [`OccupancyMap::is_occupied_cached`].
@@ -76,46 +73,6 @@ impl Bounds {
             }
         }
         Some(out)
-    }
-}
-
-/// An inclusive range of voxel indices.
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub(crate) struct VoxelRange {
-    pub(crate) lo: [i32; 3],
-    pub(crate) hi: [i32; 3],
-}
-
-impl VoxelRange {
-    pub(crate) fn intersect(&self, other: &VoxelRange) -> Option<VoxelRange> {
-        let mut out = *self;
-        for axis in 0..3 {
-            out.lo[axis] = self.lo[axis].max(other.lo[axis]);
-            out.hi[axis] = self.hi[axis].min(other.hi[axis]);
-            if out.lo[axis] > out.hi[axis] {
-                return None;
-            }
-        }
-        Some(out)
-    }
-
-    pub(crate) fn contains(&self, voxel: VoxelKey) -> bool {
-        let v = voxel.to_array();
-        (0..3).all(|axis| v[axis] >= self.lo[axis] && v[axis] <= self.hi[axis])
-    }
-
-    fn count(&self) -> u64 {
-        (0..3)
-            .map(|axis| (i64::from(self.hi[axis]) - i64::from(self.lo[axis]) + 1) as u64)
-            .product()
-    }
-
-    /// The range of chunks holding these voxels.
-    fn chunks(&self) -> VoxelRange {
-        VoxelRange {
-            lo: self.lo.map(|v| v >> CHUNK_SHIFT),
-            hi: self.hi.map(|v| v >> CHUNK_SHIFT),
-        }
     }
 }
 
@@ -395,36 +352,31 @@ impl OccupancyMap {
         Ok(dropped)
     }
 
-    /// Calls `visit` with every occupied voxel in `range` (clipped to the window), chunk by
-    /// chunk. Returns how many chunks held voxels.
-    pub(crate) fn for_each_occupied_in(
+    /// Calls `visit` with every chunk that holds occupied voxels in `range` (clipped to the
+    /// window) and those voxels' bits, in no particular order. Returns how many chunks it
+    /// called `visit` with. Costs one lookup per chunk of the range, or one step per chunk of
+    /// the map if the map has fewer.
+    pub(crate) fn for_each_chunk_in(
         &self,
         range: &VoxelRange,
-        mut visit: impl FnMut(VoxelKey),
+        mut visit: impl FnMut(VoxelKey, ChunkBits),
     ) -> u64 {
         let Some(range) = range.intersect(&self.window) else {
             return 0;
         };
         let mut visited = 0_u64;
         let mut visit_chunk = |chunk: VoxelKey, bits: &ChunkBits| {
-            visited += 1;
             let masks = chunk_masks(chunk, &range);
-            let base = chunk.to_array().map(|c| c << CHUNK_SHIFT);
-            for (z, (word, mask)) in (0_i32..).zip(bits.iter().zip(masks)) {
-                let mut set = word & mask;
-                while set != 0 {
-                    let bit = set.trailing_zeros() as i32;
-                    set &= set - 1;
-                    visit(VoxelKey::new(
-                        base[0] + (bit & 7),
-                        base[1] + (bit >> 3),
-                        base[2] + z,
-                    ));
-                }
+            let mut inside = [0_u64; 8];
+            for ((out, word), mask) in inside.iter_mut().zip(bits).zip(masks) {
+                *out = word & mask;
+            }
+            if inside.iter().any(|w| *w != 0) {
+                visited += 1;
+                visit(chunk, inside);
             }
         };
         let chunk_range = range.chunks();
-        // A range wider than the map's chunks is cheaper to answer from the chunks.
         if chunk_range.count() <= self.chunks.len() as u64 {
             for_each_index(chunk_range, |chunk| {
                 if let Some(bits) = self.chunks.get(&chunk) {
@@ -599,71 +551,4 @@ fn window_range(config: &MapConfig, centre_m: [f64; 3]) -> Result<VoxelRange> {
         range.hi[axis] = if on_edge { hi - 1 } else { hi }.max(range.lo[axis]);
     }
     Ok(range)
-}
-
-fn chunk_of(voxel: VoxelKey) -> VoxelKey {
-    VoxelKey::from_array(voxel.to_array().map(|v| v >> CHUNK_SHIFT))
-}
-
-fn chunk_voxels(chunk: VoxelKey) -> VoxelRange {
-    let lo = chunk.to_array().map(|c| c << CHUNK_SHIFT);
-    VoxelRange {
-        lo,
-        hi: lo.map(|v| v + CHUNK_EDGE - 1),
-    }
-}
-
-/// The word and bit of `voxel` within its chunk.
-fn bit_of(voxel: VoxelKey) -> (usize, u32) {
-    let local = voxel.to_array().map(|v| v & (CHUNK_EDGE - 1));
-    (local[2] as usize, (local[1] * CHUNK_EDGE + local[0]) as u32)
-}
-
-/// Per word (local z), the bits of `chunk` that lie in `range`.
-fn chunk_masks(chunk: VoxelKey, range: &VoxelRange) -> ChunkBits {
-    let mut masks = [0_u64; 8];
-    let Some(inside) = chunk_voxels(chunk).intersect(range) else {
-        return masks;
-    };
-    let base = chunk.to_array().map(|c| c << CHUNK_SHIFT);
-    let lo = [0, 1, 2].map(|axis| inside.lo[axis] - base[axis]);
-    let hi = [0, 1, 2].map(|axis| inside.hi[axis] - base[axis]);
-    let row: u64 = ((1_u64 << (hi[0] + 1)) - 1) & !((1_u64 << lo[0]) - 1);
-    let mut slice = 0_u64;
-    for y in lo[1]..=hi[1] {
-        slice |= row << (y * CHUNK_EDGE);
-    }
-    for z in lo[2]..=hi[2] {
-        if let Some(mask) = masks.get_mut(z as usize) {
-            *mask = slice;
-        }
-    }
-    masks
-}
-
-fn push_set_bits(chunk: VoxelKey, bits: &ChunkBits, out: &mut Vec<VoxelKey>) {
-    let base = chunk.to_array().map(|c| c << CHUNK_SHIFT);
-    for (z, word) in (0_i32..).zip(bits) {
-        let mut set = *word;
-        while set != 0 {
-            let bit = set.trailing_zeros() as i32;
-            set &= set - 1;
-            out.push(VoxelKey::new(
-                base[0] + (bit & 7),
-                base[1] + (bit >> 3),
-                base[2] + z,
-            ));
-        }
-    }
-}
-
-/// Calls `visit` with every index in `range`, x fastest.
-fn for_each_index(range: VoxelRange, mut visit: impl FnMut(VoxelKey)) {
-    for z in range.lo[2]..=range.hi[2] {
-        for y in range.lo[1]..=range.hi[1] {
-            for x in range.lo[0]..=range.hi[0] {
-                visit(VoxelKey::new(x, y, z));
-            }
-        }
-    }
 }

@@ -197,8 +197,7 @@ impl SegmentCheck<'_> {
             shape,
             scratch,
         } = self;
-        map.check_segment(robot, shape, from_m, to_m, scratch, &mut stats.checks)
-            .is_none()
+        map.segment_is_free(robot, shape, from_m, to_m, scratch, &mut stats.checks)
     }
 }
 

@@ -1,0 +1,194 @@
+//! Whether the robot, swept along a straight motion, comes within its margin of one voxel:
+//! decided by closed-form distances where the shapes make that cheap, and left to parry only
+//! when the distance lies within rounding of the margin. parry's shape cast runs an iterative
+//! GJK per voxel; the closed forms below cost a few dozen flops, and the checks of a detour's
+//! smoothing, its goal links and a big robot's obstacle report are mostly such decisions
+//! (`benches/detour.rs`).
+
+use crate::collision::box_entry;
+use crate::robot::{Robot, RobotShape};
+
+/// How close to the margin, metres, a closed-form distance leaves the decision to parry: far
+/// above both its f64 GJK tolerance and the rounding of the closed forms.
+const UNDECIDED_BAND_M: f64 = 1e-4;
+
+/// What the closed form says of the robot swept against one voxel.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub(crate) enum Contact {
+    /// It comes within the margin: parry's sweep would find a contact.
+    Hit,
+    /// It stays farther than the margin: parry's sweep would find none.
+    Miss,
+    /// Too close to tell, or a motion the closed forms do not cover: ask parry.
+    Unsure,
+}
+
+/// The robot starting at the origin and moving by `motion_m` against the voxel cube of half
+/// edge `half_voxel_m` centred at `voxel_m` (relative to the start), kept `margin_m` away.
+pub(crate) fn contact(
+    robot: &Robot,
+    motion_m: [f64; 3],
+    voxel_m: [f64; 3],
+    half_voxel_m: f64,
+    margin_m: f64,
+) -> Contact {
+    match robot.shape() {
+        RobotShape::Capsule { radius_m, height_m } => {
+            // An upright capsule swept horizontally is a vertical segment swept along a
+            // horizontal one, grown by the radius: its distance to the voxel splits into the
+            // horizontal distance from the motion to the voxel's square and the vertical gap.
+            if motion_m[2] != 0.0 {
+                return Contact::Unsure;
+            }
+            let half_axis = (height_m / 2.0 - radius_m).max(0.0);
+            let across = segment_square_distance(
+                [motion_m[0], motion_m[1]],
+                [voxel_m[0], voxel_m[1]],
+                half_voxel_m,
+            );
+            let vertical = (voxel_m[2].abs() - half_voxel_m - half_axis).max(0.0);
+            let gap = (across * across + vertical * vertical).sqrt();
+            decide(gap, radius_m + margin_m)
+        }
+        RobotShape::Cuboid { half_extents_m } => {
+            // A box swept by a motion meets the voxel where the motion meets the voxel grown by
+            // the box: inside it when it meets the grown box shrunk by the band, farther than
+            // the margin when it misses the grown box grown by the margin and the band.
+            let band = UNDECIDED_BAND_M;
+            let inner = half_extents_m.map(|h| h + half_voxel_m - band);
+            if inner.iter().all(|h| *h > 0.0) && box_entry(voxel_m, motion_m, inner).is_some() {
+                return Contact::Hit;
+            }
+            let outer = half_extents_m.map(|h| h + half_voxel_m + margin_m + band);
+            if box_entry(voxel_m, motion_m, outer).is_none() {
+                return Contact::Miss;
+            }
+            Contact::Unsure
+        }
+    }
+}
+
+/// [`Contact::Hit`] if `gap_m` is clearly within `reach_m`, [`Contact::Miss`] if clearly
+/// beyond it.
+fn decide(gap_m: f64, reach_m: f64) -> Contact {
+    let band = UNDECIDED_BAND_M.max(1e-6 * reach_m);
+    if gap_m < reach_m - band {
+        Contact::Hit
+    } else if gap_m > reach_m + band {
+        Contact::Miss
+    } else {
+        Contact::Unsure
+    }
+}
+
+/// The distance between the segment from the origin to `motion` and the square centred at
+/// `centre` with half edge `half`, in the plane. Zero if they meet; otherwise attained at an
+/// end of the segment or a corner of the square, as between any two disjoint convex polygons.
+fn segment_square_distance(motion: [f64; 2], centre: [f64; 2], half: f64) -> f64 {
+    if segment_meets_square(motion, centre, half) {
+        return 0.0;
+    }
+    let to_square = |p: [f64; 2]| {
+        let dx = ((p[0] - centre[0]).abs() - half).max(0.0);
+        let dy = ((p[1] - centre[1]).abs() - half).max(0.0);
+        (dx * dx + dy * dy).sqrt()
+    };
+    let length_sq = motion[0] * motion[0] + motion[1] * motion[1];
+    let to_segment = |q: [f64; 2]| {
+        let t = if length_sq > 0.0 {
+            ((q[0] * motion[0] + q[1] * motion[1]) / length_sq).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (dx, dy) = (q[0] - t * motion[0], q[1] - t * motion[1]);
+        (dx * dx + dy * dy).sqrt()
+    };
+    let mut nearest = to_square([0.0, 0.0]).min(to_square(motion));
+    for (sx, sy) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+        nearest = nearest.min(to_segment([centre[0] + sx * half, centre[1] + sy * half]));
+    }
+    nearest
+}
+
+/// Whether the segment from the origin to `motion` meets the closed square (slab test).
+fn segment_meets_square(motion: [f64; 2], centre: [f64; 2], half: f64) -> bool {
+    let (mut enter, mut leave) = (0.0_f64, 1.0_f64);
+    for axis in 0..2 {
+        let (c, m) = (centre[axis], motion[axis]);
+        if m == 0.0 {
+            if c.abs() > half {
+                return false;
+            }
+            continue;
+        }
+        let (mut a, mut b) = ((c - half) / m, (c + half) / m);
+        if a > b {
+            std::mem::swap(&mut a, &mut b);
+        }
+        enter = enter.max(a);
+        leave = leave.min(b);
+        if enter > leave {
+            return false;
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    fn robot(capsule: bool, size: (f64, f64, f64), margin_m: f64) -> Robot {
+        let robot = if capsule {
+            Robot::capsule(size.0, 2.0 * size.0 + size.1)
+        } else {
+            Robot::cuboid([size.0, size.1, size.2])
+        };
+        robot
+            .and_then(|r| r.with_margin_m(margin_m))
+            .expect("a robot")
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// The closed forms never contradict parry: wherever they decide, parry's sweep agrees.
+        #[test]
+        fn the_closed_forms_agree_with_parry_wherever_they_decide(
+            capsule in any::<bool>(),
+            size in (0.05..1.5_f64, 0.05..1.5_f64, 0.05..1.5_f64),
+            margin in prop_oneof![Just(0.0), 0.0..0.3_f64],
+            motion in (-3.0..3.0_f64, -3.0..3.0_f64, prop_oneof![Just(0.0), -1.0..1.0_f64]),
+            voxel in (-3.0..3.0_f64, -3.0..3.0_f64, -2.0..2.0_f64),
+            half in prop_oneof![Just(0.1), 0.05..0.3_f64],
+            still in any::<bool>(),
+        ) {
+            let robot = robot(capsule, size, margin);
+            let motion = if still { [0.0; 3] } else { [motion.0, motion.1, motion.2] };
+            let voxel = [voxel.0, voxel.1, voxel.2];
+            let decided = contact(&robot, motion, voxel, half, margin);
+            let parry = robot.parry().sweep(motion, voxel, half, margin).is_some();
+            match decided {
+                Contact::Hit => prop_assert!(parry, "{decided:?} {motion:?} {voxel:?}"),
+                Contact::Miss => prop_assert!(!parry, "{decided:?} {motion:?} {voxel:?}"),
+                Contact::Unsure => {}
+            }
+        }
+    }
+
+    #[test]
+    fn a_capsule_passing_a_voxel_is_decided_without_parry() {
+        let robot = robot(true, (0.3, 0.6, 0.0), 0.0);
+        // Moving 2 m along x, the voxel 0.5 m to the side (0.4 m to its face): a miss.
+        let miss = contact(&robot, [2.0, 0.0, 0.0], [1.0, 0.5, 0.0], 0.1, 0.0);
+        assert_eq!(miss, Contact::Miss);
+        // 0.3 m to the side: its face at 0.2 m, within the radius.
+        let hit = contact(&robot, [2.0, 0.0, 0.0], [1.0, 0.3, 0.0], 0.1, 0.0);
+        assert_eq!(hit, Contact::Hit);
+        // A rising motion is parry's.
+        let rising = contact(&robot, [2.0, 0.0, 0.5], [1.0, 0.5, 0.0], 0.1, 0.0);
+        assert_eq!(rising, Contact::Unsure);
+    }
+}
