@@ -364,9 +364,18 @@ impl OccupancyMap {
                 for_each_set_bit(*chunk, bits, |voxel| {
                     stats.voxels_considered += 1;
                     let centre = self.voxel_centre_m(voxel);
-                    if let Some(entry) = sweep.entry(centre, [half_voxel; 3]) {
+                    let Some(entry) = sweep.entry(centre, [half_voxel; 3]) else {
+                        return;
+                    };
+                    // The shape's own bound, where it is tighter than the box's: a big robot's
+                    // box meets a wall's face all at once, its shape at one line of it.
+                    let relative = sub(centre, sweep.origin);
+                    let motion = sweep.clipped_motion;
+                    if let Some(bound) =
+                        sweep::first_contact_bound(robot, motion, relative, half_voxel, margin)
+                    {
                         queue.push(Candidate {
-                            entry,
+                            entry: entry.max(bound),
                             key: voxel,
                             chunk: None,
                         });

@@ -68,6 +68,103 @@ pub(crate) fn contact(
     }
 }
 
+/// A lower bound of the fraction of `motion_m` at which the robot first comes within the
+/// margin of the voxel (as [`contact`] takes them), tighter than its bounding box's for an
+/// upright capsule moving horizontally: `None` if it clearly never does, `Some(0.0)` if it may
+/// from the start. `None` is also [`Contact::Miss`]; the bound is never later than parry's.
+pub(crate) fn first_contact_bound(
+    robot: &Robot,
+    motion_m: [f64; 3],
+    voxel_m: [f64; 3],
+    half_voxel_m: f64,
+    margin_m: f64,
+) -> Option<f64> {
+    let RobotShape::Capsule { radius_m, height_m } = robot.shape() else {
+        return Some(0.0);
+    };
+    if motion_m[2] != 0.0 {
+        return Some(0.0);
+    }
+    // The vertical gap stays as it is: the horizontal distance must come within what the
+    // radius (grown by the margin and the band, so the bound is early) leaves of it.
+    let half_axis = (height_m / 2.0 - radius_m).max(0.0);
+    let vertical = (voxel_m[2].abs() - half_voxel_m - half_axis).max(0.0);
+    let reach = radius_m + margin_m;
+    let grown = reach + UNDECIDED_BAND_M.max(1e-6 * reach);
+    if vertical >= grown {
+        return None;
+    }
+    let within = (grown * grown - vertical * vertical).sqrt();
+    rounded_square_entry(
+        [motion_m[0], motion_m[1]],
+        [voxel_m[0], voxel_m[1]],
+        half_voxel_m,
+        within,
+    )
+}
+
+/// The first fraction in `[0, 1]` at which the point moving from the origin by `motion` comes
+/// within `within` of the square centred at `centre` with half edge `half`, if it does: the
+/// first entry into the square grown along x, along y, or into one of its corners' discs.
+fn rounded_square_entry(motion: [f64; 2], centre: [f64; 2], half: f64, within: f64) -> Option<f64> {
+    let slabs = [[half + within, half], [half, half + within]]
+        .into_iter()
+        .filter_map(|grown| slab_entry(motion, centre, grown));
+    let discs = [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)]
+        .into_iter()
+        .filter_map(|(sx, sy)| {
+            disc_entry(
+                motion,
+                [centre[0] + sx * half, centre[1] + sy * half],
+                within,
+            )
+        });
+    slabs.chain(discs).min_by(f64::total_cmp)
+}
+
+/// The first fraction in `[0, 1]` at which the moving point is in the closed rectangle of half
+/// sizes `half` around `centre`.
+fn slab_entry(motion: [f64; 2], centre: [f64; 2], half: [f64; 2]) -> Option<f64> {
+    let (mut enter, mut leave) = (0.0_f64, 1.0_f64);
+    for axis in 0..2 {
+        let (c, m, h) = (centre[axis], motion[axis], half[axis]);
+        if m == 0.0 {
+            if c.abs() > h {
+                return None;
+            }
+            continue;
+        }
+        let (mut a, mut b) = ((c - h) / m, (c + h) / m);
+        if a > b {
+            std::mem::swap(&mut a, &mut b);
+        }
+        enter = enter.max(a);
+        leave = leave.min(b);
+        if enter > leave {
+            return None;
+        }
+    }
+    Some(enter)
+}
+
+/// The first fraction in `[0, 1]` at which the moving point is within `radius` of `centre`.
+fn disc_entry(motion: [f64; 2], centre: [f64; 2], radius: f64) -> Option<f64> {
+    let (cx, cy) = (centre[0], centre[1]);
+    let c = cx * cx + cy * cy - radius * radius;
+    if c <= 0.0 {
+        return Some(0.0);
+    }
+    let a = motion[0] * motion[0] + motion[1] * motion[1];
+    let b = motion[0] * cx + motion[1] * cy;
+    // |t m - centre|^2 = radius^2: a t^2 - 2 b t + c = 0, the first root.
+    let discriminant = b * b - a * c;
+    if a == 0.0 || discriminant < 0.0 || b <= 0.0 {
+        return None;
+    }
+    let t = c / (b + discriminant.sqrt());
+    (t <= 1.0).then_some(t)
+}
+
 /// [`Contact::Hit`] if `gap_m` is clearly within `reach_m`, [`Contact::Miss`] if clearly
 /// beyond it.
 fn decide(gap_m: f64, reach_m: f64) -> Contact {
@@ -174,6 +271,35 @@ mod tests {
                 Contact::Hit => prop_assert!(parry, "{decided:?} {motion:?} {voxel:?}"),
                 Contact::Miss => prop_assert!(!parry, "{decided:?} {motion:?} {voxel:?}"),
                 Contact::Unsure => {}
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// The bound never comes after parry's first contact, and says never only where parry
+        /// finds none.
+        #[test]
+        fn the_contact_bound_is_never_later_than_parry(
+            size in (0.05..1.5_f64, 0.05..1.5_f64),
+            margin in prop_oneof![Just(0.0), 0.0..0.3_f64],
+            motion in (-3.0..3.0_f64, -3.0..3.0_f64),
+            voxel in (-3.0..3.0_f64, -3.0..3.0_f64, -2.0..2.0_f64),
+            half in prop_oneof![Just(0.1), 0.05..0.3_f64],
+            still in any::<bool>(),
+        ) {
+            let robot = robot(true, (size.0, size.1, 0.0), margin);
+            let motion = if still { [0.0; 3] } else { [motion.0, motion.1, 0.0] };
+            let voxel = [voxel.0, voxel.1, voxel.2];
+            let bound = first_contact_bound(&robot, motion, voxel, half, margin);
+            let parry = robot.parry().sweep(motion, voxel, half, margin);
+            match (bound, parry) {
+                (None, Some(hit)) => prop_assert!(false, "never, but parry at {}", hit.fraction),
+                (Some(bound), Some(hit)) => {
+                    prop_assert!(bound <= hit.fraction, "{bound} after {}", hit.fraction);
+                }
+                (_, None) => {}
             }
         }
     }
