@@ -419,6 +419,11 @@ impl OccupancyMap {
         false
     }
 
+    /// The bits of `chunk`, if any of its voxels is occupied.
+    pub(crate) fn chunk_bits(&self, chunk: VoxelKey) -> Option<&ChunkBits> {
+        self.chunks.get(&chunk)
+    }
+
     /// Whether `voxel` is occupied, with `cache` remembering the last chunk looked up: a
     /// search's stencil reads neighbouring voxels, mostly of one chunk.
     pub(crate) fn is_occupied_cached(&self, voxel: VoxelKey, cache: &mut ChunkCache) -> bool {

@@ -25,8 +25,8 @@ impl PartialOrd for Open {
 }
 
 impl Ord for Open {
-    /// The heap pops the lowest `f`, then the deepest `g`, then the lowest node (indices rank
-    /// nodes in `(x, y, z)` order): deterministic. Both costs are sums of lengths, never
+    /// The heap pops the lowest `f`, then the deepest `g`, then the lowest node (packed keys
+    /// order as nodes do): deterministic. Both costs are sums of lengths, never
     /// negative, and such floats order as their bits do: integer comparisons, for the heap's
     /// hottest loop.
     fn cmp(&self, other: &Self) -> Ordering {
@@ -35,7 +35,7 @@ impl Ord for Open {
             .to_bits()
             .cmp(&self.f.to_bits())
             .then(self.g.to_bits().cmp(&other.g.to_bits()))
-            .then(other.index.cmp(&self.index))
+            .then(other.key.cmp(&self.key))
     }
 }
 
@@ -49,7 +49,7 @@ pub(super) fn a_star(
 ) -> Result<Vec<VoxelKey>, NoDetourReason> {
     let setup = std::sync::Arc::clone(&lattice.setup);
     let steps = &setup.steps;
-    let index_steps: Vec<i64> = steps.iter().map(|s| lattice.index_step(s.offset)).collect();
+    let key_steps: Vec<i64> = steps.iter().map(|s| lattice.key_step(s.offset)).collect();
     // Sized for the budget's worth of expansions (about two new nodes each), so that a search
     // that runs its budget out never rehashes or regrows.
     let expected = usize::try_from(options.max_expansions.saturating_mul(2))
@@ -60,22 +60,13 @@ pub(super) fn a_star(
     buffer.reserve(expected);
     let mut open = BinaryHeap::from(buffer);
     let start = VoxelKey::new(0, 0, 0);
-    let start_index = lattice.index(start);
-    lattice.cell(start, start_index, stats).g = 0.0;
+    lattice.cell(start, stats).g = 0.0;
     open.push(Open {
         f: distance(lattice.point(start), to_m),
         g: 0.0,
-        index: start_index,
+        key: lattice.key(start),
     });
-    let outcome = expand(
-        lattice,
-        &mut open,
-        steps,
-        &index_steps,
-        to_m,
-        options,
-        stats,
-    );
+    let outcome = expand(lattice, &mut open, steps, &key_steps, to_m, options, stats);
     let mut buffer = open.into_vec();
     buffer.clear();
     lattice.cells.open = buffer;
@@ -87,21 +78,21 @@ fn expand(
     lattice: &mut Lattice<'_>,
     open: &mut BinaryHeap<Open>,
     steps: &[super::setup::Step],
-    index_steps: &[i64],
+    key_steps: &[i64],
     to_m: [f64; 3],
     options: &SearchOptions,
     stats: &mut SearchStats,
 ) -> Result<Vec<VoxelKey>, NoDetourReason> {
-    while let Some(Open { g, index, .. }) = open.pop() {
-        let node = lattice.node(index);
-        let cell = lattice.cell(node, index, stats);
+    while let Some(Open { g, key, .. }) = open.pop() {
+        let node = lattice.node_of(key);
+        let cell = lattice.cell(node, stats);
         if cell.closed || g > cell.g {
             continue;
         }
         cell.closed = true;
         let from = cell.clearance;
         if cell.goal {
-            return Ok(path_to(lattice, node, index, steps));
+            return Ok(path_to(lattice, node, steps));
         }
         if stats.expansions >= options.max_expansions {
             return Err(NoDetourReason::BudgetExhausted {
@@ -110,52 +101,45 @@ fn expand(
         }
         stats.expansions += 1;
         let interior = lattice.is_interior(node);
-        for (step_index, (step, index_step)) in steps.iter().zip(index_steps).enumerate() {
+        for (step_index, (step, key_step)) in steps.iter().zip(key_steps).enumerate() {
             let next = node.offset(step.offset);
             if !interior && !lattice.in_bounds(next) {
                 continue;
             }
-            let next_index = index.wrapping_add_signed(*index_step);
             let tentative = g + step.length_m;
-            let cell = lattice.cell(next, next_index, stats);
+            let cell = lattice.cell(next, stats);
             if cell.closed || cell.g <= tentative || cell.clearance == Clearance::Blocked {
                 continue;
             }
             if !lattice.step_is_free(node, from, step) {
                 continue;
             }
-            let cell = lattice.cell(next, next_index, stats);
+            let cell = lattice.cell(next, stats);
             cell.g = tentative;
             // At most 26 steps: the index fits.
             cell.parent_step = step_index as u8;
             open.push(Open {
                 f: tentative + distance(lattice.point(next), to_m),
                 g: tentative,
-                index: next_index,
+                key: key.wrapping_add_signed(*key_step),
             });
         }
     }
     Err(NoDetourReason::Sealed)
 }
 
-/// The nodes from the start to `goal` (of index `goal_index`), following each node's step back.
-fn path_to(
-    lattice: &Lattice<'_>,
-    goal: VoxelKey,
-    goal_index: u64,
-    steps: &[super::setup::Step],
-) -> Vec<VoxelKey> {
+/// The nodes from the start to `goal`, following each node's step back.
+fn path_to(lattice: &Lattice<'_>, goal: VoxelKey, steps: &[super::setup::Step]) -> Vec<VoxelKey> {
     let mut path = vec![goal];
-    let (mut at, mut at_index) = (goal, goal_index);
+    let mut at = goal;
     while let Some(step) = lattice
         .cells
-        .get(at_index)
+        .get(lattice.index(at))
         .filter(|cell| cell.parent_step != NO_STEP)
         .and_then(|cell| steps.get(usize::from(cell.parent_step)))
     {
         let back = step.offset.map(|o| -o);
         at = at.offset(back);
-        at_index = lattice.index(at);
         path.push(at);
     }
     path.reverse();

@@ -66,12 +66,12 @@ impl NodeState {
     }
 }
 
-/// An open node of the search: its costs and its index in the table.
+/// An open node of the search: its costs and its packed key.
 #[derive(Copy, Clone, Debug)]
 pub(super) struct Open {
     pub(super) f: f64,
     pub(super) g: f64,
-    pub(super) index: u64,
+    pub(super) key: u64,
 }
 
 /// The buffers a thread's searches reuse.

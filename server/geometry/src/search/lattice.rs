@@ -8,12 +8,18 @@ use crate::key::VoxelKey;
 use crate::map::{Bounds, ChunkCache, OccupancyMap};
 
 use super::cells::{Cells, Clearance, NodeState};
+use super::columns::Columns;
 use super::setup::{Setup, Step};
 use super::{BOUNDS_TOLERANCE_M, SearchStats};
 
+/// Bits per axis of a packed node key: more than the most nodes along an axis (a window is at
+/// most 4096 voxels across).
+const KEY_BITS: u32 = 13;
+const KEY_MASK: u64 = (1 << KEY_BITS) - 1;
+
 /// The lattice of one search, and what it knows of its nodes. A node is named by its integer
-/// coordinates relative to the anchor (node 0), and indexed in [`Cells`] by its rank in
-/// `(x, y, z)` order within the lattice's extent, so that comparing indices compares nodes.
+/// coordinates relative to the anchor (node 0); [`Cells`] holds it at its rank in `(x, y, z)`
+/// order within the lattice's extent, and the open list by its packed key.
 pub(super) struct Lattice<'a> {
     map: &'a OccupancyMap,
     pub(super) anchor: [f64; 3],
@@ -25,6 +31,8 @@ pub(super) struct Lattice<'a> {
     dims: [u64; 3],
     pub(super) setup: Arc<Setup>,
     pub(super) cells: Cells,
+    /// The slab's columns, for a lattice one node thick along z.
+    columns: Option<Columns>,
     cache: ChunkCache,
 }
 
@@ -49,10 +57,14 @@ fn test_clearance(
     map: &OccupancyMap,
     base: VoxelKey,
     setup: &Setup,
+    columns: Option<&mut Columns>,
     cache: &mut ChunkCache,
 ) -> Clearance {
-    let (lo, hi) = setup.reach;
-    if !map.any_occupied_between(base.offset(lo), base.offset(hi)) {
+    let (lo, hi) = (base.offset(setup.reach.0), base.offset(setup.reach.1));
+    let in_columns =
+        columns.and_then(|columns| columns.any_occupied(map, [lo.x, lo.y], [hi.x, hi.y]));
+    let occupied = in_columns.unwrap_or_else(|| map.any_occupied_between(lo, hi));
+    if !occupied {
         Clearance::Clear
     } else if stencil_is_free(map, base, &setup.stencil, cache) {
         Clearance::Free
@@ -84,6 +96,20 @@ impl<'a> Lattice<'a> {
         setup: Arc<Setup>,
     ) -> Lattice<'a> {
         let dims = [0, 1, 2].map(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1) as u64);
+        // The bounds lie in the window, at most 4096 voxels across.
+        debug_assert!(dims.iter().all(|n| *n <= KEY_MASK), "{dims:?}");
+        // One node thick along z: every node's box test reads the same heights.
+        let columns = (dims[2] == 1).then(|| {
+            let (reach_lo, reach_hi) = setup.reach;
+            let o = origin_voxel.to_array();
+            let voxels_lo = [0, 1].map(|a| o[a] + lo[a] + reach_lo[a]);
+            let voxels_hi = [0, 1].map(|a| o[a] + hi[a] + reach_hi[a]);
+            Columns::covering(
+                voxels_lo,
+                voxels_hi,
+                (o[2] + reach_lo[2], o[2] + reach_hi[2]),
+            )
+        });
         Lattice {
             map,
             anchor,
@@ -94,6 +120,7 @@ impl<'a> Lattice<'a> {
             dims,
             setup,
             cells: Cells::for_nodes(dims.iter().product()),
+            columns: columns.flatten(),
             cache: None,
         }
     }
@@ -115,30 +142,40 @@ impl<'a> Lattice<'a> {
         (0..3).all(|a| self.dims[a] == 1 || (k[a] > self.lo[a] && k[a] < self.hi[a]))
     }
 
-    /// The index of the in-bounds `node`.
+    /// The index of the in-bounds `node` in [`Cells`]: its rank in `(x, y, z)` order.
     pub(super) fn index(&self, node: VoxelKey) -> u64 {
-        let k = node.to_array();
-        let rel = [0, 1, 2].map(|a| (i64::from(k[a]) - i64::from(self.lo[a])) as u64);
+        let rel = self.relative(node);
         (rel[0] * self.dims[1] + rel[1]) * self.dims[2] + rel[2]
     }
 
-    /// The node of `index`.
-    pub(super) fn node(&self, index: u64) -> VoxelKey {
-        let z = index % self.dims[2];
-        let rest = index / self.dims[2];
-        let (y, x) = (rest % self.dims[1], rest / self.dims[1]);
-        // Each is below its axis's node count, at most 4097: the casts keep the value.
+    /// The in-bounds `node` packed in one integer, [`KEY_BITS`] per axis, x highest: packed
+    /// keys order as nodes do, a step adds a constant to them, and they unpack with shifts.
+    pub(super) fn key(&self, node: VoxelKey) -> u64 {
+        let rel = self.relative(node);
+        (rel[0] << (2 * KEY_BITS)) | (rel[1] << KEY_BITS) | rel[2]
+    }
+
+    /// The node of a packed key.
+    pub(super) fn node_of(&self, key: u64) -> VoxelKey {
+        let field = |shift: u32| (key >> shift) & KEY_MASK;
+        // Each field is below the node count along its axis, at most 4098: the casts keep it.
         VoxelKey::new(
-            self.lo[0] + x as i32,
-            self.lo[1] + y as i32,
-            self.lo[2] + z as i32,
+            self.lo[0] + field(2 * KEY_BITS) as i32,
+            self.lo[1] + field(KEY_BITS) as i32,
+            self.lo[2] + field(0) as i32,
         )
     }
 
-    /// How far a step by `offset` moves a node's index (within bounds).
-    pub(super) fn index_step(&self, offset: [i32; 3]) -> i64 {
-        let stride = [self.dims[1] * self.dims[2], self.dims[2], 1].map(|s| s as i64);
-        (0..3).map(|a| i64::from(offset[a]) * stride[a]).sum()
+    /// What a step by `offset` adds to a packed key, between in-bounds nodes.
+    pub(super) fn key_step(&self, offset: [i32; 3]) -> i64 {
+        (i64::from(offset[0]) << (2 * KEY_BITS))
+            + (i64::from(offset[1]) << KEY_BITS)
+            + i64::from(offset[2])
+    }
+
+    fn relative(&self, node: VoxelKey) -> [u64; 3] {
+        let k = node.to_array();
+        [0, 1, 2].map(|a| (i64::from(k[a]) - i64::from(self.lo[a])) as u64)
     }
 
     pub(super) fn occupied(&mut self, node: VoxelKey, offset: [i32; 3]) -> bool {
@@ -153,30 +190,36 @@ impl<'a> Lattice<'a> {
 
     /// What `node`'s clearance is, tested once.
     pub(super) fn clearance(&mut self, node: VoxelKey, stats: &mut SearchStats) -> Clearance {
-        let index = self.index(node);
-        self.cell(node, index, stats).clearance
+        self.cell(node, stats).clearance
     }
 
-    /// The state of `node` (of index `index`), its clearance tested ([`test_clearance`]) when
-    /// it is first met.
-    pub(super) fn cell(
-        &mut self,
-        node: VoxelKey,
-        index: u64,
-        stats: &mut SearchStats,
-    ) -> &mut NodeState {
+    /// The state of the in-bounds `node`, its clearance tested ([`test_clearance`]) when it is
+    /// first met.
+    pub(super) fn cell(&mut self, node: VoxelKey, stats: &mut SearchStats) -> &mut NodeState {
+        let index = self.index(node);
         let Lattice {
             map,
             origin_voxel,
             setup,
             cells,
+            columns,
             cache,
             ..
         } = self;
         cells.get_or_insert_with(index, || {
             stats.nodes_tested += 1;
-            test_clearance(map, origin_voxel.offset(node.to_array()), setup, cache)
+            let base = origin_voxel.offset(node.to_array());
+            test_clearance(map, base, setup, columns.as_mut(), cache)
         })
+    }
+
+    /// Whether no voxel within the setup's reach of `node` is occupied, asked of the map
+    /// chunk by chunk.
+    #[cfg(test)]
+    pub(super) fn reach_is_empty(&self, node: VoxelKey) -> bool {
+        let base = self.origin_voxel.offset(node.to_array());
+        let (lo, hi) = self.setup.reach;
+        !self.map.any_occupied_between(base.offset(lo), base.offset(hi))
     }
 
     /// Whether none of the voxels of the robot's stencil on `node` is occupied.
@@ -223,7 +266,9 @@ mod tests {
             flat,
         )
         .expect("a setup");
-        let (lo, hi) = ([-1000, -1000, -1000], [1000, 1000, 1000]);
+        // One node thick along z where the setup is: the slab's columns serve its box tests.
+        let z = if flat[2] { 0 } else { 100 };
+        let (lo, hi) = ([-100, -100, -z], [100, 100, z]);
         Lattice::new(map, anchor_m, origin_voxel, (lo, hi), setup)
     }
 
@@ -236,7 +281,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(ProptestConfig::with_cases(96))]
 
         /// The box test is a shortcut, never a different answer: a node it calls clear is free
         /// by the voxel-by-voxel stencil test and every step out of it keeps clear voxel by
@@ -266,6 +311,13 @@ mod tests {
                 let full = lattice.stencil_is_free(node);
                 let known = lattice.clearance(node, &mut stats);
                 prop_assert_eq!(known != Clearance::Blocked, full, "node {:?}", node);
+                // Column by column or chunk by chunk, the box test is the same.
+                prop_assert_eq!(
+                    known == Clearance::Clear,
+                    lattice.reach_is_empty(node),
+                    "node {:?}",
+                    node
+                );
                 if known == Clearance::Clear {
                     for step in &steps.steps {
                         let swept_free = !step

@@ -2,12 +2,14 @@
 //!
 //! The rooms: [`setup`] (the robot's stencil and lattice steps, cached per process),
 //! [`lattice`] (the search's grid of nodes over the bounds and each node's clearance), [`cells`]
-//! (its table of node states), [`astar`] (the search) and [`smooth`] (from the lattice path to
+//! (its table of node states), [`columns`] (a one-layer lattice's slab, column by column, for
+//! the clearance box test), [`astar`] (the search) and [`smooth`] (from the lattice path to
 //! the verified detour). This file holds the types and [`OccupancyMap::find_detour`], which runs
 //! them as named steps.
 
 mod astar;
 mod cells;
+mod columns;
 mod lattice;
 mod setup;
 mod smooth;
@@ -390,12 +392,15 @@ fn mark_goals(
         if !lattice.in_bounds(node) {
             continue;
         }
-        let index = lattice.index(node);
-        if lattice.cells.get(index).is_some_and(|c| c.goal) {
+        if lattice
+            .cells
+            .get(lattice.index(node))
+            .is_some_and(|c| c.goal)
+        {
             continue;
         }
         if lattice.is_free(node, stats) && check.is_free(lattice.point(node), to_m, stats) {
-            lattice.cell(node, index, stats).goal = true;
+            lattice.cell(node, stats).goal = true;
             any = true;
         }
     }
