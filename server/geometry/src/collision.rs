@@ -341,9 +341,14 @@ impl OccupancyMap {
             let hi = inside.hi.map(|v| (f64::from(v) + 1.0) * r);
             let centre = [0, 1, 2].map(|a| (lo[a] + hi[a]) / 2.0);
             let half = [0, 1, 2].map(|a| (hi[a] - lo[a]) / 2.0 + CHUNK_BOUND_SLACK_M);
-            if let Some(entry) = sweep.entry(centre, half) {
+            let Some(entry) = sweep.entry(centre, half) else {
+                continue;
+            };
+            let relative = sub(centre, sweep.origin);
+            let motion = sweep.clipped_motion;
+            if let Some(bound) = sweep::first_contact_bound(robot, motion, relative, half, margin) {
                 queue.push(Candidate {
-                    entry,
+                    entry: entry.max(bound),
                     key: VoxelKey::from_array(inside.lo),
                     chunk: Some(index),
                 });
@@ -371,8 +376,9 @@ impl OccupancyMap {
                     // box meets a wall's face all at once, its shape at one line of it.
                     let relative = sub(centre, sweep.origin);
                     let motion = sweep.clipped_motion;
+                    let half = [half_voxel; 3];
                     if let Some(bound) =
-                        sweep::first_contact_bound(robot, motion, relative, half_voxel, margin)
+                        sweep::first_contact_bound(robot, motion, relative, half, margin)
                     {
                         queue.push(Candidate {
                             entry: entry.max(bound),

@@ -68,15 +68,17 @@ pub(crate) fn contact(
     }
 }
 
-/// A lower bound of the fraction of `motion_m` at which the robot first comes within the
-/// margin of the voxel (as [`contact`] takes them), tighter than its bounding box's for an
+/// A lower bound of the fraction of `motion_m` at which the robot, starting at the origin,
+/// first comes within `margin_m` of the box of half sizes `half_m` centred at `centre_m` (a
+/// voxel, or the part of a chunk that holds voxels), tighter than its bounding box's for an
 /// upright capsule moving horizontally: `None` if it clearly never does, `Some(0.0)` if it may
-/// from the start. `None` is also [`Contact::Miss`]; the bound is never later than parry's.
+/// from the start. For a voxel, `None` is also [`Contact::Miss`]; the bound is never later
+/// than parry's.
 pub(crate) fn first_contact_bound(
     robot: &Robot,
     motion_m: [f64; 3],
-    voxel_m: [f64; 3],
-    half_voxel_m: f64,
+    centre_m: [f64; 3],
+    half_m: [f64; 3],
     margin_m: f64,
 ) -> Option<f64> {
     let RobotShape::Capsule { radius_m, height_m } = robot.shape() else {
@@ -88,36 +90,39 @@ pub(crate) fn first_contact_bound(
     // The vertical gap stays as it is: the horizontal distance must come within what the
     // radius (grown by the margin and the band, so the bound is early) leaves of it.
     let half_axis = (height_m / 2.0 - radius_m).max(0.0);
-    let vertical = (voxel_m[2].abs() - half_voxel_m - half_axis).max(0.0);
+    let vertical = (centre_m[2].abs() - half_m[2] - half_axis).max(0.0);
     let reach = radius_m + margin_m;
     let grown = reach + UNDECIDED_BAND_M.max(1e-6 * reach);
     if vertical >= grown {
         return None;
     }
     let within = (grown * grown - vertical * vertical).sqrt();
-    rounded_square_entry(
+    rounded_rectangle_entry(
         [motion_m[0], motion_m[1]],
-        [voxel_m[0], voxel_m[1]],
-        half_voxel_m,
+        [centre_m[0], centre_m[1]],
+        [half_m[0], half_m[1]],
         within,
     )
 }
 
 /// The first fraction in `[0, 1]` at which the point moving from the origin by `motion` comes
-/// within `within` of the square centred at `centre` with half edge `half`, if it does: the
-/// first entry into the square grown along x, along y, or into one of its corners' discs.
-fn rounded_square_entry(motion: [f64; 2], centre: [f64; 2], half: f64, within: f64) -> Option<f64> {
-    let slabs = [[half + within, half], [half, half + within]]
+/// within `within` of the rectangle centred at `centre` with half sizes `half`, if it does:
+/// the first entry into the rectangle grown along x, along y, or into one of its corners'
+/// discs.
+fn rounded_rectangle_entry(
+    motion: [f64; 2],
+    centre: [f64; 2],
+    half: [f64; 2],
+    within: f64,
+) -> Option<f64> {
+    let slabs = [[half[0] + within, half[1]], [half[0], half[1] + within]]
         .into_iter()
         .filter_map(|grown| slab_entry(motion, centre, grown));
     let discs = [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)]
         .into_iter()
         .filter_map(|(sx, sy)| {
-            disc_entry(
-                motion,
-                [centre[0] + sx * half, centre[1] + sy * half],
-                within,
-            )
+            let corner = [centre[0] + sx * half[0], centre[1] + sy * half[1]];
+            disc_entry(motion, corner, within)
         });
     slabs.chain(discs).min_by(f64::total_cmp)
 }
@@ -279,7 +284,7 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(2000))]
 
         /// The bound never comes after parry's first contact, and says never only where parry
-        /// finds none.
+        /// finds none; a box around the voxel is bounded no later.
         #[test]
         fn the_contact_bound_is_never_later_than_parry(
             size in (0.05..1.5_f64, 0.05..1.5_f64),
@@ -288,12 +293,20 @@ mod tests {
             voxel in (-3.0..3.0_f64, -3.0..3.0_f64, -2.0..2.0_f64),
             half in prop_oneof![Just(0.1), 0.05..0.3_f64],
             still in any::<bool>(),
+            grow in [0.0..1.0_f64, 0.0..1.0_f64, 0.0..1.0_f64],
         ) {
             let robot = robot(true, (size.0, size.1, 0.0), margin);
             let motion = if still { [0.0; 3] } else { [motion.0, motion.1, 0.0] };
             let voxel = [voxel.0, voxel.1, voxel.2];
-            let bound = first_contact_bound(&robot, motion, voxel, half, margin);
+            let bound = first_contact_bound(&robot, motion, voxel, [half; 3], margin);
             let parry = robot.parry().sweep(motion, voxel, half, margin);
+            // A box holding the voxel (a chunk's part) is met no later than the voxel.
+            let around = [0, 1, 2].map(|a| voxel[a] + grow[a] * [0.3, -0.7, 0.5][a]);
+            let box_half = [0, 1, 2].map(|a| half + grow[a]);
+            let box_bound = first_contact_bound(&robot, motion, around, box_half, margin);
+            if let Some(voxel_bound) = bound {
+                prop_assert!(box_bound.is_some_and(|b| b <= voxel_bound), "{box_bound:?}");
+            }
             match (bound, parry) {
                 (None, Some(hit)) => prop_assert!(false, "never, but parry at {}", hit.fraction),
                 (Some(bound), Some(hit)) => {

@@ -219,7 +219,9 @@ impl<'a> Lattice<'a> {
     pub(super) fn reach_is_empty(&self, node: VoxelKey) -> bool {
         let base = self.origin_voxel.offset(node.to_array());
         let (lo, hi) = self.setup.reach;
-        !self.map.any_occupied_between(base.offset(lo), base.offset(hi))
+        !self
+            .map
+            .any_occupied_between(base.offset(lo), base.offset(hi))
     }
 
     /// Whether none of the voxels of the robot's stencil on `node` is occupied.
