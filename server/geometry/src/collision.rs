@@ -36,12 +36,15 @@ pub struct Blocked {
 pub struct CheckStats {
     /// Segments checked (up to and including the blocked one).
     pub segments: u64,
-    /// Occupied chunks (8 x 8 x 8 voxels) the broad phase read.
+    /// Chunks (8 x 8 x 8 voxels) with occupied voxels under a segment's swept box that the
+    /// broad phase read.
     pub chunks_visited: u64,
-    /// Occupied voxels inside a segment's swept box (the broad phase's candidates).
+    /// Occupied voxels of those chunks whose voxels were listed (a chunk's are listed only
+    /// when the robot could meet it before a contact already found).
     pub voxels_considered: u64,
-    /// Voxels tested with parry: candidates that the robot's swept bounding box meets, in the
-    /// order it meets them, until one is met later than a contact already found.
+    /// Voxels tested against the robot's shape (in closed form where it decides, else with
+    /// parry): candidates the robot's swept box meets, until one is bounded later than a
+    /// contact already found.
     pub voxels_tested: u64,
 }
 
@@ -159,6 +162,18 @@ impl Sweep {
         box_entry(sub(centre_m, self.origin), self.clipped_motion, grown)
     }
 
+    /// A lower bound of the clipped-motion fraction at which the robot first comes within its
+    /// margin of the box of half sizes `half` around `centre_m`: its bounding box's entry, or
+    /// the shape's own bound where that is tighter (a big robot's box meets a wall's face all
+    /// at once, its shape one line of it); `None` if it never does.
+    fn bound(&self, robot: &Robot, centre_m: [f64; 3], half: [f64; 3]) -> Option<f64> {
+        let entry = self.entry(centre_m, half)?;
+        let relative = sub(centre_m, self.origin);
+        let margin = robot.margin_m();
+        let shape = sweep::first_contact_bound(robot, self.clipped_motion, relative, half, margin)?;
+        Some(entry.max(shape))
+    }
+
     /// A clipped-motion fraction as a fraction of the whole segment.
     fn fraction(&self, entry: f64) -> f64 {
         self.t0 + entry * (self.t1 - self.t0)
@@ -172,10 +187,13 @@ impl OccupancyMap {
     ///
     /// The broad phase cuts each segment, clipped to the window, into pieces of one chunk's
     /// length and reads only the occupied chunks under each piece's swept box; the narrow phase
-    /// sweeps the robot's parry shape against the voxel cubes its swept bounding box meets, in
-    /// the order it meets them, and stops at the first contact. A check so costs in proportion
-    /// to the occupied voxels near the route, whatever the map holds elsewhere ([`CheckStats`]
-    /// shows it). Touching within the margin counts as blocked.
+    /// takes chunks and then their voxels in the order the robot could first meet them (a
+    /// bound from its bounding box, and for an upright capsule moving horizontally from its
+    /// shape), sweeps the robot's parry shape against those voxel cubes, and stops once the
+    /// next bound comes after the first contact found. A check so costs in proportion to the
+    /// occupied chunks near the route and the voxels near its contact, whatever the map holds
+    /// elsewhere and however large the robot or the obstacle ([`CheckStats`] shows it).
+    /// Touching within the margin counts as blocked.
     ///
     /// # Errors
     ///
@@ -341,14 +359,9 @@ impl OccupancyMap {
             let hi = inside.hi.map(|v| (f64::from(v) + 1.0) * r);
             let centre = [0, 1, 2].map(|a| (lo[a] + hi[a]) / 2.0);
             let half = [0, 1, 2].map(|a| (hi[a] - lo[a]) / 2.0 + CHUNK_BOUND_SLACK_M);
-            let Some(entry) = sweep.entry(centre, half) else {
-                continue;
-            };
-            let relative = sub(centre, sweep.origin);
-            let motion = sweep.clipped_motion;
-            if let Some(bound) = sweep::first_contact_bound(robot, motion, relative, half, margin) {
+            if let Some(entry) = sweep.bound(robot, centre, half) {
                 queue.push(Candidate {
-                    entry: entry.max(bound),
+                    entry,
                     key: VoxelKey::from_array(inside.lo),
                     chunk: Some(index),
                 });
@@ -369,19 +382,9 @@ impl OccupancyMap {
                 for_each_set_bit(*chunk, bits, |voxel| {
                     stats.voxels_considered += 1;
                     let centre = self.voxel_centre_m(voxel);
-                    let Some(entry) = sweep.entry(centre, [half_voxel; 3]) else {
-                        return;
-                    };
-                    // The shape's own bound, where it is tighter than the box's: a big robot's
-                    // box meets a wall's face all at once, its shape at one line of it.
-                    let relative = sub(centre, sweep.origin);
-                    let motion = sweep.clipped_motion;
-                    let half = [half_voxel; 3];
-                    if let Some(bound) =
-                        sweep::first_contact_bound(robot, motion, relative, half, margin)
-                    {
+                    if let Some(entry) = sweep.bound(robot, centre, [half_voxel; 3]) {
                         queue.push(Candidate {
-                            entry: entry.max(bound),
+                            entry,
                             key: voxel,
                             chunk: None,
                         });

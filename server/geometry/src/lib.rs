@@ -9,11 +9,14 @@
 //!   leaves it). Updated from point clouds, boxes and clears.
 //! * [`OccupancyMap::check_route`]: the robot ([`Robot`]: an upright capsule or an axis-aligned
 //!   box, plus a margin) swept along a polyline; the first blocked segment and where. The broad
-//!   phase reads only the chunks under each segment's swept box, so the cost follows the
-//!   voxels near the route ([`CheckStats`]).
+//!   phase reads only the chunks under each segment's swept box, and lists a chunk's voxels
+//!   only when the robot could meet it before a contact already found, so the cost follows the
+//!   chunks near the route ([`CheckStats`]); closed-form distances decide most voxels, parry
+//!   the rest.
 //! * [`OccupancyMap::find_detour`]: A* in the window (6- or 26-connected, Euclidean heuristic,
 //!   bounded expansions) with exact clearance for the robot's shape, then line-of-sight
 //!   smoothing verified by the check. No way around is a [`NoDetourReason`], not an error.
+//!   Timings of both: `cargo bench -p spade-geometry --bench detour`.
 //!
 //! Coordinates are metres in the map frame, z up; a waypoint is the robot shape's centre.
 //!
