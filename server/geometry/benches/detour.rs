@@ -5,11 +5,13 @@
 //!   corridor cases are a box across a 12 m corridor between two poses 8 m or 15 m apart, with
 //!   a 3 m gap at one side or none; `street_*` are the simulated missions' obstructions (a box
 //!   1 m along a street edge and 3 m or 13 m across it, no walls); `scenario_*` are the
-//!   navigation scenarios' parked car and sealed wall. Every case asserts the outcome it
-//!   measures, so a faster search that finds another answer fails here first.
+//!   navigation scenarios' parked car and sealed wall; `corridor_15m_gap_first` is the 15 m
+//!   corridor searched by a robot whose stencil is not cached yet. Every case asserts the
+//!   outcome it measures, so a faster search that finds another answer fails here first.
 //! * `obstacle/*`: a `ReportObstacle` of a 30 m box as the server runs it: a map sized to the
 //!   box and the robot, the box voxelised, then every pose edge of a 10 m street grid over it
-//!   checked with a capsule of radius 0.3 m, 2 m and 5 m.
+//!   checked with a capsule of radius 0.3 m, 2 m, 5 m, 10 m and 49.9 m (the largest the server
+//!   accepts).
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -194,7 +196,33 @@ fn detours(c: &mut Criterion) {
         }
         group.bench_function(case.name, |b| b.iter(|| black_box(search())));
     }
+    first_search(&mut group);
     group.finish();
+}
+
+/// The 15 m corridor with its gap, searched by a robot not seen before at each iteration: the
+/// search computes the robot's stencil and lattice steps (a navigation's first detour at a
+/// height pays this; later ones find them cached).
+fn first_search(group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
+    let case = corridor("corridor_15m_gap_first", 15.0, true);
+    let mut fresh = 0_u32;
+    group.bench_function(case.name, |b| {
+        b.iter(|| {
+            fresh = fresh.wrapping_add(1);
+            let radius_m = 0.3 + 1e-9 * f64::from(fresh);
+            let robot = match Robot::capsule(radius_m, 1.2) {
+                Ok(robot) => robot,
+                Err(error) => panic!("bench robot: {error}"),
+            };
+            match case
+                .map
+                .find_detour(&robot, case.from_m, case.to_m, &case.options)
+            {
+                Ok(outcome) => black_box(outcome),
+                Err(error) => panic!("{}: {error}", case.name),
+            }
+        })
+    });
 }
 
 /// The pose edges of a street grid every 10 m, 1.5 m up, over `[lo, hi]` in x and y.
@@ -251,11 +279,14 @@ fn obstacles(c: &mut Criterion) {
         .sample_size(10)
         .warm_up_time(Duration::from_millis(200))
         .measurement_time(Duration::from_secs(2));
-    for (name, radius_m) in [
+    let radii = [
         ("box_30m_r0.3", 0.3),
         ("box_30m_r2", 2.0),
         ("box_30m_r5", 5.0),
-    ] {
+        ("box_30m_r10", 10.0),
+        ("box_30m_r49.9", 49.9),
+    ];
+    for (name, radius_m) in radii {
         group.bench_function(name, |b| {
             b.iter(|| black_box(report_obstacle(min_m, max_m, radius_m, &edges)))
         });

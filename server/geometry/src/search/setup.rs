@@ -7,6 +7,7 @@ use crate::collision::norm;
 use crate::error::{GeometryError, Result};
 use crate::key::{KeySet, VoxelKey};
 use crate::robot::{ParryShape, Robot};
+use crate::sweep::{self, Contact};
 
 use super::Connectivity;
 
@@ -59,6 +60,26 @@ impl Setup {
             steps,
             reach: (lo, hi),
         }
+    }
+}
+
+/// Whether the robot moving by `motion_m` comes within `margin_m` of the voxel at `voxel_m`:
+/// in closed form where it decides ([`sweep::contact`]), else with parry. A setup tests a few
+/// hundred voxels per step, so this is most of what a robot's first search costs.
+fn touches(
+    robot: &Robot,
+    shape: &ParryShape,
+    motion_m: [f64; 3],
+    voxel_m: [f64; 3],
+    half_voxel_m: f64,
+    margin_m: f64,
+) -> bool {
+    match sweep::contact(robot, motion_m, voxel_m, half_voxel_m, margin_m) {
+        Contact::Hit => true,
+        Contact::Miss => false,
+        Contact::Unsure => shape
+            .sweep(motion_m, voxel_m, half_voxel_m, margin_m)
+            .is_some(),
     }
 }
 
@@ -173,7 +194,7 @@ fn stencil(robot: &Robot, shape: &ParryShape, r: f64, within: [f64; 3]) -> Resul
         .into_iter()
         .filter(|d| {
             let voxel_m = [0, 1, 2].map(|a| f64::from(d[a]) * r - within[a]);
-            shape.sweep([0.0; 3], voxel_m, r / 2.0, margin).is_some()
+            touches(robot, shape, [0.0; 3], voxel_m, r / 2.0, margin)
         })
         .collect())
 }
@@ -219,7 +240,7 @@ fn steps(
                             return false;
                         }
                         let voxel_m = [0, 1, 2].map(|a| f64::from(d[a]) * r - within[a]);
-                        shape.sweep(motion, voxel_m, r / 2.0, margin).is_some()
+                        touches(robot, shape, motion, voxel_m, r / 2.0, margin)
                     })
                     .collect();
                 out.push(Step {
