@@ -14,12 +14,13 @@ use std::collections::HashSet;
 
 use spade_model::read::SceneRead;
 use spade_model::{
-    CsrGraph, Edge, EdgeId, NodeId, Relation, RelationKind, TaskMode, TraversalStatus, status_code,
+    CsrGraph, Edge, EdgeId, NodeId, Relation, RelationKind, STATUS_BLOCKED, STATUS_NONE, TaskMode,
+    TraversalStatus, status_code,
 };
 
 use crate::index::PoseIndex;
 use crate::search::{Bans, Counters, Goal, Path, Search, passable_weight, passable_weights};
-use crate::{Result, scene_error};
+use crate::{MAX_BLOCKED_LISTED, NoPathReason, Result, scene_error};
 
 /// A pose-layer graph for a flat baseline.
 #[derive(Clone, Debug)]
@@ -181,5 +182,67 @@ impl FlatGraph {
             poses.push((pose, Some((edge, cost))));
         }
         Some(FlatPath { poses })
+    }
+
+    /// Why [`FlatGraph::shortest`] found no route from `start` to `goals`: the Blocked edges on
+    /// the shortest route with statuses ignored, or none such route at all.
+    pub(crate) fn explain(
+        &self,
+        search: &mut Search,
+        start: NodeId,
+        goals: &[NodeId],
+    ) -> NoPathReason {
+        let base: Vec<f64> = self
+            .graph
+            .weights
+            .iter()
+            .zip(&self.graph.status)
+            .map(|(&weight, &status)| {
+                if status != STATUS_NONE && weight.is_finite() && weight >= 0.0 {
+                    weight
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        let slot = |node: NodeId| {
+            self.graph
+                .index_of(node)
+                .and_then(|index| u32::try_from(index).ok())
+        };
+        let Some(source) = slot(start) else {
+            return NoPathReason::Disconnected;
+        };
+        let goal_slots: Vec<Goal> = goals
+            .iter()
+            .filter_map(|goal| slot(*goal))
+            .map(|node| Goal {
+                node,
+                finish_cost: 0.0,
+            })
+            .collect();
+        let found = search.shortest_passable(
+            &self.graph,
+            &base,
+            source,
+            &goal_slots,
+            None,
+            &mut Counters::default(),
+        );
+        let Some(path) = found else {
+            return NoPathReason::Disconnected;
+        };
+        let mut edges: Vec<EdgeId> = Vec::new();
+        for arc in path.arcs {
+            let arc = arc as usize;
+            if self.graph.status.get(arc) == Some(&STATUS_BLOCKED)
+                && let Some(edge) = self.graph.edge_at(arc)
+                && !edges.contains(&edge)
+            {
+                edges.push(edge);
+            }
+        }
+        edges.truncate(MAX_BLOCKED_LISTED);
+        NoPathReason::Blocked { edges }
     }
 }

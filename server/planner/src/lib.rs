@@ -97,17 +97,21 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-use spade_model::{NodeId, Scope};
+use std::fmt;
 
+use spade_model::{EdgeId, NodeId, Scope};
+
+mod exact;
 mod flat;
 mod goal;
 mod index;
 mod memory;
+mod overlay;
+mod paper;
 mod planner;
 mod resolve;
 mod route;
 mod search;
-mod spade;
 
 pub use flat::FlatGraph;
 pub use goal::{Goal, GoalParseError, MAX_GOAL_BYTES, parse_goal};
@@ -116,9 +120,13 @@ pub use index::{
     FeaturePart, LevelEntry, LevelPart, Localized, POSE_INDEX_PARTS_VERSION, PoseEntry, PoseIndex,
     PoseIndexParts, PosePart, TRANSITION_POSE_ATTRIBUTE, TargetEntry, TargetPart,
 };
-pub use memory::{MemoryScene, MemorySceneError, StatusChange};
+pub use memory::{MemoryChange, MemoryScene, MemorySceneError, StatusChange};
 pub use planner::{MAX_ALTERNATIVES, PlanOptions, Planner, PlannerKind, UnknownPlanner};
-pub use resolve::{NameKind, Terminal, resolve};
+pub use overlay::{
+    Cell, CrossArc, Customised, LANDMARKS, Landmarks, NodeGraph, OVERLAY_PARTS_VERSION, Overlay,
+    OverlayParts,
+};
+pub use resolve::{NameKind, Terminal, resolve, terminal_poses};
 pub use route::{GlobalRoute, Route, RoutePose, Segment, Step, StepStats, Touched};
 
 /// What planning can fail with.
@@ -192,18 +200,17 @@ pub enum PlanError {
         /// The node.
         node_id: NodeId,
         /// Why.
-        reason: String,
+        reason: NotPlannableReason,
     },
-    /// No route without Blocked edges.
-    #[error("no path from #{from} to #{to}{}", scope_text(.scope))]
+    /// No route to the goal without Blocked edges.
+    #[error("no path from pose #{from} to {to}: {reason}")]
     NoPath {
-        /// Where the search started (a target, level or pose).
+        /// The pose the route had to start from.
         from: NodeId,
         /// What it had to reach.
-        to: NodeId,
-        /// The graph searched: the target graph, a local graph, or `None` for a flat
-        /// baseline's pose layer.
-        scope: Option<Scope>,
+        to: Destination,
+        /// Why there is none.
+        reason: NoPathReason,
     },
     /// The map contradicts itself, or the planner's index is of another revision.
     #[error("inconsistent map at #{node_id}: {reason}")]
@@ -221,6 +228,127 @@ pub enum PlanError {
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+}
+
+/// Why a node cannot be planned to ([`PlanError::NotPlannable`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum NotPlannableReason {
+    /// A target with no level.
+    TargetWithoutLevels,
+    /// A level with no pose (the goal was that level).
+    LevelWithoutPoses,
+    /// A target whose transition level (its Level-0) has no pose to arrive at.
+    TransitionLevelWithoutPoses {
+        /// That level.
+        level: NodeId,
+    },
+}
+
+impl fmt::Display for NotPlannableReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NotPlannableReason::TargetWithoutLevels => f.write_str("the target has no level"),
+            NotPlannableReason::LevelWithoutPoses => f.write_str("the level has no pose"),
+            NotPlannableReason::TransitionLevelWithoutPoses { level } => write!(
+                f,
+                "the target's transition level #{level} has no pose to arrive at"
+            ),
+        }
+    }
+}
+
+/// What a route had to reach ([`PlanError::NoPath`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Destination {
+    /// One pose.
+    Pose(NodeId),
+    /// Any pose of a level (`GoTo <target>`: its transition level).
+    Level {
+        /// The level.
+        level: NodeId,
+        /// Its target.
+        target: NodeId,
+    },
+}
+
+impl Destination {
+    /// The destination of terminal nodes: their pose, else their level.
+    pub fn of(terminal: &Terminal) -> Destination {
+        match terminal.pose {
+            Some(pose) => Destination::Pose(pose),
+            None => Destination::Level {
+                level: terminal.level,
+                target: terminal.target,
+            },
+        }
+    }
+}
+
+impl fmt::Display for Destination {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Destination::Pose(pose) => write!(f, "pose #{pose}"),
+            Destination::Level { level, target } => {
+                write!(f, "any pose of level #{level} of target #{target}")
+            }
+        }
+    }
+}
+
+/// The most Blocked edges a [`NoPathReason::Blocked`] lists.
+pub const MAX_BLOCKED_LISTED: usize = 32;
+
+/// Why there is no route ([`PlanError::NoPath`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum NoPathReason {
+    /// The start and the goal are in different pieces of the map: no route joins them, Blocked
+    /// edges or not. Waiting will not help; a map edit (a missing edge) would.
+    Disconnected,
+    /// Only Blocked edges stand between them: `edges` are the Blocked edges on the shortest
+    /// route with statuses ignored (at most [`MAX_BLOCKED_LISTED`], in route order). Clearing
+    /// them opens that route.
+    Blocked {
+        /// The Blocked edges.
+        edges: Vec<EdgeId>,
+    },
+    /// The paper's walk found no route although one exists: its rules are heuristics (exits
+    /// nearest the next target, Target-Target costs as a summary). `scope` is where it gave up.
+    WalkGaveUp {
+        /// The graph it could not get through.
+        scope: Scope,
+    },
+    /// A segment plan ([`Planner::plan_segment`]) found no way into the next target through the
+    /// local graphs of that segment (the current target's and the crossings into the next).
+    NoSegment {
+        /// The next target.
+        into: NodeId,
+    },
+}
+
+impl fmt::Display for NoPathReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NoPathReason::Disconnected => f.write_str(
+                "they are in different pieces of the map (no route with or without Blocked edges)",
+            ),
+            NoPathReason::Blocked { edges } => {
+                let listed: Vec<String> = edges.iter().map(|edge| format!("#{edge}")).collect();
+                write!(
+                    f,
+                    "only Blocked edges stand between them; the best way is blocked at edge{} {}",
+                    if edges.len() == 1 { "" } else { "s" },
+                    listed.join(", ")
+                )
+            }
+            NoPathReason::WalkGaveUp { scope } => write!(
+                f,
+                "the paper's walk gave up in {scope} although a route exists (plan with `spade`)"
+            ),
+            NoPathReason::NoSegment { into } => {
+                write!(f, "no way into target #{into} through this segment's local graphs")
+            }
+        }
+    }
 }
 
 /// The planner's result type.
@@ -258,9 +386,3 @@ fn closest_text(candidates: &[String]) -> String {
     }
 }
 
-fn scope_text(scope: &Option<Scope>) -> String {
-    match scope {
-        Some(scope) => format!(" in {scope}"),
-        None => " in the pose layer".to_owned(),
-    }
-}

@@ -1,11 +1,11 @@
 //! An in-memory [`SceneRead`]: the planner's tests, and other crates' tests, plan over it
 //! without a store.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::convert::Infallible;
 use std::sync::{Arc, PoisonError, RwLock};
 
-use spade_model::read::{SceneRead, SceneWrite, StatusWrite};
+use spade_model::read::{SceneChanges, SceneRead, SceneWrite, StatusWrite};
 use spade_model::{
     CsrGraph, Edge, EdgeId, Layer, Node, NodeId, Relation, Scope, TaskMode, TraversalStatus,
 };
@@ -113,6 +113,23 @@ pub struct MemoryScene {
     cache: RwLock<HashMap<(Scope, TaskMode), Arc<CsrGraph>>>,
     loads: RwLock<Vec<(Scope, TaskMode)>>,
     status_log: Vec<StatusChange>,
+    /// What each revision after the first changed, oldest first.
+    history: Vec<SceneChanges>,
+    /// The oldest revision [`SceneRead::changes_since`] answers from.
+    history_from: u64,
+}
+
+/// One change of a [`MemoryScene::apply`] batch.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MemoryChange {
+    /// Insert or replace a node.
+    PutNode(Node),
+    /// Remove a node and every edge at it (its children must go too, in the same batch).
+    RemoveNode(NodeId),
+    /// Insert or replace an edge.
+    PutEdge(Edge),
+    /// Remove an edge.
+    RemoveEdge(EdgeId),
 }
 
 impl MemoryScene {
@@ -186,12 +203,115 @@ impl MemoryScene {
             cache: RwLock::new(HashMap::new()),
             loads: RwLock::new(Vec::new()),
             status_log: Vec::new(),
+            history: Vec::new(),
+            history_from: 1,
         })
     }
 
-    /// The scene's revision: 1 when built, one more per change ([`MemoryScene::set_status`] and
-    /// [`SceneWrite::set_edge_status`], the only mutations); [`SceneRead::revision`] answers
-    /// the same.
+    /// Applies a batch of node and edge changes as one revision, as a store's batch does, and
+    /// returns it. The whole batch is checked as [`MemoryScene::new`] checks a scene; a batch
+    /// that would leave a bad scene changes nothing.
+    ///
+    /// # Errors
+    /// As [`MemoryScene::new`] for the scene the batch would leave; [`MemorySceneError::UnknownEdge`]
+    /// for an edge removed that is not there.
+    pub fn apply(&mut self, changes: Vec<MemoryChange>) -> Result<u64, MemorySceneError> {
+        let mut nodes = self.nodes.clone();
+        let mut edges = self.edges.clone();
+        for change in changes {
+            match change {
+                MemoryChange::PutNode(node) => {
+                    nodes.insert(node.id, node);
+                }
+                MemoryChange::RemoveNode(node_id) => {
+                    nodes.remove(&node_id);
+                    edges.retain(|_, edge| edge.src != node_id && edge.dst != node_id);
+                }
+                MemoryChange::PutEdge(edge) => {
+                    edges.insert(edge.id, edge);
+                }
+                MemoryChange::RemoveEdge(edge_id) => {
+                    if edges.remove(&edge_id).is_none() {
+                        return Err(MemorySceneError::UnknownEdge { edge_id });
+                    }
+                }
+            }
+        }
+        let mut next = MemoryScene::new(
+            nodes.into_values().collect(),
+            edges.into_values().collect(),
+        )?;
+        let revision = self.revision + 1;
+        let mut edge_scopes = BTreeSet::new();
+        for (edge_id, edge) in &next.edges {
+            if self.edges.get(edge_id) != Some(edge) {
+                edge_scopes.extend(self.edge_scope.get(edge_id).copied());
+                edge_scopes.extend(next.edge_scope.get(edge_id).copied());
+            }
+        }
+        for edge_id in self.edges.keys().filter(|id| !next.edges.contains_key(id)) {
+            edge_scopes.extend(self.edge_scope.get(edge_id).copied());
+        }
+        let mut member_scopes = BTreeSet::new();
+        for (node_id, node) in &next.nodes {
+            if let Some(before) = self.nodes.get(node_id) {
+                if before != node {
+                    member_scopes.insert(before.member_of());
+                    member_scopes.insert(node.member_of());
+                }
+            } else {
+                member_scopes.insert(node.member_of());
+            }
+        }
+        for (node_id, node) in &self.nodes {
+            if !next.nodes.contains_key(node_id) {
+                member_scopes.insert(node.member_of());
+            }
+        }
+        next.revision = revision;
+        next.scope_revision = self.scope_revision.clone();
+        for scope in &edge_scopes {
+            next.scope_revision.insert(*scope, revision);
+        }
+        next.status_log = std::mem::take(&mut self.status_log);
+        next.history = std::mem::take(&mut self.history);
+        next.history_from = self.history_from;
+        next.history.push(SceneChanges {
+            revision,
+            edge_scopes: edge_scopes.into_iter().collect(),
+            member_scopes: member_scopes.into_iter().collect(),
+        });
+        *self = next;
+        Ok(revision)
+    }
+
+    /// Forgets what changed so far: [`SceneRead::changes_since`] answers `None` for every
+    /// revision before the current one (as a store whose history was folded would).
+    pub fn forget_history(&mut self) {
+        self.history.clear();
+        self.history_from = self.revision;
+    }
+
+    /// Logs that `revision` changed the statuses of edges in `scopes`.
+    fn log_status_change(&mut self, revision: u64, scopes: impl IntoIterator<Item = Scope>) {
+        let edge_scopes: BTreeSet<Scope> = scopes.into_iter().collect();
+        match self.history.last_mut() {
+            Some(last) if last.revision == revision => {
+                let merged: BTreeSet<Scope> =
+                    last.edge_scopes.iter().copied().chain(edge_scopes).collect();
+                last.edge_scopes = merged.into_iter().collect();
+            }
+            _ => self.history.push(SceneChanges {
+                revision,
+                edge_scopes: edge_scopes.into_iter().collect(),
+                member_scopes: Vec::new(),
+            }),
+        }
+    }
+
+    /// The scene's revision: 1 when built, one more per change ([`MemoryScene::set_status`],
+    /// [`SceneWrite::set_edge_status`] and [`MemoryScene::apply`]); [`SceneRead::revision`]
+    /// answers the same.
     pub fn revision(&self) -> u64 {
         self.revision
     }
@@ -231,6 +351,8 @@ impl MemoryScene {
         *status = new_status;
         self.revision += 1;
         self.invalidate_scope_of(edge_id);
+        let scope = self.edge_scope.get(&edge_id).copied();
+        self.log_status_change(self.revision, scope);
         Ok(())
     }
 
@@ -361,6 +483,37 @@ impl SceneRead for MemoryScene {
     fn revision(&self) -> Result<u64, Infallible> {
         Ok(self.revision)
     }
+
+    fn changes_since(&self, revision: u64) -> Result<Option<SceneChanges>, Infallible> {
+        if revision < self.history_from {
+            return Ok(None);
+        }
+        let parts = self
+            .history
+            .iter()
+            .filter(|change| change.revision > revision)
+            .cloned();
+        Ok(Some(SceneChanges::merged(self.revision, parts)))
+    }
+
+    fn crossing_scopes(&self, mode: TaskMode) -> Result<Vec<Scope>, Infallible> {
+        let relations = mode.relations();
+        let mut scopes: Vec<Scope> = self
+            .scope_edges
+            .iter()
+            .filter(|(scope, edges)| {
+                matches!(scope, Scope::Between(..))
+                    && edges.iter().any(|id| {
+                        self.edges
+                            .get(id)
+                            .is_some_and(|edge| relations.contains(&edge.relation.kind()))
+                    })
+            })
+            .map(|(scope, _)| *scope)
+            .collect();
+        scopes.sort_unstable();
+        Ok(scopes)
+    }
 }
 
 impl SceneWrite for MemoryScene {
@@ -392,6 +545,8 @@ impl SceneWrite for MemoryScene {
             *status = write.status;
             self.revision = revision;
             self.invalidate_scope_of(edge_id);
+            let scope = self.edge_scope.get(&edge_id).copied();
+            self.log_status_change(revision, scope);
             self.status_log.push(StatusChange {
                 revision,
                 edge_id,

@@ -6,7 +6,9 @@ use spade_model::read::SceneRead;
 use spade_model::{Layer, NodeId, Scope};
 
 use crate::index::{PoseIndex, distance_sq};
-use crate::{Goal, MAX_SHOWN_NAME_CHARS, PlanError, Result, scene_error, shown};
+use crate::{
+    Goal, MAX_SHOWN_NAME_CHARS, NotPlannableReason, PlanError, Result, scene_error, shown,
+};
 
 /// How many closest names an unknown-name error lists.
 const CANDIDATES: usize = 5;
@@ -83,7 +85,7 @@ pub(crate) fn transition_level(index: &PoseIndex, target: NodeId) -> Result<Node
         .and_then(|entry| entry.transition_level)
         .ok_or(PlanError::NotPlannable {
             node_id: target,
-            reason: "the target has no level".to_owned(),
+            reason: NotPlannableReason::TargetWithoutLevels,
         })
 }
 
@@ -93,7 +95,7 @@ fn level_transition_pose(index: &PoseIndex, level: NodeId) -> Result<NodeId> {
         .and_then(|entry| entry.transition_pose)
         .ok_or(PlanError::NotPlannable {
             node_id: level,
-            reason: "the level has no pose".to_owned(),
+            reason: NotPlannableReason::LevelWithoutPoses,
         })
 }
 
@@ -347,4 +349,30 @@ fn inspect_in_level<S: SceneRead>(
             })
         }
     }
+}
+
+/// The poses a route to `terminal` may end at, the same for every planner kind: its pose, else
+/// every pose of its level (`GoTo <target>`: the transition level's), by id.
+///
+/// # Errors
+/// [`PlanError::NotPlannable`] for a level without poses (named by its target when it is the
+/// target's transition level); [`PlanError::UnknownNode`] for a level not in the index.
+pub fn terminal_poses(index: &PoseIndex, terminal: &Terminal) -> Result<Vec<NodeId>> {
+    if let Some(pose) = terminal.pose {
+        return Ok(vec![pose]);
+    }
+    let level = index
+        .level(terminal.level)
+        .ok_or(PlanError::UnknownNode {
+            node_id: terminal.level,
+        })?;
+    if level.poses.is_empty() {
+        return Err(PlanError::NotPlannable {
+            node_id: terminal.target,
+            reason: NotPlannableReason::TransitionLevelWithoutPoses {
+                level: terminal.level,
+            },
+        });
+    }
+    Ok(level.poses.clone())
 }

@@ -59,6 +59,15 @@ pub enum Step {
     },
     /// A flat baseline's one search over the pose layer.
     Flat,
+    /// Bringing the exact planner's overlay up to the scene's revision (customising the cells
+    /// a write touched).
+    Customise,
+    /// The exact planner's searches inside the start and the goal targets.
+    Cells,
+    /// The exact planner's search over the overlay between them.
+    Overlay,
+    /// Unpacking the exact route through the targets on the way.
+    Unpack,
 }
 
 impl fmt::Display for Step {
@@ -74,6 +83,10 @@ impl fmt::Display for Step {
             } => write!(f, "segment {index} ({from_target} -> {to_target})"),
             Step::Terminal { target } => write!(f, "terminal ({target})"),
             Step::Flat => f.write_str("flat"),
+            Step::Customise => f.write_str("customise"),
+            Step::Cells => f.write_str("cells"),
+            Step::Overlay => f.write_str("overlay"),
+            Step::Unpack => f.write_str("unpack"),
         }
     }
 }

@@ -182,7 +182,8 @@ impl Search {
         self.heap.clear();
     }
 
-    fn distance(&self, node: usize) -> f64 {
+    /// The distance the last search found to `node` (infinite if it did not reach it).
+    pub(crate) fn distance(&self, node: usize) -> f64 {
         match self.state.get(node) {
             Some(state) if state.stamp == self.epoch => state.dist,
             _ => f64::INFINITY,
@@ -199,7 +200,11 @@ impl Search {
         bans: Option<&Bans>,
         counters: &mut Counters,
     ) -> Option<Path> {
-        self.run(graph, None, source, goals, bans, counters)
+        if goals.is_empty() {
+            return None;
+        }
+        let goal = self.run(graph, None, &[(source, 0.0)], goals, bans, counters)?;
+        self.path_to(graph, goal)
     }
 
     /// [`Search::shortest`] with each arc's weight read from `passable` ([`passable_weights`]
@@ -216,25 +221,45 @@ impl Search {
         bans: Option<&Bans>,
         counters: &mut Counters,
     ) -> Option<Path> {
-        if passable.len() != graph.arc_count() {
+        if passable.len() != graph.arc_count() || goals.is_empty() {
             return None;
         }
-        self.run(graph, Some(passable), source, goals, bans, counters)
+        let goal = self.run(graph, Some(passable), &[(source, 0.0)], goals, bans, counters)?;
+        self.path_to(graph, goal)
     }
 
+    /// Settles every node reachable from `sources` (each a node and the distance it starts
+    /// at) over the arcs whose `passable` weight is finite, not using anything in `bans`; then
+    /// [`Search::distance`] and [`Search::path_to`] read the result until the next search.
+    /// Returns false (and settles nothing) for a `passable` of the wrong length.
+    pub(crate) fn settle(
+        &mut self,
+        graph: &CsrGraph,
+        passable: &[f64],
+        sources: &[(u32, f64)],
+        bans: Option<&Bans>,
+        counters: &mut Counters,
+    ) -> bool {
+        if passable.len() != graph.arc_count() {
+            self.begin(graph.node_count());
+            return false;
+        }
+        self.run(graph, Some(passable), sources, &[], bans, counters);
+        true
+    }
+
+    /// The search itself: from `sources`, to the cheapest of `goals` (its node), or over
+    /// everything reachable when there are no goals (then `None`).
     fn run(
         &mut self,
         graph: &CsrGraph,
         passable: Option<&[f64]>,
-        source: u32,
+        sources: &[(u32, f64)],
         goals: &[Goal],
         bans: Option<&Bans>,
         counters: &mut Counters,
-    ) -> Option<Path> {
+    ) -> Option<u32> {
         let nodes = graph.node_count();
-        if source as usize >= nodes || goals.is_empty() {
-            return None;
-        }
         self.begin(nodes);
         let epoch = self.epoch;
         for goal in goals {
@@ -253,14 +278,24 @@ impl Search {
             *stamp = epoch;
         }
         let bans = bans.filter(|bans| !bans.is_empty());
-        if bans.is_some_and(|bans| bans.nodes.contains(&source)) {
-            return None;
+        for &(source, start) in sources {
+            if (source as usize) >= nodes
+                || !(start >= 0.0 && start.is_finite())
+                || bans.is_some_and(|bans| bans.nodes.contains(&source))
+            {
+                continue;
+            }
+            let Some(state) = self.state.get_mut(source as usize) else {
+                continue;
+            };
+            if state.stamp == epoch && state.dist <= start {
+                continue;
+            }
+            state.dist = start;
+            state.prev_arc = NONE;
+            state.stamp = epoch;
+            self.heap.push(Entry::new(start, source));
         }
-        let source_state = self.state.get_mut(source as usize)?;
-        source_state.dist = 0.0;
-        source_state.prev_arc = NONE;
-        source_state.stamp = epoch;
-        self.heap.push(Entry::new(0.0, source));
         let mut best: Option<(u32, f64)> = None;
         while let Some(entry) = self.heap.pop() {
             let (cost, node) = (entry.cost(), entry.node);
@@ -281,70 +316,83 @@ impl Search {
                     best = Some((node, total));
                 }
             }
-            let arcs = graph.arcs(slot);
-            let first_arc = arcs.start;
-            let Some(heads) = graph.targets.get(arcs.clone()) else {
-                continue;
-            };
-            counters.relaxed += heads.len() as u64;
-            let mut relax = |offset: usize, head: u32, weight: f64| {
-                let arc = first_arc + offset;
-                if let Some(bans) = bans {
-                    let edge = graph.edge_ids.get(arc).copied().unwrap_or_default();
-                    if bans.edges.contains(&edge) || bans.nodes.contains(&head) {
-                        return;
-                    }
+            self.relax_from(graph, passable, slot, cost, bans, counters);
+        }
+        best.map(|(goal, _)| goal)
+    }
+
+    /// Relaxes the arcs of the settled node at `slot`, reached at `cost`.
+    fn relax_from(
+        &mut self,
+        graph: &CsrGraph,
+        passable: Option<&[f64]>,
+        slot: usize,
+        cost: f64,
+        bans: Option<&Bans>,
+        counters: &mut Counters,
+    ) {
+        let epoch = self.epoch;
+        let arcs = graph.arcs(slot);
+        let first_arc = arcs.start;
+        let Some(heads) = graph.targets.get(arcs.clone()) else {
+            return;
+        };
+        counters.relaxed += heads.len() as u64;
+        let mut relax = |offset: usize, head: u32, weight: f64| {
+            let arc = first_arc + offset;
+            if let Some(bans) = bans {
+                let edge = graph.edge_ids.get(arc).copied().unwrap_or_default();
+                if bans.edges.contains(&edge) || bans.nodes.contains(&head) {
+                    return;
                 }
-                let Some(head_state) = self.state.get_mut(head as usize) else {
+            }
+            let Some(head_state) = self.state.get_mut(head as usize) else {
+                return;
+            };
+            let next = cost + weight;
+            let known = if head_state.stamp == epoch {
+                head_state.dist
+            } else {
+                f64::INFINITY
+            };
+            if next < known {
+                head_state.dist = next;
+                head_state.prev_arc = u32::try_from(arc).unwrap_or(NONE);
+                head_state.stamp = epoch;
+                self.heap.push(Entry::new(next, head));
+            }
+        };
+        match passable {
+            Some(passable) => {
+                let Some(weights) = passable.get(arcs) else {
                     return;
                 };
-                let next = cost + weight;
-                let known = if head_state.stamp == epoch {
-                    head_state.dist
-                } else {
-                    f64::INFINITY
-                };
-                if next < known {
-                    head_state.dist = next;
-                    head_state.prev_arc = u32::try_from(arc).unwrap_or(NONE);
-                    head_state.stamp = epoch;
-                    self.heap.push(Entry::new(next, head));
-                }
-            };
-            match passable {
-                Some(passable) => {
-                    let Some(weights) = passable.get(arcs) else {
-                        continue;
-                    };
-                    for (offset, (&head, &weight)) in heads.iter().zip(weights).enumerate() {
-                        // An unusable arc's entry is infinite: skipped without its status.
-                        if weight.is_finite() {
-                            relax(offset, head, weight);
-                        }
+                for (offset, (&head, &weight)) in heads.iter().zip(weights).enumerate() {
+                    // An unusable arc's entry is infinite: skipped without its status.
+                    if weight.is_finite() {
+                        relax(offset, head, weight);
                     }
                 }
-                None => {
-                    let (Some(weights), Some(statuses)) =
-                        (graph.weights.get(arcs.clone()), graph.status.get(arcs))
-                    else {
-                        continue;
-                    };
-                    for (offset, ((&head, &weight), &status)) in
-                        heads.iter().zip(weights).zip(statuses).enumerate()
-                    {
-                        if usable(status, weight) {
-                            relax(offset, head, weight);
-                        }
+            }
+            None => {
+                let (Some(weights), Some(statuses)) =
+                    (graph.weights.get(arcs.clone()), graph.status.get(arcs))
+                else {
+                    return;
+                };
+                for (offset, ((&head, &weight), &status)) in
+                    heads.iter().zip(weights).zip(statuses).enumerate()
+                {
+                    if usable(status, weight) {
+                        relax(offset, head, weight);
                     }
                 }
             }
         }
-        let (goal, _) = best?;
-        self.path_to(graph, goal)
     }
 
     /// The path the last search found to `node`, walking the predecessors back to the source.
-    fn path_to(&self, graph: &CsrGraph, node: u32) -> Option<Path> {
+    pub(crate) fn path_to(&self, graph: &CsrGraph, node: u32) -> Option<Path> {
         let slot = node as usize;
         let cost = self.distance(slot);
         if !cost.is_finite() {

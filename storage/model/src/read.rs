@@ -2,9 +2,42 @@
 //! implements them on disk; planners' tests implement them in memory. They are synchronous and
 //! pure of any storage engine type.
 
+use std::collections::{BTreeSet, HashMap};
 use std::sync::Arc;
 
 use crate::{CsrGraph, Edge, EdgeId, Node, NodeId, Scope, TaskMode, TraversalStatus};
+
+/// What changed in a scene after a revision ([`SceneRead::changes_since`]): enough for a cache
+/// of data derived from local graphs (the planner's overlay) to update only what a change
+/// touched.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SceneChanges {
+    /// The revision the changes run up to.
+    pub revision: u64,
+    /// The scopes of every edge added, removed or changed, its scope before and after. Sorted,
+    /// without repeats.
+    pub edge_scopes: Vec<Scope>,
+    /// The scope every node added, removed or changed is a member of ([`Node::member_of`]),
+    /// before and after: `Within(parent)`, or `Global` for a target. Sorted, without repeats.
+    pub member_scopes: Vec<Scope>,
+}
+
+impl SceneChanges {
+    /// The changes of several revisions as one, up to `revision`.
+    pub fn merged(revision: u64, parts: impl IntoIterator<Item = SceneChanges>) -> SceneChanges {
+        let mut edge_scopes = BTreeSet::new();
+        let mut member_scopes = BTreeSet::new();
+        for part in parts {
+            edge_scopes.extend(part.edge_scopes);
+            member_scopes.extend(part.member_scopes);
+        }
+        SceneChanges {
+            revision,
+            edge_scopes: edge_scopes.into_iter().collect(),
+            member_scopes: member_scopes.into_iter().collect(),
+        }
+    }
+}
 
 /// Read access to a 3DLSG.
 ///
@@ -65,6 +98,47 @@ pub trait SceneRead {
     /// # Errors
     /// If the graph cannot be read.
     fn revision(&self) -> Result<u64, Self::Error>;
+
+    /// What changed after `revision` up to the current revision, or `None` when the scene
+    /// cannot say (its history does not reach back so far): then whoever asked rebuilds what
+    /// it derived. By default a scene cannot say.
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn changes_since(&self, revision: u64) -> Result<Option<SceneChanges>, Self::Error> {
+        let _ = revision;
+        Ok(None)
+    }
+
+    /// Every crossing scope ([`Scope::Between`]) that holds an edge of `mode`'s relations,
+    /// sorted: the level-to-level and target-to-target crossings a planner's overlay is built
+    /// from. By default found by reading every node and every edge once; a store answers from
+    /// its index.
+    ///
+    /// # Errors
+    /// If the graph cannot be read.
+    fn crossing_scopes(&self, mode: TaskMode) -> Result<Vec<Scope>, Self::Error> {
+        let mut parents: HashMap<NodeId, Option<NodeId>> = HashMap::new();
+        self.for_each_node(&mut |node| {
+            parents.insert(node.id, node.parent);
+        })?;
+        let parent_of = |node: NodeId| parents.get(&node).copied().flatten();
+        let relations = mode.relations();
+        let mut scopes = BTreeSet::new();
+        self.for_each_edge(&mut |edge| {
+            if !relations.contains(&edge.relation.kind()) {
+                return;
+            }
+            let scope = Scope::of_edge(
+                &Scope::ancestry(edge.src, parent_of),
+                &Scope::ancestry(edge.dst, parent_of),
+            );
+            if let Some(scope @ Scope::Between(..)) = scope {
+                scopes.insert(scope);
+            }
+        })?;
+        Ok(scopes.into_iter().collect())
+    }
 }
 
 /// Durable writes of traversal status: how an obstruction report reaches the graph.

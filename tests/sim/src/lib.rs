@@ -45,9 +45,12 @@
 //! assert_eq!(City::generate(&config), city);
 //! ```
 
+mod irregular;
 pub mod mission;
 pub mod robot;
 pub mod truth;
+
+pub use irregular::IrregularConfig;
 
 pub use mission::{
     EVENT_KINDS, GoalOutcome, GoalReport, HiddenObstruction, MissionConfig, MissionEvent,

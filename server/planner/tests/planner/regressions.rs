@@ -9,8 +9,8 @@ use spade_model::{
     TraversalStatus,
 };
 use spade_planner::{
-    MAX_ALTERNATIVES, MAX_GOAL_BYTES, MemoryScene, PlanError, PlanOptions, Planner, PlannerKind,
-    Route, TRANSITION_POSE_ATTRIBUTE,
+    Destination, MAX_ALTERNATIVES, MAX_GOAL_BYTES, MemoryScene, NoPathReason, PlanError,
+    PlanOptions, Planner, PlannerKind, Route, TRANSITION_POSE_ATTRIBUTE,
 };
 use spade_sim::City;
 
@@ -127,7 +127,7 @@ fn leaving_a_level_goes_through_its_designated_transition_pose() {
     let goal = format!("GoTo #{}", ground[1]);
     let start = [10.0, 0.0, 4.5, 0.0];
 
-    let route = plan(&scene, PlannerKind::Spade, start, &goal).expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, start, &goal).expect("plans");
     check_route(&route, &scene, &[ground[1]]).expect("valid");
     assert_eq!(
         route.pose_ids(),
@@ -146,7 +146,7 @@ fn leaving_a_level_goes_through_its_designated_transition_pose() {
     scene
         .set_status(stairs, TraversalStatus::Blocked)
         .expect("traversable");
-    let route = plan(&scene, PlannerKind::Spade, start, &goal).expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, start, &goal).expect("plans");
     check_route(&route, &scene, &[ground[1]]).expect("valid");
     assert_eq!(route.pose_ids(), [upper[1], upper[0], ground[0], ground[1]]);
 }
@@ -198,7 +198,7 @@ fn a_dead_end_entry_pose_is_backtracked() {
     let flat = plan(&row.scene, PlannerKind::Flat, start, "GoTo c").expect("flat plans");
     check_route(&flat, &row.scene, &[row.c_entry]).expect("valid");
 
-    let route = plan(&row.scene, PlannerKind::Spade, start, "GoTo c").expect("spade plans");
+    let route = plan(&row.scene, PlannerKind::Paper, start, "GoTo c").expect("spade plans");
     check_route(&route, &row.scene, &[row.c_entry]).expect("valid");
     let poses = route.pose_ids();
     assert!(!poses.contains(&row.b_dead_end), "{poses:?}");
@@ -211,7 +211,7 @@ fn a_dead_end_entry_into_the_terminal_target_is_backtracked() {
     let row = row();
     let start = [0.0, 0.0, 1.5, 0.0];
     let goal = format!("GoTo #{}", row.b_exit);
-    let route = plan(&row.scene, PlannerKind::Spade, start, &goal).expect("plans");
+    let route = plan(&row.scene, PlannerKind::Paper, start, &goal).expect("plans");
     check_route(&route, &row.scene, &[row.b_exit]).expect("valid");
     assert!(route.pose_ids().ends_with(&[row.b_way_on, row.b_exit]));
 }
@@ -236,9 +236,9 @@ fn unknown_status_is_passable_for_every_planner() {
 }
 
 #[test]
-fn a_local_failure_in_the_start_target_is_reported_in_its_scope() {
+fn a_blocked_staircase_is_named_by_every_planner_as_what_stands_in_the_way() {
     // The staircase from level-1 down to Level-0 of building-1 is Blocked: the robot on
-    // level-2 cannot reach any exit, whichever neighbour the global route tries.
+    // level-2 cannot get down, whichever neighbour a route tries.
     let p = paper();
     let mut scene = p.builder.build();
     let stairs = p
@@ -251,16 +251,31 @@ fn a_local_failure_in_the_start_target_is_reported_in_its_scope() {
     scene
         .set_status(stairs, TraversalStatus::Blocked)
         .expect("traversable");
-    let error = walk::plan(&scene, PlannerKind::Spade, "GoTo building-2").expect_err("no way down");
-    let PlanError::NoPath { from, to, scope } = error else {
-        panic!("{error}");
-    };
-    assert_eq!(
-        (from, to, scope),
-        (p.b1_poses[2][2], p.b1_levels[0], Some(Scope::Within(p.b1)))
-    );
+    for kind in PlannerKind::ALL {
+        let error = walk::plan(&scene, kind, "GoTo building-2").expect_err("no way down");
+        let PlanError::NoPath { from, to, reason } = error else {
+            panic!("{kind}: {error}");
+        };
+        assert_eq!(from, p.b1_poses[2][2], "{kind}: the start pose");
+        assert_eq!(
+            to,
+            Destination::Level {
+                level: p.b2_levels[0],
+                target: p.b2
+            },
+            "{kind}: the goal"
+        );
+        assert_eq!(
+            reason,
+            NoPathReason::Blocked {
+                edges: vec![stairs]
+            },
+            "{kind}"
+        );
+    }
 
-    // Walled in at the start pose: the level the robot cannot get out of.
+    // Walled in at the start pose: every edge out of it is Blocked; the one on the best way
+    // is named.
     let mut scene = p.builder.build();
     let start = p.b1_poses[2][2];
     for edge in p
@@ -273,11 +288,22 @@ fn a_local_failure_in_the_start_target_is_reported_in_its_scope() {
             .set_status(edge.id, TraversalStatus::Blocked)
             .expect("traversable");
     }
-    let error = walk::plan(&scene, PlannerKind::Spade, "GoTo car-1").expect_err("walled in");
-    assert!(
-        matches!(error, PlanError::NoPath { from, scope: Some(Scope::Within(_)), .. } if from == start),
-        "{error}"
-    );
+    for kind in PlannerKind::ALL {
+        let error = walk::plan(&scene, kind, "GoTo car-1").expect_err("walled in");
+        let PlanError::NoPath {
+            from,
+            reason: NoPathReason::Blocked { edges },
+            ..
+        } = &error
+        else {
+            panic!("{kind}: {error}");
+        };
+        assert_eq!(*from, start, "{kind}");
+        assert_eq!(edges.len(), 1, "{kind}: {edges:?}");
+        let blocked = scene.edge(edges[0]).expect("an edge of the scene");
+        assert!(blocked.other_end(start).is_some(), "{kind}: {edges:?}");
+        assert!(error.to_string().contains("Blocked"), "{kind}: {error}");
+    }
 }
 
 #[test]
@@ -455,17 +481,23 @@ fn infallible<T>(result: Result<T, Infallible>) -> T {
 #[test]
 fn a_scene_error_shows_its_source_once() {
     let scene = Unreadable(paper().builder.build());
-    let mut planner = Planner::new(&scene, PlannerKind::Spade).expect("the index reads nodes");
+    // What a chain printer (anyhow's `{:#}`) shows: each error's message, then its source's.
+    let chain_of = |error: &PlanError| {
+        let mut chain = error.to_string();
+        let mut source = std::error::Error::source(error);
+        while let Some(cause) = source {
+            chain = format!("{chain}: {cause}");
+            source = cause.source();
+        }
+        chain
+    };
+    let mut planner = Planner::new(&scene, PlannerKind::Paper).expect("the index reads nodes");
     let error = planner
         .plan(&scene, walk::START, "GoTo car-1", &PlanOptions::default())
         .expect_err("unreadable");
     assert!(matches!(error, PlanError::Scene { .. }), "{error}");
-    // What a chain printer (anyhow's `{:#}`) shows: each error's message, then its source's.
-    let mut chain = error.to_string();
-    let mut source = std::error::Error::source(&error);
-    while let Some(cause) = source {
-        chain = format!("{chain}: {cause}");
-        source = cause.source();
-    }
-    assert_eq!(chain, "reading the scene failed: the disk is gone");
+    assert_eq!(chain_of(&error), "reading the scene failed: the disk is gone");
+    // Spade reads the local graphs when it builds its overlay: the same error there.
+    let error = Planner::new(&scene, PlannerKind::Spade).expect_err("unreadable");
+    assert_eq!(chain_of(&error), "reading the scene failed: the disk is gone");
 }

@@ -171,10 +171,10 @@ fn zero_eager_segments_are_refused_naming_the_field() {
 }
 
 #[test]
-fn a_segment_plan_loads_the_segments_local_graphs_and_not_the_target_graph() {
+fn a_paper_segment_plan_loads_the_segments_local_graphs_and_not_the_target_graph() {
     let (city, scene) = city(25, 3, 1);
     let (start, goal) = across(&city);
-    let mut planner = Planner::new(&scene, PlannerKind::Spade).expect("planner");
+    let mut planner = Planner::new(&scene, PlannerKind::Paper).expect("planner");
     let full = planner
         .plan(&scene, start, &goal, &PlanOptions::default())
         .expect("plans");

@@ -171,7 +171,7 @@ fn the_paper_walk_leaves_through_the_transition_pose_and_enters_the_next_target(
     let scene = p.builder.build();
     let route = plan(
         &scene,
-        PlannerKind::Spade,
+        PlannerKind::Paper,
         "Inspect open-window in level-2 of building-2",
     )
     .expect("plans");
@@ -275,7 +275,7 @@ fn the_paper_walk_leaves_through_the_transition_pose_and_enters_the_next_target(
 fn go_to_a_target_ends_where_the_route_enters_it() {
     let p = paper();
     let scene = p.builder.build();
-    let route = plan(&scene, PlannerKind::Spade, "GoTo car-1").expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, "GoTo car-1").expect("plans");
     check_route(&route, &scene, &p.car_poses).expect("valid");
     assert_eq!(route.targets, [p.b1, p.car]);
     assert_eq!(route.terminal.pose, Some(p.car_poses[0]));
@@ -288,7 +288,7 @@ fn go_to_a_target_ends_where_the_route_enters_it() {
 fn go_to_a_level_ends_at_its_transition_pose() {
     let p = paper();
     let scene = p.builder.build();
-    let route = plan(&scene, PlannerKind::Spade, "GoTo level-1 of building-2").expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, "GoTo level-1 of building-2").expect("plans");
     check_route(&route, &scene, &[p.b2_poses[1][0]]).expect("valid");
     assert_eq!(route.terminal.pose, Some(p.b2_poses[1][0]));
 
@@ -300,7 +300,7 @@ fn go_to_a_level_ends_at_its_transition_pose() {
         AttrValue::Int(designated.0 as i64),
     );
     let scene = p.builder.build();
-    let route = plan(&scene, PlannerKind::Spade, "GoTo level-1 of building-2").expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, "GoTo level-1 of building-2").expect("plans");
     check_route(&route, &scene, &[designated]).expect("valid");
     assert_eq!(route.terminal.pose, Some(designated));
 }
@@ -309,7 +309,7 @@ fn go_to_a_level_ends_at_its_transition_pose() {
 fn a_goal_in_the_current_target_never_loads_the_target_graph() {
     let p = paper();
     let scene = p.builder.build();
-    let route = plan(&scene, PlannerKind::Spade, "GoTo level-0 of building-1").expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, "GoTo level-0 of building-1").expect("plans");
     check_route(&route, &scene, &[p.b1_poses[0][0]]).expect("valid");
     assert_eq!(route.targets, [p.b1]);
     assert_eq!(route.terminal.pose, Some(p.b1_poses[0][0]));
@@ -328,23 +328,23 @@ fn inspect_a_pose_by_id_and_the_nearest_class_instance() {
     let scene = p.builder.build();
     let by_id = plan(
         &scene,
-        PlannerKind::Spade,
+        PlannerKind::Paper,
         &format!("Inspect #{}", p.window),
     )
     .expect("plans");
     check_route(&by_id, &scene, &[p.b2_poses[2][1]]).expect("valid");
     assert_eq!(by_id.terminal.pose, Some(p.b2_poses[2][1]));
-    let by_class = plan(&scene, PlannerKind::Spade, "Inspect open-window").expect("plans");
+    let by_class = plan(&scene, PlannerKind::Paper, "Inspect open-window").expect("plans");
     assert_eq!(by_class.pose_ids(), by_id.pose_ids());
     let pose = plan(
         &scene,
-        PlannerKind::Spade,
+        PlannerKind::Paper,
         &format!("GoTo #{}", p.car_poses[3]),
     )
     .expect("plans");
     check_route(&pose, &scene, &[p.car_poses[3]]).expect("valid");
     assert_eq!(pose.terminal.pose, Some(p.car_poses[3]));
-    let target = plan(&scene, PlannerKind::Spade, &format!("GoTo #{}", p.tree)).expect("plans");
+    let target = plan(&scene, PlannerKind::Paper, &format!("GoTo #{}", p.tree)).expect("plans");
     assert_eq!(target.targets, [p.b1, p.tree]);
 }
 
@@ -352,7 +352,7 @@ fn inspect_a_pose_by_id_and_the_nearest_class_instance() {
 fn alternatives_are_the_next_best_global_routes() {
     let p = paper();
     let scene = p.builder.build();
-    let mut planner = Planner::new(&scene, PlannerKind::Spade).expect("planner");
+    let mut planner = Planner::new(&scene, PlannerKind::Paper).expect("planner");
     let options = PlanOptions {
         alternatives: 3,
         ..PlanOptions::default()
@@ -374,7 +374,7 @@ fn alternatives_are_the_next_best_global_routes() {
 fn a_blocked_ring_edge_is_walked_around() {
     let p = paper();
     let mut scene = p.builder.build();
-    let free = plan(&scene, PlannerKind::Spade, "GoTo car-1").expect("plans");
+    let free = plan(&scene, PlannerKind::Paper, "GoTo car-1").expect("plans");
     assert!(
         free.poses()
             .iter()
@@ -383,7 +383,7 @@ fn a_blocked_ring_edge_is_walked_around() {
     scene
         .set_status(p.b1_ring_2_1, TraversalStatus::Blocked)
         .expect("traversable edge");
-    let route = plan(&scene, PlannerKind::Spade, "GoTo car-1").expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, "GoTo car-1").expect("plans");
     check_route(&route, &scene, &p.car_poses).expect("valid");
     assert!(
         route
@@ -402,7 +402,7 @@ fn a_blocked_exit_crossing_leaves_through_the_next_nearest_exit() {
     scene
         .set_status(p.b1_car_east, TraversalStatus::Blocked)
         .expect("traversable edge");
-    let route = plan(&scene, PlannerKind::Spade, "GoTo car-1").expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, "GoTo car-1").expect("plans");
     check_route(&route, &scene, &p.car_poses).expect("valid");
     assert_eq!(route.terminal.pose, Some(p.car_poses[1]));
     assert_eq!(route.targets, [p.b1, p.car]);
@@ -417,7 +417,7 @@ fn no_local_way_into_the_next_target_replans_globally() {
             .set_status(edge, TraversalStatus::Blocked)
             .expect("traversable edge");
     }
-    let route = plan(&scene, PlannerKind::Spade, "GoTo building-2").expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, "GoTo building-2").expect("plans");
     check_route(&route, &scene, &p.b2_poses[0]).expect("valid");
     assert_eq!(route.targets, [p.b1, p.kiosk, p.car, p.b2]);
 
@@ -426,7 +426,7 @@ fn no_local_way_into_the_next_target_replans_globally() {
     scene
         .set_status(p.b1_car, TraversalStatus::Blocked)
         .expect("traversable edge");
-    let route = plan(&scene, PlannerKind::Spade, "GoTo building-2").expect("plans");
+    let route = plan(&scene, PlannerKind::Paper, "GoTo building-2").expect("plans");
     check_route(&route, &scene, &p.b2_poses[0]).expect("valid");
     assert_eq!(route.targets, [p.b1, p.kiosk, p.car, p.b2]);
     let global = route.steps.iter().find(|step| step.step == Step::Global);
@@ -467,6 +467,6 @@ fn a_robot_walled_in_gets_a_typed_no_path() {
     scene
         .set_status(stairs, TraversalStatus::Blocked)
         .expect("traversable edge");
-    let error = plan(&scene, PlannerKind::Spade, "GoTo car-1").expect_err("no way down");
+    let error = plan(&scene, PlannerKind::Paper, "GoTo car-1").expect_err("no way down");
     assert!(matches!(error, PlanError::NoPath { .. }), "{error}");
 }

@@ -1,4 +1,8 @@
-//! The one planning interface, over SPADE and the two flat baselines.
+//! The one planning interface, over the exact hierarchical planner (`spade`), the paper's walk
+//! (`paper`) and the two flat baselines.
+
+mod baselines;
+mod spade;
 
 use std::fmt;
 use std::str::FromStr;
@@ -8,19 +12,28 @@ use std::time::Instant;
 use spade_model::read::SceneRead;
 use spade_model::{EdgeId, NodeId, TraversalStatus};
 
+use crate::exact::ExactState;
 use crate::flat::FlatGraph;
 use crate::index::PoseIndex;
+use crate::overlay::{Customised, Overlay};
 use crate::resolve::resolve;
 use crate::route::{Route, RoutePose, Segment, Step, StepStats, Touched};
-use crate::search::{Counters, Search};
-use crate::spade::Walk;
+use crate::search::Search;
 use crate::{Goal, Localized, PlanError, Result, Terminal, parse_goal, scene_error, shown};
+
+use spade::Memo;
 
 /// Which planner answers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum PlannerKind {
-    /// Hierarchical: global on the target graph, local layer graphs only on the way.
+    /// Exact and hierarchical: the start and goal targets' pose graphs and the overlay of every
+    /// target's boundary between them ([`Overlay`]), then the route unpacked through only the
+    /// targets on the way. The default.
     Spade,
+    /// The paper's walk: a global route on the target graph, then per segment the local layer
+    /// graphs by the paper's rules (heuristics: its routes can cost more than the optimum, and
+    /// it can miss a route on maps whose Level-0s come in pieces).
+    Paper,
     /// Dijkstra over the whole pose layer of the multi-domain graph, filtering on the fly.
     Flat,
     /// Dijkstra over the traversable pose subgraph.
@@ -29,8 +42,9 @@ pub enum PlannerKind {
 
 impl PlannerKind {
     /// Every kind.
-    pub const ALL: [PlannerKind; 3] = [
+    pub const ALL: [PlannerKind; 4] = [
         PlannerKind::Spade,
+        PlannerKind::Paper,
         PlannerKind::Flat,
         PlannerKind::FlatSubsampled,
     ];
@@ -39,8 +53,18 @@ impl PlannerKind {
     pub fn as_str(self) -> &'static str {
         match self {
             PlannerKind::Spade => "spade",
+            PlannerKind::Paper => "paper",
             PlannerKind::Flat => "flat",
             PlannerKind::FlatSubsampled => "flat-subsampled",
+        }
+    }
+
+    /// Whether this kind plans on the target graph and reports its global route's
+    /// alternatives and eager segments (spade and paper).
+    pub fn is_hierarchical(self) -> bool {
+        match self {
+            PlannerKind::Spade | PlannerKind::Paper => true,
+            PlannerKind::Flat | PlannerKind::FlatSubsampled => false,
         }
     }
 }
@@ -54,7 +78,7 @@ impl fmt::Display for PlannerKind {
 /// The error of parsing a [`PlannerKind`]: the name given (cut to
 /// [`crate::MAX_SHOWN_NAME_CHARS`] characters).
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("unknown planner `{0}`: expected spade, flat or flat-subsampled")]
+#[error("unknown planner `{0}`: expected spade, paper, flat or flat-subsampled")]
 pub struct UnknownPlanner(pub String);
 
 impl FromStr for PlannerKind {
@@ -77,20 +101,19 @@ pub struct PlanOptions {
     /// The farthest the robot may be from every pose and still be localised, metres; finite
     /// and `> 0`.
     pub max_distance_m: f64,
-    /// How many next-best loopless global routes to report besides the best (Yen); spade only;
-    /// at most [`MAX_ALTERNATIVES`].
+    /// How many next-best loopless global routes to report besides the best (Yen on the target
+    /// graph); spade and paper only; at most [`MAX_ALTERNATIVES`].
     ///
     /// They are not free: each one is a Yen iteration, a spur search over the target graph from
     /// every target of the previous route, so it costs about as many global searches as the
-    /// route has targets. On a cross-city query of the 10,000-target city that is about 220 ms
-    /// per alternative (a review measurement), against under 5 ms for the plan without any.
+    /// route has targets (the planner suite measures them).
     pub alternatives: usize,
-    /// How many times a plan may ban a Target-Target edge whose segment has no local route and
-    /// replan globally before it gives up.
+    /// Paper only: how many times a plan may ban a Target-Target edge whose segment has no
+    /// local route and replan globally before it gives up.
     pub max_replans: usize,
-    /// Spade only: plan the local routes of at most this many segments of the global route
-    /// (`None`: all of them, down to the terminal pose). A navigation session plans one: the
-    /// later segments' local graphs are loaded as the robot advances, not when it replans
+    /// Spade and paper only: unpack the local routes of at most this many segments of the
+    /// route (`None`: all of them, down to the terminal pose). A navigation session unpacks one:
+    /// the later segments' local graphs are read as the robot advances, not when it replans
     /// (the route is then not [`Route::complete`]). At least 1.
     pub eager_segments: Option<usize>,
 }
@@ -135,18 +158,25 @@ impl PlanOptions {
     }
 }
 
-/// A planner over one map: the index built once, a flat baseline's graph built once per scene
-/// revision (rebuilt by the first plan after [`SceneRead::revision`] moves, so a status change
-/// is seen), and search state reused across queries. Clones share the index and graph and
-/// start with fresh search state, so each thread can hold its own.
+/// A planner over one map: the index built once; the exact planner's overlay, brought up to
+/// date from the scene's changes by the first plan after [`SceneRead::revision`] moves; a flat
+/// baseline's graph, rebuilt then (so a status change is seen); and search state reused across
+/// queries. Clones share the index, the overlay and the graph and start with fresh search state,
+/// so each thread can hold its own.
 ///
 /// The index holds the nodes: build a new planner when nodes are added or removed.
 #[derive(Debug)]
 pub struct Planner {
     kind: PlannerKind,
     index: Arc<PoseIndex>,
+    /// Spade's overlay; the paper walk's too once a failure needed it.
+    overlay: Option<Arc<Overlay>>,
     flat: Option<Arc<FlatGraph>>,
     search: Search,
+    exact: ExactState,
+    /// The last exact route, to answer the next plan from a pose on it without searching.
+    memo: Option<Memo>,
+    customised: Customised,
     last: Touched,
 }
 
@@ -155,8 +185,12 @@ impl Clone for Planner {
         Planner {
             kind: self.kind,
             index: self.index.clone(),
+            overlay: self.overlay.clone(),
             flat: self.flat.clone(),
             search: Search::default(),
+            exact: ExactState::default(),
+            memo: None,
+            customised: Customised::default(),
             last: Touched::default(),
         }
     }
@@ -167,36 +201,63 @@ fn micros_since(started: Instant) -> u64 {
 }
 
 impl Planner {
-    /// A planner of `kind` over `scene`: builds its [`PoseIndex`] and, for a flat baseline, its
-    /// pose-layer graph.
+    /// A planner of `kind` over `scene`: builds its [`PoseIndex`] and, for spade its
+    /// [`Overlay`], for a flat baseline its pose-layer graph.
     ///
     /// # Errors
-    /// As [`PoseIndex::build`] and [`FlatGraph::build`].
+    /// As [`PoseIndex::build`], [`Overlay::build`] and [`FlatGraph::build`].
     pub fn new<S: SceneRead>(scene: &S, kind: PlannerKind) -> Result<Planner> {
         let index = Arc::new(PoseIndex::build(scene)?);
         Planner::with_index(scene, index, kind)
     }
 
     /// A planner sharing an index already built for this revision (planners of several kinds
-    /// over one map).
+    /// over one map); spade builds its overlay.
     ///
     /// # Errors
-    /// As [`FlatGraph::build`].
+    /// As [`Overlay::build`] and [`FlatGraph::build`].
     pub fn with_index<S: SceneRead>(
         scene: &S,
         index: Arc<PoseIndex>,
         kind: PlannerKind,
     ) -> Result<Planner> {
+        let overlay = match kind {
+            PlannerKind::Spade => Some(Arc::new(Overlay::build(scene)?.0)),
+            PlannerKind::Paper | PlannerKind::Flat | PlannerKind::FlatSubsampled => None,
+        };
+        Planner::with_parts(scene, index, overlay, kind)
+    }
+
+    /// A planner sharing an index and an overlay already built (a server's planners share
+    /// both); an overlay of an older revision is brought up to date by the first plan.
+    ///
+    /// # Errors
+    /// As [`FlatGraph::build`] for a flat baseline; as [`Overlay::build`] for spade when
+    /// `overlay` is `None`.
+    pub fn with_parts<S: SceneRead>(
+        scene: &S,
+        index: Arc<PoseIndex>,
+        overlay: Option<Arc<Overlay>>,
+        kind: PlannerKind,
+    ) -> Result<Planner> {
         let flat = match kind {
-            PlannerKind::Spade => None,
+            PlannerKind::Spade | PlannerKind::Paper => None,
             PlannerKind::Flat => Some(Arc::new(FlatGraph::build(scene, &index, false)?)),
             PlannerKind::FlatSubsampled => Some(Arc::new(FlatGraph::build(scene, &index, true)?)),
+        };
+        let overlay = match (kind, overlay) {
+            (PlannerKind::Spade, None) => Some(Arc::new(Overlay::build(scene)?.0)),
+            (_, overlay) => overlay,
         };
         Ok(Planner {
             kind,
             index,
+            overlay,
             flat,
             search: Search::default(),
+            exact: ExactState::default(),
+            memo: None,
+            customised: Customised::default(),
             last: Touched::default(),
         })
     }
@@ -208,12 +269,19 @@ impl Planner {
         self.last
     }
 
+    /// What bringing the overlay up to date customised in the last plan (nothing when it was
+    /// current).
+    pub fn last_customised(&self) -> Customised {
+        self.customised
+    }
+
     /// Tells a flat baseline of one status write it did not make through the planner: when its
     /// graph reflects `revision_before` (the scene's revision just before the write), the
     /// edge's arcs are patched in place and the graph restamped with `revision_after` (what
     /// the write returned), so the next plan searches at once instead of rebuilding the whole
     /// graph. Otherwise (another change came between) nothing is patched and the next plan
-    /// rebuilds. Spade does nothing: it reads the scene's local graphs at each plan.
+    /// rebuilds. Spade and paper do nothing: spade's overlay follows the scene's changes, and
+    /// the paper walk reads the scene's local graphs at each plan.
     pub fn note_edge_status(
         &mut self,
         edge_id: EdgeId,
@@ -240,7 +308,13 @@ impl Planner {
         &self.index
     }
 
-    /// The flat baseline's graph; `None` for spade.
+    /// Spade's overlay (the revision it reflects is [`Overlay::revision`]); `None` for the other
+    /// kinds unless the paper walk needed one to explain a failure.
+    pub fn overlay(&self) -> Option<&Arc<Overlay>> {
+        self.overlay.as_ref()
+    }
+
+    /// The flat baseline's graph; `None` for spade and paper.
     pub fn flat_graph(&self) -> Option<&FlatGraph> {
         self.flat.as_deref()
     }
@@ -283,24 +357,10 @@ impl Planner {
         let started = Instant::now();
         options.validate()?;
         let localized = self.index.localize(start, options.max_distance_m)?;
-        let localize_step = StepStats {
-            step: Step::Localize,
-            touched: Touched {
-                micros: micros_since(started),
-                ..Touched::default()
-            },
-            scopes_loaded: Vec::new(),
-        };
+        let localize_step = instant_step(Step::Localize, started);
         let resolve_started = Instant::now();
         let terminal = resolve(scene, &self.index, goal, localized.position)?;
-        let resolve_step = StepStats {
-            step: Step::Resolve,
-            touched: Touched {
-                micros: micros_since(resolve_started),
-                ..Touched::default()
-            },
-            scopes_loaded: Vec::new(),
-        };
+        let resolve_step = instant_step(Step::Resolve, resolve_started);
         let mut route = self.plan_from(scene, &localized, &terminal, options)?;
         route.steps.insert(0, resolve_step);
         route.steps.insert(0, localize_step);
@@ -312,7 +372,9 @@ impl Planner {
     /// navigation stream replans this way).
     ///
     /// # Errors
-    /// [`PlanError::InvalidOption`], [`PlanError::NoPath`], [`PlanError::Inconsistent`] or
+    /// [`PlanError::InvalidOption`], [`PlanError::NotPlannable`] for a terminal level without
+    /// poses, [`PlanError::NoPath`] (with its reason: the same for every kind, but that the
+    /// paper walk can give up where a route exists), [`PlanError::Inconsistent`] or
     /// [`PlanError::Scene`].
     pub fn plan_from<S: SceneRead>(
         &mut self,
@@ -323,59 +385,33 @@ impl Planner {
     ) -> Result<Route> {
         let started = Instant::now();
         self.last = Touched::default();
+        self.customised = Customised::default();
         options.validate()?;
-        let flat = self.current_flat(scene)?;
-        let mut route = match flat {
-            None => {
-                let mut walk = Walk::new(scene, &self.index, &mut self.search);
-                let planned = walk.plan(
-                    start,
-                    terminal,
-                    options.alternatives,
-                    options.max_replans,
-                    options.eager_segments,
-                );
-                self.last = walk.total();
-                self.last.micros = micros_since(started);
-                let outcome = planned?;
-                let cost_m = outcome.segments.iter().map(Segment::cost_m).sum();
-                Route {
-                    planner: self.kind,
-                    start: *start,
-                    terminal: Terminal {
-                        pose: outcome.final_pose.or(terminal.pose),
-                        ..*terminal
-                    },
-                    complete: outcome.final_pose.is_some(),
-                    targets: outcome.targets,
-                    global_cost_m: outcome.global_cost_m,
-                    alternatives: outcome.alternatives,
-                    segments: outcome.segments,
-                    cost_m,
-                    steps: walk.into_steps(),
-                    micros: 0,
-                }
-            }
-            Some(flat) => {
-                let planned = self.plan_flat(&flat, start, terminal, &[]);
-                self.last.micros = micros_since(started);
-                planned?
+        let planned = match self.kind {
+            PlannerKind::Spade => self.plan_exact(scene, start, terminal, options),
+            PlannerKind::Paper => self.plan_paper(scene, start, terminal, options),
+            PlannerKind::Flat | PlannerKind::FlatSubsampled => {
+                self.plan_flat(scene, start, terminal, &[])
             }
         };
+        self.last.micros = micros_since(started);
+        let mut route = planned?;
         route.micros = micros_since(started);
         Ok(route)
     }
 
     /// Plans only the local route of the segment from an already localised robot into the
-    /// next target `to_target` (its closest reachable pose), without the global route: what a
-    /// local replan needs when the segment's pose edge is blocked and the target sequence
-    /// stays. The route has that one segment and is not [`Route::complete`]. A flat baseline
-    /// searches its whole graph to the poses of `to_target`'s transition level.
+    /// next target `to_target`, without the global route: what a local replan needs when the
+    /// segment's pose edge is blocked and the target sequence stays. Spade and paper search the
+    /// current target's pose graph and its crossings into `to_target`, ending at the pose the
+    /// crossing enters (paper: by its walk's rules); a flat baseline searches its whole graph
+    /// to the poses of `to_target`'s transition level. The route has that one segment and is not
+    /// [`Route::complete`].
     ///
     /// # Errors
-    /// [`PlanError::NoPath`] when no local route leads into `to_target` (scope: the local
-    /// graph the walk could not get through); [`PlanError::UnknownNode`] for a `to_target`
-    /// that is not a target; [`PlanError::Inconsistent`] or [`PlanError::Scene`].
+    /// [`PlanError::NoPath`] (reason [`crate::NoPathReason::NoSegment`]) when no local route
+    /// leads into `to_target`; [`PlanError::UnknownNode`] for a `to_target` that is not a
+    /// target; [`PlanError::Inconsistent`] or [`PlanError::Scene`].
     pub fn plan_segment<S: SceneRead>(
         &mut self,
         scene: &S,
@@ -388,8 +424,7 @@ impl Planner {
     /// [`Planner::plan_segment`] as if the edges `avoid_edges` were Blocked, without a write:
     /// a navigation session tries the local replan around a pose edge before it knows whether
     /// the edge alone or also its Target-Target edge must be marked Blocked, so that the
-    /// decision costs one durable write. The route never uses an avoided edge; the graphs'
-    /// sizes (and so [`Planner::last_touched`]) are those of the plan over the written scene.
+    /// decision costs one durable write. The route never uses an avoided edge.
     ///
     /// # Errors
     /// As [`Planner::plan_segment`].
@@ -402,6 +437,7 @@ impl Planner {
     ) -> Result<Route> {
         let started = Instant::now();
         self.last = Touched::default();
+        self.customised = Customised::default();
         let Some(level) = self
             .index
             .target(to_target)
@@ -415,135 +451,58 @@ impl Planner {
             pose: None,
             feature: None,
         };
-        let flat = self.current_flat(scene)?;
-        let mut route = match flat {
-            None => {
-                let mut walk =
-                    Walk::new(scene, &self.index, &mut self.search).avoiding(avoid_edges);
-                let planned = walk.segment_only(start, to_target);
-                self.last = walk.total();
-                self.last.micros = micros_since(started);
-                let segment = planned?;
-                let entry = segment.poses.last().map(|pose| pose.pose);
-                Route {
-                    planner: self.kind,
-                    start: *start,
-                    terminal: Terminal {
-                        pose: entry,
-                        ..terminal
-                    },
-                    complete: false,
-                    targets: vec![start.target, to_target],
-                    global_cost_m: 0.0,
-                    alternatives: Vec::new(),
-                    cost_m: segment.cost_m(),
-                    segments: vec![segment],
-                    steps: walk.into_steps(),
-                    micros: 0,
-                }
-            }
-            Some(flat) => {
-                let planned = self.plan_flat(&flat, start, &terminal, avoid_edges);
-                self.last.micros = micros_since(started);
-                planned?
+        let planned = match self.kind {
+            PlannerKind::Spade => self.segment_exact(scene, start, to_target, avoid_edges),
+            PlannerKind::Paper => self.segment_paper(scene, start, to_target, avoid_edges),
+            PlannerKind::Flat | PlannerKind::FlatSubsampled => {
+                self.plan_flat(scene, start, &terminal, avoid_edges)
             }
         };
+        self.last.micros = micros_since(started);
+        let mut route = planned.map_err(|error| match error {
+            PlanError::NoPath { from, to, .. } => PlanError::NoPath {
+                from,
+                to,
+                reason: crate::NoPathReason::NoSegment { into: to_target },
+            },
+            other => other,
+        })?;
         route.micros = micros_since(started);
         Ok(route)
     }
 
-    /// A flat baseline's graph for the scene's current revision, rebuilt if the scene moved on
-    /// since it was built; `None` for spade.
-    fn current_flat<S: SceneRead>(&mut self, scene: &S) -> Result<Option<Arc<FlatGraph>>> {
-        let Some(flat) = &self.flat else {
-            return Ok(None);
-        };
+    /// The overlay for the scene's current revision, brought up to date first if the scene
+    /// moved on since it was built (built if the planner has none).
+    fn current_overlay<S: SceneRead>(&mut self, scene: &S) -> Result<Arc<Overlay>> {
         let revision = scene.revision().map_err(scene_error)?;
-        if flat.revision() == revision {
-            return Ok(Some(flat.clone()));
-        }
-        let rebuilt = Arc::new(FlatGraph::build(scene, &self.index, flat.is_subsampled())?);
-        self.flat = Some(rebuilt.clone());
-        Ok(Some(rebuilt))
-    }
-
-    fn plan_flat(
-        &mut self,
-        flat: &FlatGraph,
-        start: &Localized,
-        terminal: &Terminal,
-        avoid_edges: &[EdgeId],
-    ) -> Result<Route> {
-        let started = Instant::now();
-        let goals: Vec<NodeId> = match terminal.pose {
-            Some(pose) => vec![pose],
-            None => self
-                .index
-                .level(terminal.level)
-                .map(|level| level.poses.clone())
-                .unwrap_or_default(),
+        let (overlay, customised) = match &self.overlay {
+            Some(overlay) if overlay.revision() == revision => return Ok(overlay.clone()),
+            Some(overlay) => overlay.updated(scene)?,
+            None => Overlay::build(scene)?,
         };
-        let mut counters = Counters::default();
-        let found = flat.shortest(
-            &mut self.search,
-            start.pose,
-            &goals,
-            avoid_edges,
-            &mut counters,
-        );
-        self.last = Touched {
-            graphs_loaded: 1,
-            nodes_settled: counters.settled,
-            edges_relaxed: counters.relaxed,
-            edges_exposed: flat.edge_count() as u64,
-            micros: micros_since(started),
-        };
-        let path = found.ok_or(PlanError::NoPath {
-            from: start.pose,
-            to: terminal.pose.unwrap_or(terminal.level),
-            scope: None,
-        })?;
-        let mut poses = Vec::with_capacity(path.poses.len());
-        for (pose, via) in path.poses {
-            poses.push(crate::spade::route_pose(&self.index, pose, via)?);
-        }
-        let final_pose = poses.last().map_or(start.pose, |pose| pose.pose);
-        let cost_m = poses.iter().map(|pose| pose.edge_cost_m).sum();
-        let segments = split_by_target(&poses, terminal.target);
-        let targets = segments.iter().map(|segment| segment.from_target).collect();
-        let step = StepStats {
-            step: Step::Flat,
-            touched: Touched {
-                graphs_loaded: 1,
-                nodes_settled: counters.settled,
-                edges_relaxed: counters.relaxed,
-                edges_exposed: flat.edge_count() as u64,
-                micros: micros_since(started),
-            },
-            scopes_loaded: Vec::new(),
-        };
-        Ok(Route {
-            planner: self.kind,
-            start: *start,
-            terminal: Terminal {
-                pose: Some(final_pose),
-                ..*terminal
-            },
-            complete: true,
-            targets,
-            global_cost_m: 0.0,
-            alternatives: Vec::new(),
-            segments,
-            cost_m,
-            steps: vec![step],
-            micros: 0,
-        })
+        let overlay = Arc::new(overlay);
+        self.customised = customised;
+        self.overlay = Some(overlay.clone());
+        Ok(overlay)
     }
 }
 
-/// A flat pose sequence cut into segments where it crosses from one target into another, the
-/// last one inside the final target (as spade's terminal segment).
-fn split_by_target(poses: &[RoutePose], terminal_target: NodeId) -> Vec<Segment> {
+/// A step that searched nothing (localisation, goal resolution), timed from `started`.
+fn instant_step(step: Step, started: Instant) -> StepStats {
+    StepStats {
+        step,
+        touched: Touched {
+            micros: micros_since(started),
+            ..Touched::default()
+        },
+        scopes_loaded: Vec::new(),
+    }
+}
+
+/// A pose sequence cut into segments where it crosses from one target into another, the last
+/// one inside the final target (as the walk's terminal segment); a route cut at its eager
+/// segments (`complete` false) ends with the segment into its last target instead.
+fn split_by_target(poses: &[RoutePose], terminal_target: NodeId, complete: bool) -> Vec<Segment> {
     let mut segments: Vec<Segment> = Vec::new();
     let mut current: Vec<RoutePose> = Vec::new();
     for pose in poses {
@@ -561,8 +520,10 @@ fn split_by_target(poses: &[RoutePose], terminal_target: NodeId) -> Vec<Segment>
         }
         current.push(*pose);
     }
-    let target = current.last().map_or(terminal_target, |pose| pose.target);
-    segments.push(segment_of(target, target, current));
+    if complete || segments.is_empty() {
+        let target = current.last().map_or(terminal_target, |pose| pose.target);
+        segments.push(segment_of(target, target, current));
+    }
     segments
 }
 

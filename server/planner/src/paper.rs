@@ -1,7 +1,8 @@
-//! The SPADE planner proper: a global route on the target graph, then per segment a local
-//! route through only the local graphs on the way (DESIGN.md, "The planner", steps 3-6).
-//!
-//! The rules it follows are documented in the crate docs ("The rules of the local walk").
+//! The paper's walk (planner kind `paper`): a global route on the target graph, then per
+//! segment a local route through only the local graphs on the way (DESIGN.md, "The planner",
+//! steps 3-6), by the rules documented in the crate docs ("The rules of the paper's walk").
+//! Its rules are heuristics that assume connected, convex Level-0s; it stays so that the
+//! paper's figures and the earlier benchmarks can be reproduced.
 
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
@@ -13,7 +14,7 @@ use spade_model::{CsrGraph, EdgeId, NodeId, STATUS_BLOCKED, Scope, TaskMode};
 use crate::index::{PoseIndex, distance_sq};
 use crate::route::{GlobalRoute, RoutePose, Segment, Step, StepStats, Touched};
 use crate::search::{Bans, Counters, Goal, Search, arc_usable, ban_between};
-use crate::{Localized, PlanError, Result, Terminal, scene_error};
+use crate::{Destination, Localized, NoPathReason, PlanError, Result, Terminal, scene_error};
 
 /// One move of a local route: the pose arrived at and the edge taken.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,12 +43,18 @@ struct NoWay {
 }
 
 impl NoWay {
+    /// The walk's failure; [`crate::Planner`] names the start pose and the destination, and
+    /// says whether a route exists at all.
     fn error(self) -> PlanError {
-        PlanError::NoPath {
-            from: self.from,
-            to: self.to,
-            scope: Some(self.scope),
-        }
+        gave_up(self.from, self.to, self.scope)
+    }
+}
+
+fn gave_up(from: NodeId, to: NodeId, scope: Scope) -> PlanError {
+    PlanError::NoPath {
+        from,
+        to: Destination::Pose(to),
+        reason: NoPathReason::WalkGaveUp { scope },
     }
 }
 
@@ -824,11 +831,7 @@ impl<'a, S: SceneRead> Walk<'a, S> {
             )?
             .into_iter();
         let Some((targets, hop_costs)) = routes.next() else {
-            return Err(PlanError::NoPath {
-                from: start.target,
-                to: terminal.target,
-                scope: Some(Scope::Global),
-            });
+            return Err(gave_up(start.target, terminal.target, Scope::Global));
         };
         let mut planned = Planned { targets, hop_costs };
         let alternatives: Vec<GlobalRoute> = routes
@@ -994,10 +997,6 @@ fn give_up_error(
                 ..
             },
         ) => failure.error(),
-        Some(NoWay { .. }) | None => PlanError::NoPath {
-            from: at_target,
-            to: terminal.target,
-            scope: Some(Scope::Global),
-        },
+        Some(NoWay { .. }) | None => gave_up(at_target, terminal.target, Scope::Global),
     }
 }
