@@ -9,7 +9,7 @@ use std::collections::HashSet;
 
 use spade_model::{EdgeId, NodeId};
 
-use crate::overlay::search::{GoalSide, OverlaySearch, Via, Weights, Zero};
+use crate::overlay::search::{GoalSide, OverlayQuery, OverlaySearch, Via, Weights, Zero};
 use crate::overlay::{Cell, Overlay};
 use crate::search::{Bans, Counters, Goal, Search};
 use crate::{PlanError, Result};
@@ -51,6 +51,18 @@ pub(crate) struct Found {
     /// Its cost, metres.
     pub cost_m: f64,
     /// The weights it was found over.
+    pub weights: Weights,
+}
+
+/// What one exact query asks: from a pose of a target to the nearest of some poses of another
+/// (or the same) target, over some weights.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Query<'a> {
+    pub start_target: NodeId,
+    pub start: NodeId,
+    pub goal_target: NodeId,
+    /// The goal poses.
+    pub goals: &'a [NodeId],
     pub weights: Weights,
 }
 
@@ -114,43 +126,49 @@ fn hop_of(cell: &Cell, head: u32, arc: u32) -> Option<Hop> {
         pose: NodeId(*cell.graph.node_ids.get(head as usize)?),
         edge: EdgeId(*cell.graph.edge_ids.get(arc)?),
         cost_m: *cell.graph.weights.get(arc)?,
-        passable: cell.passable.get(arc).is_some_and(|weight| weight.is_finite()),
+        passable: cell
+            .passable
+            .get(arc)
+            .is_some_and(|weight| weight.is_finite()),
     })
 }
 
 fn missing_from_overlay(node_id: NodeId) -> PlanError {
     PlanError::Inconsistent {
         node_id,
-        reason: "a node the planner's overlay does not hold (it is of another revision)"
-            .to_owned(),
+        reason: "a node the planner's overlay does not hold (it is of another revision)".to_owned(),
     }
 }
 
 impl ExactState {
-    /// The shortest route from `start` (a pose of `start_target`) to the nearest of `goals`
-    /// (poses of `goal_target`) over `weights`, or `None` when there is none.
+    /// The shortest route of `query`, or `None` when there is none.
     ///
     /// # Errors
     /// [`PlanError::Inconsistent`] when a target or a pose is not in the overlay.
     pub(crate) fn find(
         &mut self,
         overlay: &Overlay,
-        start_target: NodeId,
-        start: NodeId,
-        goal_target: NodeId,
-        goals: &[NodeId],
-        weights: Weights,
+        query: &Query<'_>,
         counters: &mut QueryCounters,
     ) -> Result<Option<Found>> {
+        let Query {
+            start_target,
+            start,
+            goal_target,
+            goals,
+            weights,
+        } = *query;
         let (Some(s_index), Some(t_index)) = (
             overlay.cell_index(start_target),
             overlay.cell_index(goal_target),
         ) else {
-            return Err(missing_from_overlay(if overlay.cell_index(start_target).is_none() {
-                start_target
-            } else {
-                goal_target
-            }));
+            return Err(missing_from_overlay(
+                if overlay.cell_index(start_target).is_none() {
+                    start_target
+                } else {
+                    goal_target
+                },
+            ));
         };
         let (Some(s_cell), Some(t_cell)) = (overlay.cell(s_index), overlay.cell(t_index)) else {
             return Err(missing_from_overlay(start_target));
@@ -214,30 +232,21 @@ impl ExactState {
             cell: t_index,
             finish,
         };
-        let best_known = direct.map_or(f64::INFINITY, |(_, cost)| cost);
+        let query = OverlayQuery {
+            weights,
+            sources: &sources,
+            goal: Some(&goal_side),
+            best_known: direct.map_or(f64::INFINITY, |(_, cost)| cost),
+        };
         let via_overlay = if sources.is_empty() || goal_side.finish.iter().all(|f| !f.is_finite()) {
             None
         } else if overlay.landmarks().nodes.is_empty() {
-            self.overlay.run(
-                overlay,
-                weights,
-                &sources,
-                Some(&goal_side),
-                best_known,
-                &Zero,
-                &mut counters.overlay,
-            )
+            self.overlay
+                .run(overlay, &query, &Zero, &mut counters.overlay)
         } else {
             let potential = overlay.landmarks().potential(overlay, &sources, &goal_side);
-            self.overlay.run(
-                overlay,
-                weights,
-                &sources,
-                Some(&goal_side),
-                best_known,
-                &potential,
-                &mut counters.overlay,
-            )
+            self.overlay
+                .run(overlay, &query, &potential, &mut counters.overlay)
         };
         let (pieces, cost_m) = match (via_overlay, direct) {
             (Some((node, cost)), _) => (self.pieces(overlay, s_cell, t_cell, node)?, cost),
@@ -419,7 +428,8 @@ impl ExactState {
         );
         let mut best: Option<(f64, u32, Hop)> = None;
         for arc in &cell.crossings {
-            if arc.to_target != to_target.0 || !arc.is_passable() || bans.edges.contains(&arc.edge) {
+            if arc.to_target != to_target.0 || !arc.is_passable() || bans.edges.contains(&arc.edge)
+            {
                 continue;
             }
             let Some(exit) = cell.index_of(arc.from) else {

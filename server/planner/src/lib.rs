@@ -121,11 +121,11 @@ pub use index::{
     PoseIndexParts, PosePart, TRANSITION_POSE_ATTRIBUTE, TargetEntry, TargetPart,
 };
 pub use memory::{MemoryChange, MemoryScene, MemorySceneError, StatusChange};
-pub use planner::{MAX_ALTERNATIVES, PlanOptions, Planner, PlannerKind, UnknownPlanner};
 pub use overlay::{
     Cell, CrossArc, Customised, LANDMARKS, Landmarks, NodeGraph, OVERLAY_PARTS_VERSION, Overlay,
     OverlayParts,
 };
+pub use planner::{MAX_ALTERNATIVES, PlanOptions, Planner, PlannerKind, UnknownPlanner};
 pub use resolve::{NameKind, Terminal, resolve, terminal_poses};
 pub use route::{GlobalRoute, Route, RoutePose, Segment, Step, StepStats, Touched};
 
@@ -345,7 +345,10 @@ impl fmt::Display for NoPathReason {
                 "the paper's walk gave up in {scope} although a route exists (plan with `spade`)"
             ),
             NoPathReason::NoSegment { into } => {
-                write!(f, "no way into target #{into} through this segment's local graphs")
+                write!(
+                    f,
+                    "no way into target #{into} through this segment's local graphs"
+                )
             }
         }
     }
@@ -385,4 +388,3 @@ fn closest_text(candidates: &[String]) -> String {
         format!("; closest: {}", candidates.join(", "))
     }
 }
-

@@ -237,10 +237,8 @@ impl MemoryScene {
                 }
             }
         }
-        let mut next = MemoryScene::new(
-            nodes.into_values().collect(),
-            edges.into_values().collect(),
-        )?;
+        let mut next =
+            MemoryScene::new(nodes.into_values().collect(), edges.into_values().collect())?;
         let revision = self.revision + 1;
         let mut edge_scopes = BTreeSet::new();
         for (edge_id, edge) in &next.edges {
@@ -297,8 +295,12 @@ impl MemoryScene {
         let edge_scopes: BTreeSet<Scope> = scopes.into_iter().collect();
         match self.history.last_mut() {
             Some(last) if last.revision == revision => {
-                let merged: BTreeSet<Scope> =
-                    last.edge_scopes.iter().copied().chain(edge_scopes).collect();
+                let merged: BTreeSet<Scope> = last
+                    .edge_scopes
+                    .iter()
+                    .copied()
+                    .chain(edge_scopes)
+                    .collect();
                 last.edge_scopes = merged.into_iter().collect();
             }
             _ => self.history.push(SceneChanges {

@@ -361,11 +361,9 @@ pub fn terminal_poses(index: &PoseIndex, terminal: &Terminal) -> Result<Vec<Node
     if let Some(pose) = terminal.pose {
         return Ok(vec![pose]);
     }
-    let level = index
-        .level(terminal.level)
-        .ok_or(PlanError::UnknownNode {
-            node_id: terminal.level,
-        })?;
+    let level = index.level(terminal.level).ok_or(PlanError::UnknownNode {
+        node_id: terminal.level,
+    })?;
     if level.poses.is_empty() {
         return Err(PlanError::NotPlannable {
             node_id: terminal.target,

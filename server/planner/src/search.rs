@@ -224,7 +224,14 @@ impl Search {
         if passable.len() != graph.arc_count() || goals.is_empty() {
             return None;
         }
-        let goal = self.run(graph, Some(passable), &[(source, 0.0)], goals, bans, counters)?;
+        let goal = self.run(
+            graph,
+            Some(passable),
+            &[(source, 0.0)],
+            goals,
+            bans,
+            counters,
+        )?;
         self.path_to(graph, goal)
     }
 

@@ -31,7 +31,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use spade_model::{InspectionStatus, LayerFields, Node, NodeId, Relation};
 
-use super::{BLOCK_SPACING_M, Builder, City, CityConfig, ExtraDomain, LEVEL_HEIGHT_M, POSE_HEIGHT_M};
+use super::{
+    BLOCK_SPACING_M, Builder, City, CityConfig, ExtraDomain, LEVEL_HEIGHT_M, POSE_HEIGHT_M,
+};
 
 /// What an irregular city looks like.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -82,13 +84,19 @@ impl Buckets {
     fn new(points: &[[f64; 3]], cell_m: f64) -> Buckets {
         let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
         for (index, point) in points.iter().enumerate() {
-            cells.entry(Buckets::key(point, cell_m)).or_default().push(index);
+            cells
+                .entry(Buckets::key(point, cell_m))
+                .or_default()
+                .push(index);
         }
         Buckets { cell_m, cells }
     }
 
     fn key(point: &[f64; 3], cell_m: f64) -> (i64, i64) {
-        ((point[0] / cell_m).floor() as i64, (point[1] / cell_m).floor() as i64)
+        (
+            (point[0] / cell_m).floor() as i64,
+            (point[1] / cell_m).floor() as i64,
+        )
     }
 
     /// Indexes of the points within `rings` cells of `point`'s cell.
@@ -145,7 +153,14 @@ impl City {
             .collect();
         let street_ids = street_poses(&mut builder, &streets.points, &owners, &placed);
         join_streets(&mut builder, &mut rng, &streets, &street_ids);
-        stairs(&mut builder, &sites, &placed, &streets.points, &owners, &street_ids);
+        stairs(
+            &mut builder,
+            &sites,
+            &placed,
+            &streets.points,
+            &owners,
+            &street_ids,
+        );
         target_edges(&mut builder, &mut rng, &sites, &placed, &streets, &owners);
         City {
             nodes: builder.nodes,
@@ -296,7 +311,14 @@ fn irregular_target(
         transition_level: Some(level0),
     };
     let name = format!("{class}-{index}");
-    builder.push_node(Node::with_fields(target, None, &name, class, site.centre, fields));
+    builder.push_node(Node::with_fields(
+        target,
+        None,
+        &name,
+        class,
+        site.centre,
+        fields,
+    ));
     let levels = rng.random_range(1..=4);
     let mut below: Option<(NodeId, NodeId, [f64; 3])> = None;
     let mut upper = None;
@@ -304,7 +326,13 @@ fn irregular_target(
         let z = f64::from(level_index) * LEVEL_HEIGHT_M;
         let level = builder.next_node_id();
         let at = [site.centre[0], site.centre[1], z];
-        builder.push_node(Node::level(level, target, &format!("level-{level_index}"), level_index, at));
+        builder.push_node(Node::level(
+            level,
+            target,
+            &format!("level-{level_index}"),
+            level_index,
+            at,
+        ));
         builder.parent_child(target, level);
         if level_index == 0 || rng.random_bool(EMPTY_LEVELS) {
             // Level-0's poses are the street's; an empty upper level has none.
@@ -321,7 +349,13 @@ fn irregular_target(
                 z + POSE_HEIGHT_M,
             ];
             let pose = builder.next_node_id();
-            builder.push_node(Node::pose(pose, level, &format!("pose-{pose_index}"), position, 0.0));
+            builder.push_node(Node::pose(
+                pose,
+                level,
+                &format!("pose-{pose_index}"),
+                position,
+                0.0,
+            ));
             builder.parent_child(level, pose);
             feature(builder, rng, pose, position);
             ring.push((pose, position));
@@ -435,7 +469,9 @@ fn stairs(
         let (Some(Some(street)), Some(target)) = (street_ids.get(point), placed.get(owner)) else {
             continue;
         };
-        let Some((level, pose, at)) = target.upper else { continue };
+        let Some((level, pose, at)) = target.upper else {
+            continue;
+        };
         let cost = distance(points[point], at) + STAIRS_PENALTY_M;
         builder.traversable(*street, pose, cost, ExtraDomain::Symbolic);
         builder.traversable(target.level0, level, cost, ExtraDomain::Symbolic);

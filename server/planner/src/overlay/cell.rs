@@ -102,9 +102,7 @@ pub(crate) struct CellMembers {
 impl CellMembers {
     /// Lists the levels of `target` and their poses.
     pub(crate) fn read<S: SceneRead>(scene: &S, target: NodeId) -> Result<CellMembers> {
-        let levels = scene
-            .children(Scope::Within(target))
-            .map_err(scene_error)?;
+        let levels = scene.children(Scope::Within(target)).map_err(scene_error)?;
         let mut poses = Vec::new();
         for level in &levels {
             let members = scene.children(Scope::Within(*level)).map_err(scene_error)?;
@@ -161,20 +159,24 @@ impl Cell {
                 .and_then(|index| u32::try_from(index).ok())
         };
         let mut edges: Vec<PoseEdge> = Vec::new();
-        let scopes = members
-            .levels
-            .iter()
-            .map(|level| Scope::Within(*level))
-            .chain(
-                level_scopes
-                    .iter()
-                    .map(|(a, b)| Scope::between(NodeId(*a), NodeId(*b))),
-            );
-        for scope in scopes {
+        for level in &members.levels {
             let graph = scene
-                .local_graph(scope, TaskMode::PathFinding)
+                .local_graph(Scope::Within(*level), TaskMode::PathFinding)
                 .map_err(scene_error)?;
             collect_pose_edges(&graph, &pose_index, &mut edges);
+        }
+        // A level crossing is kept while it holds a pose edge of the cell (a crossing emptied
+        // by a batch is dropped, as a rebuild would not list it).
+        let mut kept_scopes = Vec::with_capacity(level_scopes.len());
+        for &(a, b) in level_scopes {
+            let graph = scene
+                .local_graph(Scope::between(NodeId(a), NodeId(b)), TaskMode::PathFinding)
+                .map_err(scene_error)?;
+            let before = edges.len();
+            collect_pose_edges(&graph, &pose_index, &mut edges);
+            if edges.len() > before {
+                kept_scopes.push((a.min(b), a.max(b)));
+            }
         }
         let graph = pose_graph(members.poses.clone(), &mut edges);
         let passable = arc_weights(&graph, true);
@@ -202,7 +204,7 @@ impl Cell {
             Some(previous) => previous.base_clique.clone(),
             None => clique_of(&graph, &base, &boundary, search),
         };
-        let mut level_scopes = level_scopes.to_vec();
+        let mut level_scopes = kept_scopes;
         level_scopes.sort_unstable();
         level_scopes.dedup();
         Ok(Cell {

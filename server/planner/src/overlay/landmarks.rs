@@ -7,7 +7,7 @@
 use rkyv::{Archive, Deserialize, Serialize};
 
 use super::Overlay;
-use super::search::{GoalSide, OverlaySearch, Potential, Weights, Zero};
+use super::search::{GoalSide, OverlayQuery, OverlaySearch, Potential, Weights, Zero};
 use crate::search::Counters;
 
 /// How many landmarks an overlay keeps (fewer when it has fewer nodes).
@@ -73,19 +73,27 @@ impl Landmarks {
                 // distance from the landmark exceeds its finish (see `ActiveLandmark::bound`).
                 let mut to_goal = f64::INFINITY;
                 let mut past_goal = f64::NEG_INFINITY;
+                let mut goal_all_reached = true;
                 for (slot, &finish) in goal.finish.iter().enumerate() {
-                    let Some(&at) = row.get(first as usize + slot) else {
+                    let at = row
+                        .get(first as usize + slot)
+                        .copied()
+                        .unwrap_or(f64::INFINITY);
+                    if !finish.is_finite() {
                         continue;
-                    };
-                    if finish.is_finite() && at.is_finite() {
+                    }
+                    if at.is_finite() {
                         to_goal = to_goal.min(at + finish);
                         past_goal = past_goal.max(at - finish);
+                    } else {
+                        goal_all_reached = false;
                     }
                 }
                 ActiveLandmark {
                     row,
                     to_goal,
                     past_goal,
+                    goal_all_reached,
                 }
             })
             .collect();
@@ -123,15 +131,13 @@ fn distances_from(
     counters: &mut Counters,
 ) -> Vec<f64> {
     let sources = [(node, 0.0)];
-    search.run(
-        overlay,
-        Weights::Base,
-        &sources,
-        None,
-        f64::INFINITY,
-        &Zero,
-        counters,
-    );
+    let query = OverlayQuery {
+        weights: Weights::Base,
+        sources: &sources,
+        goal: None,
+        best_known: f64::INFINITY,
+    };
+    search.run(overlay, &query, &Zero, counters);
     (0..overlay.nodes.node_count())
         .map(|other| search.distance(u32::try_from(other).unwrap_or(u32::MAX)))
         .collect()
@@ -162,19 +168,28 @@ pub(crate) struct ActiveLandmark<'a> {
     to_goal: f64,
     /// `M`: the most (distance from the landmark to a goal-cell node minus its finish).
     past_goal: f64,
+    /// Whether the landmark reaches every goal-cell node that has a finish: then a node it
+    /// does not reach cannot reach the goal side either.
+    goal_all_reached: bool,
 }
 
 impl ActiveLandmark<'_> {
     /// A lower bound of the distance from `node` to the goal side, by the triangle inequality
-    /// on an undirected graph: `D - d(L, v)` and `d(L, v) - M` (both consistent: they change
-    /// by at most an edge's base weight along it). Infinite when the node and the goal side are
-    /// not in one piece of the map (one is reached from the landmark and the other not).
+    /// on an undirected graph: `D - d(L, v)` and `d(L, v) - M` over the goal-cell nodes in the
+    /// landmark's piece of the map (both consistent: they change by at most an edge's base
+    /// weight along it). Infinite when the node cannot reach the goal side: it is in the
+    /// landmark's piece and no goal-cell node is, or it is not and every goal-cell node is.
     fn bound(&self, node: u32) -> f64 {
-        let at = self.row.get(node as usize).copied().unwrap_or(f64::INFINITY);
+        let at = self
+            .row
+            .get(node as usize)
+            .copied()
+            .unwrap_or(f64::INFINITY);
         match (at.is_finite(), self.to_goal.is_finite()) {
             (true, true) => (self.to_goal - at).max(at - self.past_goal).max(0.0),
-            (false, false) => 0.0,
-            (true, false) | (false, true) => f64::INFINITY,
+            (true, false) => f64::INFINITY,
+            (false, true) if self.goal_all_reached => f64::INFINITY,
+            (false, true) | (false, false) => 0.0,
         }
     }
 }

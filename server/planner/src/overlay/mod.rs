@@ -126,9 +126,10 @@ impl NodeGraph {
         let mut arcs: Vec<(u32, u32, f64, f64, u64)> = Vec::new();
         for cell in cells {
             for arc in &cell.crossings {
-                let (Some(tail), Some(head)) =
-                    (node_of(cell.target, arc.from), node_of(arc.to_target, arc.to))
-                else {
+                let (Some(tail), Some(head)) = (
+                    node_of(cell.target, arc.from),
+                    node_of(arc.to_target, arc.to),
+                ) else {
                     continue;
                 };
                 let passable = if arc.is_passable() {
@@ -476,10 +477,10 @@ impl Overlay {
                 Scope::Within(node) => {
                     if self.cell_index(node).is_some() {
                         dirty.members.insert(node.0);
-                    } else if let Some(cell) = self.level_cell.get(&node.0) {
-                        if let Some(cell) = self.cell(*cell) {
-                            dirty.members.insert(cell.target);
-                        }
+                    } else if let Some(cell) =
+                        self.level_cell.get(&node.0).and_then(|c| self.cell(*c))
+                    {
+                        dirty.members.insert(cell.target);
                     }
                     // Otherwise a pose's features, or a node no longer here: its parent's
                     // scope is listed too.
@@ -667,7 +668,10 @@ fn merged_level_scopes(
     if let Some(named) = named {
         scopes.extend(named.iter().copied());
     }
-    scopes.into_iter().filter(|(a, b)| has(*a) && has(*b)).collect()
+    scopes
+        .into_iter()
+        .filter(|(a, b)| has(*a) && has(*b))
+        .collect()
 }
 
 /// Whether two versions of a cell differ in their crossings' ends or costs (statuses aside).

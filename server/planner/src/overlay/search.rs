@@ -86,6 +86,19 @@ pub(crate) struct GoalSide {
     pub finish: Vec<f64>,
 }
 
+/// What one overlay search is asked.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct OverlayQuery<'a> {
+    /// The weights it uses.
+    pub weights: Weights,
+    /// Where it starts: overlay nodes and their starting distances.
+    pub sources: &'a [(u32, f64)],
+    /// Where it ends; `None`: settle everything reachable.
+    pub goal: Option<&'a GoalSide>,
+    /// The cost of a route found another way (it must beat it); infinite if none.
+    pub best_known: f64,
+}
+
 /// A lower bound of the distance from a node to the goal side.
 pub(crate) trait Potential {
     /// The bound for `node`; infinite when the node cannot reach the goal at all.
@@ -138,20 +151,23 @@ impl OverlaySearch {
         }
     }
 
-    /// Searches from `sources` (node, starting distance). With a `goal`, returns the goal-cell
-    /// node where the cheapest route to a goal pose leaves the overlay and that route's cost,
-    /// no cheaper than `best_known` (a route found another way); stops when no cheaper one can
+    /// Searches `query` over `overlay`. With a goal, returns the goal-cell node where the
+    /// cheapest route to a goal pose leaves the overlay and that route's cost, cheaper than
+    /// the query's `best_known` (a route found another way); stops when no cheaper one can
     /// follow. Without a goal, settles everything reachable and returns `None`.
     pub(crate) fn run(
         &mut self,
         overlay: &Overlay,
-        weights: Weights,
-        sources: &[(u32, f64)],
-        goal: Option<&GoalSide>,
-        best_known: f64,
+        query: &OverlayQuery<'_>,
         potential: &impl Potential,
         counters: &mut Counters,
     ) -> Option<(u32, f64)> {
+        let OverlayQuery {
+            weights,
+            sources,
+            goal,
+            best_known,
+        } = *query;
         let graph = &overlay.nodes;
         self.begin(graph.node_count());
         let epoch = self.epoch;
@@ -218,7 +234,8 @@ impl OverlaySearch {
             let arcs = graph.arcs(node);
             counters.relaxed += arcs.len() as u64;
             for arc in arcs {
-                let (Some(&head), Some(&weight)) = (graph.heads.get(arc), graph.weight(arc, weights))
+                let (Some(&head), Some(&weight)) =
+                    (graph.heads.get(arc), graph.weight(arc, weights))
                 else {
                     continue;
                 };

@@ -7,7 +7,7 @@ use spade_model::read::SceneRead;
 use spade_model::{EdgeId, NodeId};
 
 use super::{Planner, micros_since, split_by_target};
-use crate::exact::QueryCounters;
+use crate::exact::{Query, QueryCounters};
 use crate::overlay::search::Weights;
 use crate::paper::{Walk, route_pose};
 use crate::resolve::terminal_poses;
@@ -82,11 +82,13 @@ impl Planner {
             let mut counters = QueryCounters::default();
             let found = self.exact.find(
                 &overlay,
-                start.target,
-                start.pose,
-                terminal.target,
-                &goals,
-                Weights::Current,
+                &Query {
+                    start_target: start.target,
+                    start: start.pose,
+                    goal_target: terminal.target,
+                    goals: &goals,
+                    weights: Weights::Current,
+                },
                 &mut counters,
             )?;
             Ok(match found {

@@ -459,13 +459,16 @@ impl Planner {
             }
         };
         self.last.micros = micros_since(started);
-        let mut route = planned.map_err(|error| match error {
-            PlanError::NoPath { from, to, .. } => PlanError::NoPath {
-                from,
-                to,
-                reason: crate::NoPathReason::NoSegment { into: to_target },
-            },
-            other => other,
+        let mut route = planned.map_err(|error| {
+            if let PlanError::NoPath { from, to, .. } = &error {
+                PlanError::NoPath {
+                    from: *from,
+                    to: *to,
+                    reason: crate::NoPathReason::NoSegment { into: to_target },
+                }
+            } else {
+                error
+            }
         })?;
         route.micros = micros_since(started);
         Ok(route)

@@ -9,7 +9,7 @@ use spade_model::read::SceneRead;
 use spade_model::{EdgeId, NodeId, Scope, TaskMode};
 
 use super::{Planner, micros_since, split_by_target};
-use crate::exact::{Found, Hop, Piece, QueryCounters, targets_of};
+use crate::exact::{Found, Hop, Piece, Query, QueryCounters, targets_of};
 use crate::overlay::Overlay;
 use crate::overlay::search::Weights;
 use crate::paper::route_pose;
@@ -33,7 +33,8 @@ pub(crate) struct Memo {
 
 impl Memo {
     /// The rest of the memorised route from `pose`, if it passes there (at its start, at a pose
-    /// of a piece already unpacked, or where a crossing enters a target).
+    /// of a piece already unpacked, where a crossing enters a target or where a way through a
+    /// target comes out).
     fn rest_from(&self, pose: NodeId) -> Option<Found> {
         let found = &self.found;
         if found.start == pose {
@@ -66,7 +67,18 @@ impl Memo {
                         return Some(rest(Vec::new(), spent));
                     }
                 }
-                Piece::Clique { cost_m, .. } => spent += cost_m,
+                Piece::Clique {
+                    cell, to, cost_m, ..
+                } => {
+                    spent += cost_m;
+                    let end = self
+                        .overlay
+                        .cell(*cell)
+                        .and_then(|cell| cell.graph.node_ids.get(*to as usize));
+                    if end == Some(&pose.0) {
+                        return Some(rest(Vec::new(), spent));
+                    }
+                }
             }
         }
         None
@@ -101,11 +113,13 @@ impl Planner {
                 let mut counters = QueryCounters::default();
                 let found = self.exact.find(
                     &overlay,
-                    start.target,
-                    start.pose,
-                    terminal.target,
-                    &goals,
-                    Weights::Current,
+                    &Query {
+                        start_target: start.target,
+                        start: start.pose,
+                        goal_target: terminal.target,
+                        goals: &goals,
+                        weights: Weights::Current,
+                    },
                     &mut counters,
                 );
                 self.last = search_touched(&counters);
@@ -141,7 +155,15 @@ impl Planner {
         self.last.add(&unpack);
         steps.push(step(Step::Unpack, unpack, unpacked));
         let alternatives = self.global_alternatives(scene, start, terminal, options)?;
-        let route = self.exact_route(start, terminal, &found, &hops, complete, alternatives, steps)?;
+        let route = self.exact_route(
+            start,
+            terminal,
+            &found,
+            &hops,
+            complete,
+            alternatives,
+            steps,
+        )?;
         self.memo = Some(Memo {
             overlay,
             terminal: *terminal,
@@ -278,11 +300,13 @@ impl Planner {
         let mut counters = QueryCounters::default();
         let found = self.exact.find(
             overlay,
-            start.target,
-            start.pose,
-            terminal.target,
-            goals,
-            Weights::Base,
+            &Query {
+                start_target: start.target,
+                start: start.pose,
+                goal_target: terminal.target,
+                goals,
+                weights: Weights::Base,
+            },
             &mut counters,
         )?;
         let reason = match found {
@@ -397,5 +421,8 @@ fn search_steps(counters: &QueryCounters, started: Instant) -> [StepStats; 2] {
         edges_exposed: counters.overlay.relaxed,
         micros: 0,
     };
-    [step(Step::Cells, cells, started), step(Step::Overlay, overlay, started)]
+    [
+        step(Step::Cells, cells, started),
+        step(Step::Overlay, overlay, started),
+    ]
 }

@@ -2,8 +2,10 @@
 
 mod grammar;
 mod localize;
+mod overlay;
 mod parts;
 mod props;
+mod reasons;
 mod regressions;
 mod replanning;
 mod support;

@@ -496,8 +496,14 @@ fn a_scene_error_shows_its_source_once() {
         .plan(&scene, walk::START, "GoTo car-1", &PlanOptions::default())
         .expect_err("unreadable");
     assert!(matches!(error, PlanError::Scene { .. }), "{error}");
-    assert_eq!(chain_of(&error), "reading the scene failed: the disk is gone");
+    assert_eq!(
+        chain_of(&error),
+        "reading the scene failed: the disk is gone"
+    );
     // Spade reads the local graphs when it builds its overlay: the same error there.
     let error = Planner::new(&scene, PlannerKind::Spade).expect_err("unreadable");
-    assert_eq!(chain_of(&error), "reading the scene failed: the disk is gone");
+    assert_eq!(
+        chain_of(&error),
+        "reading the scene failed: the disk is gone"
+    );
 }

@@ -9,11 +9,22 @@ use spade_model::{
     TraversalStatus,
 };
 use spade_planner::{MemoryScene, PoseIndex, Route, Terminal};
-use spade_sim::{City, CityConfig};
+use spade_sim::{City, CityConfig, IrregularConfig};
 
 /// A generated city and the in-memory scene over it.
 pub fn city(targets: usize, seed: u64, extra_edges: u32) -> (City, MemoryScene) {
     let city = City::generate(&CityConfig {
+        targets,
+        seed,
+        extra_edges,
+    });
+    let scene = MemoryScene::new(city.nodes.clone(), city.edges.clone()).expect("valid city");
+    (city, scene)
+}
+
+/// A generated irregular city (`spade_sim::irregular`) and the in-memory scene over it.
+pub fn irregular_city(targets: usize, seed: u64, extra_edges: u32) -> (City, MemoryScene) {
+    let city = City::irregular(&IrregularConfig {
         targets,
         seed,
         extra_edges,

@@ -48,7 +48,7 @@ proptest! {
         .collect();
         all.sort_by(f64::total_cmp);
 
-        let mut planner = Planner::new(&scene, PlannerKind::Spade).expect("planner");
+        let mut planner = Planner::new(&scene, PlannerKind::Paper).expect("planner");
         let start_pose = city.nodes.iter()
             .find(|n| n.layer() == Layer::Pose && city.nodes[(n.parent.expect("level").0 - 1) as usize].parent == Some(from.id))
             .expect("a pose of the start target");
@@ -71,6 +71,15 @@ proptest! {
             prop_assert_eq!(alt.targets.first(), Some(&from.id));
             prop_assert_eq!(alt.targets.last(), Some(&to.id));
             prop_assert!(alt.targets != route.targets);
+        }
+        // Spade reports the same alternatives: the target graph's next-best routes.
+        let mut spade = Planner::new(&scene, PlannerKind::Spade).expect("planner");
+        let exact = spade.plan(&scene, [x, y, z, 0.0], &format!("GoTo #{}", to.id), &options)
+            .expect("plans");
+        prop_assert_eq!(exact.alternatives.len(), route.alternatives.len());
+        for (a, b) in exact.alternatives.iter().zip(&route.alternatives) {
+            prop_assert_eq!(&a.targets, &b.targets);
+            prop_assert!(same_cost(a.cost_m, b.cost_m));
         }
     }
 }
