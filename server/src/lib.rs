@@ -48,6 +48,7 @@ pub mod config;
 mod error;
 mod navigate;
 mod obstructions;
+pub mod overlay;
 mod planning;
 pub mod pose_index;
 mod scene_graph;
@@ -232,7 +233,11 @@ pub async fn serve(
         tracing::warn!("writes still in flight after {WRITE_DRAIN:?}; flushing what is committed");
     }
     let flushing = state.clone();
-    tokio::task::spawn_blocking(move || flushing.store.flush()).await??;
+    tokio::task::spawn_blocking(move || {
+        flushing.save_overlay();
+        flushing.store.flush()
+    })
+    .await??;
     tracing::info!("stopped; the store is flushed");
     Ok(())
 }

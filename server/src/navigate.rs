@@ -239,7 +239,9 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
             let pose = robot_pose_from_wire(&Some(pose), "robot_state")
                 .map_err(|error| wire_rejected(goal.seq, &error))?;
             let mut scene = state.scene();
-            Ok(goal.navigation.robot_localised(&mut scene, pose))
+            let outcome = goal.navigation.robot_localised(&mut scene, pose);
+            state.offer_overlay(goal.navigation.planner());
+            Ok(outcome)
         }),
         In::Obstruction(report) => with_goal(goal, seq, "obstruction", |goal| {
             let obstruction = obstruction_from_wire(&report, "obstruction")
@@ -262,6 +264,7 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
                 .navigation
                 .report_obstruction(&mut scene, &obstruction)
                 .map(|_| ());
+            state.offer_overlay(goal.navigation.planner());
             Ok(outcome)
         }),
         In::Clear(aabb) => with_goal(goal, seq, "clear", |goal| {
@@ -272,6 +275,7 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
                 .navigation
                 .report_clear(&mut scene, min_m, max_m)
                 .map(|_| ());
+            state.offer_overlay(goal.navigation.planner());
             Ok(outcome)
         }),
     }

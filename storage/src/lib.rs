@@ -58,6 +58,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use spade_model::{Scope, TaskMode};
 
 mod batch;
+mod changes;
 mod check;
 pub mod codec;
 mod counts;
@@ -72,6 +73,7 @@ mod snapshot;
 mod write;
 
 pub use batch::{ChangeRecord, EdgeChange, MAX_TEXT_BYTES, NodeChange, Op, WriteBatch};
+pub use changes::MAX_CHANGES_READ;
 pub use check::{ConsistencyReport, IndexMismatch};
 pub use counts::Counts;
 pub use error::{Entity, Error, Result};

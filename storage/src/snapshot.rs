@@ -227,4 +227,12 @@ impl spade_model::read::SceneRead for Store {
     fn revision(&self) -> Result<u64> {
         Store::revision(self)
     }
+
+    fn changes_since(&self, revision: u64) -> Result<Option<spade_model::read::SceneChanges>> {
+        Store::changes_since(self, revision)
+    }
+
+    fn crossing_scopes(&self, mode: TaskMode) -> Result<Vec<Scope>> {
+        Store::crossing_scopes(self, mode)
+    }
 }

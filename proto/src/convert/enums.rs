@@ -90,6 +90,7 @@ pub(super) fn inspection_to_wire(status: m::InspectionStatus) -> v1::InspectionS
 pub fn planner_from_wire(kind: i32, path: &str) -> WireResult<p::PlannerKind> {
     match enum_value::<v1::PlannerKind>(kind, path)? {
         v1::PlannerKind::Unspecified | v1::PlannerKind::Spade => Ok(p::PlannerKind::Spade),
+        v1::PlannerKind::Paper => Ok(p::PlannerKind::Paper),
         v1::PlannerKind::Flat => Ok(p::PlannerKind::Flat),
         v1::PlannerKind::FlatSubsampled => Ok(p::PlannerKind::FlatSubsampled),
     }
@@ -99,6 +100,7 @@ pub fn planner_from_wire(kind: i32, path: &str) -> WireResult<p::PlannerKind> {
 pub fn planner_to_wire(kind: p::PlannerKind) -> v1::PlannerKind {
     match kind {
         p::PlannerKind::Spade => v1::PlannerKind::Spade,
+        p::PlannerKind::Paper => v1::PlannerKind::Paper,
         p::PlannerKind::Flat => v1::PlannerKind::Flat,
         p::PlannerKind::FlatSubsampled => v1::PlannerKind::FlatSubsampled,
     }

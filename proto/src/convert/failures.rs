@@ -28,8 +28,13 @@ pub fn plan_failure(error: &p::PlanError) -> v1::PlanFailure {
             failure.distance_m = *distance_m;
             R::StartNotLocalizable
         }
-        p::PlanError::Parse(_) | p::PlanError::NotPlannable { .. } => {
+        p::PlanError::Parse(_) => {
             failure.field = "goal".to_owned();
+            R::GoalInvalid
+        }
+        p::PlanError::NotPlannable { node_id, .. } => {
+            failure.field = "goal".to_owned();
+            failure.node_id = node_id.0;
             R::GoalInvalid
         }
         p::PlanError::UnknownName { candidates, .. } => {
@@ -46,11 +51,28 @@ pub fn plan_failure(error: &p::PlanError) -> v1::PlanFailure {
             failure.candidates = candidates.clone();
             R::GoalAmbiguous
         }
-        p::PlanError::NoPath { .. } => R::NoValidPath,
+        p::PlanError::NoPath { from, reason, .. } => {
+            failure.node_id = from.0;
+            failure.no_path_reason = no_path_reason_to_wire(reason).into();
+            if let p::NoPathReason::Blocked { edges } = reason {
+                failure.blocked_edge_ids = edges.iter().map(|edge| edge.0).collect();
+            }
+            R::NoValidPath
+        }
         p::PlanError::Inconsistent { .. } | p::PlanError::Scene { .. } => R::Internal,
     };
     failure.reason = reason.into();
     failure
+}
+
+/// The wire reason of a missing route.
+fn no_path_reason_to_wire(reason: &p::NoPathReason) -> v1::NoPathReason {
+    match reason {
+        p::NoPathReason::Disconnected => v1::NoPathReason::Disconnected,
+        p::NoPathReason::Blocked { .. } => v1::NoPathReason::Blocked,
+        p::NoPathReason::WalkGaveUp { .. } => v1::NoPathReason::WalkGaveUp,
+        p::NoPathReason::NoSegment { .. } => v1::NoPathReason::NoSegment,
+    }
 }
 
 /// The wire name of the planner's start field (`x` is `position.x`, `yaw` is `yaw_rad`).

@@ -306,6 +306,12 @@ impl Navigation {
         self.planner
     }
 
+    /// The planner the session plans with (its overlay is the newest the session brought up to
+    /// date).
+    pub fn planner(&self) -> &Planner {
+        &self.planner
+    }
+
     /// The robot reports where it is (`[x, y, z, yaw]`). On its route, the session advances:
     /// into the next target it plans the next segment ([`EventKind::Plan`]); at the terminal
     /// pose it has [`Outcome::Reached`]. Off its route it replans from where it is. The map's

@@ -418,7 +418,12 @@ impl ExactState {
             edges: avoid.iter().map(|edge| edge.0).collect(),
             nodes: HashSet::new(),
         };
-        counters.cell_edges += (cell.graph.arc_count() / 2) as u64;
+        let crossings_into = cell
+            .crossings
+            .iter()
+            .filter(|arc| arc.to_target == to_target.0)
+            .count();
+        counters.cell_edges += (cell.graph.arc_count() / 2 + crossings_into) as u64;
         self.start.settle(
             &cell.graph,
             &cell.passable,

@@ -7,8 +7,8 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 use prost::Message;
-use spade_model::{Layer, RelationKind};
-use spade_planner::NameKind;
+use spade_model::{EdgeId, Layer, RelationKind, Scope};
+use spade_planner::{Destination, NameKind, NoPathReason, NotPlannableReason};
 use spade_storage::Entity;
 
 use super::*;
@@ -719,20 +719,75 @@ fn plan_samples() -> Vec<Sample<PlanError>> {
         plan(
             PlanError::NotPlannable {
                 node_id: NodeId(5),
-                reason: "a feature".to_owned(),
+                reason: NotPlannableReason::LevelWithoutPoses,
             },
             InvalidArgument,
-            "#5: a feature",
+            "#5: the level has no pose",
+            R::GoalInvalid,
+        ),
+        plan(
+            PlanError::NotPlannable {
+                node_id: NodeId(5),
+                reason: NotPlannableReason::TargetWithoutLevels,
+            },
+            InvalidArgument,
+            "#5: the target has no level",
+            R::GoalInvalid,
+        ),
+        plan(
+            PlanError::NotPlannable {
+                node_id: NodeId(5),
+                reason: NotPlannableReason::TransitionLevelWithoutPoses { level: NodeId(6) },
+            },
+            InvalidArgument,
+            "transition level #6 has no pose",
             R::GoalInvalid,
         ),
         plan(
             PlanError::NoPath {
                 from: NodeId(1),
-                to: NodeId(5),
-                scope: None,
+                to: Destination::Pose(NodeId(5)),
+                reason: NoPathReason::Disconnected,
             },
             FailedPrecondition,
-            "from #1 to #5",
+            "from pose #1 to pose #5: they are in different pieces",
+            R::NoValidPath,
+        ),
+        plan(
+            PlanError::NoPath {
+                from: NodeId(1),
+                to: Destination::Level {
+                    level: NodeId(6),
+                    target: NodeId(5),
+                },
+                reason: NoPathReason::Blocked {
+                    edges: vec![EdgeId(7)],
+                },
+            },
+            FailedPrecondition,
+            "blocked at edge #7",
+            R::NoValidPath,
+        ),
+        plan(
+            PlanError::NoPath {
+                from: NodeId(1),
+                to: Destination::Pose(NodeId(5)),
+                reason: NoPathReason::WalkGaveUp {
+                    scope: Scope::Global,
+                },
+            },
+            FailedPrecondition,
+            "although a route exists",
+            R::NoValidPath,
+        ),
+        plan(
+            PlanError::NoPath {
+                from: NodeId(1),
+                to: Destination::Pose(NodeId(5)),
+                reason: NoPathReason::NoSegment { into: NodeId(5) },
+            },
+            FailedPrecondition,
+            "no way into target #5",
             R::NoValidPath,
         ),
         plan(

@@ -1,5 +1,6 @@
 //! What every handler shares, one mechanism per module: the store and the limits here; the
-//! planner's index of the nodes ([`index_cache`]); the planners kept between plans
+//! planner's index of the nodes ([`index_cache`]); the newest overlay of the exact planner
+//! ([`overlay_cache`]); the planners kept between plans
 //! ([`planners`]); the slots of plans on the async workers ([`inline_plans`]); the writes in
 //! flight that shutdown waits for ([`writes`]); the navigation streams open ([`navigations`]);
 //! and the store as the planner's scene ([`scene`]).
@@ -7,6 +8,7 @@
 mod index_cache;
 mod inline_plans;
 mod navigations;
+mod overlay_cache;
 mod planners;
 mod scene;
 mod writes;
@@ -18,11 +20,13 @@ use spade_storage::Store;
 use tokio::sync::{SemaphorePermit, watch};
 
 use crate::config::Limits;
+use crate::overlay::{load_or_build_overlay, save_overlay};
 use crate::pose_index::load_or_build_index;
 use index_cache::IndexCache;
 use inline_plans::InlinePlans;
 pub(crate) use navigations::NavigationSlot;
 use navigations::Navigations;
+use overlay_cache::OverlayCache;
 use planners::Planners;
 pub(crate) use scene::SharedScene;
 pub(crate) use writes::WriteGuard;
@@ -33,6 +37,7 @@ pub(crate) struct State {
     pub store: Store,
     pub limits: Limits,
     index: IndexCache,
+    overlay: OverlayCache,
     planners: Planners,
     inline_plans: InlinePlans,
     writes: Writes,
@@ -42,12 +47,12 @@ pub(crate) struct State {
 }
 
 impl State {
-    /// The state over an open store, with its index loaded from the store's current copy of
-    /// its parts, or built (and the copy written); at most `inline_plans` plans on the async
-    /// workers at once.
+    /// The state over an open store, with its index and the exact planner's overlay loaded from
+    /// the store's copies (an overlay's brought up to date), or built (and the copies written);
+    /// at most `inline_plans` plans on the async workers at once.
     ///
     /// # Errors
-    /// As [`load_or_build_index`].
+    /// As [`load_or_build_index`] and [`load_or_build_overlay`].
     pub fn new(
         store: Store,
         limits: Limits,
@@ -56,11 +61,19 @@ impl State {
     ) -> Result<State, PlanError> {
         let (index, source) = load_or_build_index(&store)?;
         tracing::info!(?source, poses = index.pose_count(), "pose index ready");
+        let (overlay, source) = load_or_build_overlay(&store)?;
+        tracing::info!(
+            ?source,
+            cells = overlay.cells().len(),
+            nodes = overlay.nodes().node_count(),
+            "overlay ready"
+        );
         let navigations = Navigations::new(limits.max_navigations);
         Ok(State {
             store,
             limits,
             index: IndexCache::new(index),
+            overlay: OverlayCache::new(overlay),
             planners: Planners::default(),
             inline_plans: InlinePlans::new(inline_plans),
             writes: Writes::default(),
@@ -108,13 +121,30 @@ impl State {
         index: Arc<PoseIndex>,
         kind: PlannerKind,
     ) -> Result<Planner, PlanError> {
-        self.planners.take(&self.scene(), index, kind)
+        self.planners
+            .take(&self.scene(), index, &self.overlay.newest(), kind)
     }
 
     /// Keeps `planner` for the next plan of its kind, unless its index is no longer current or
-    /// enough planners are kept already.
+    /// enough planners are kept already; keeps its overlay if it is the newest.
     pub fn give_back(&self, planner: Planner) {
+        if let Some(overlay) = planner.overlay() {
+            self.overlay.offer(overlay);
+        }
         self.planners.give_back(planner, self.index.current());
+    }
+
+    /// Offers the overlay of a planner that is not given back (a navigation's, as its session
+    /// goes on) to the next plans.
+    pub fn offer_overlay(&self, planner: &Planner) {
+        if let Some(overlay) = planner.overlay() {
+            self.overlay.offer(overlay);
+        }
+    }
+
+    /// Writes the newest overlay to the store's cache (the next open reads it).
+    pub fn save_overlay(&self) {
+        save_overlay(&self.store, &self.overlay.newest());
     }
 
     /// Leave to plan with spade on the async worker that took the request, with the current
@@ -123,7 +153,9 @@ impl State {
     pub fn inline_plan(&self) -> Option<(SemaphorePermit<'_>, Arc<PoseIndex>)> {
         let permit = self.inline_plans.try_take()?;
         let index = self.index.current()?;
-        Some((permit, index))
+        // An overlay behind the store must be customised first: not on an async worker.
+        let revision = self.store.revision().ok()?;
+        (self.overlay.newest().revision() == revision).then_some((permit, index))
     }
 
     /// Counts a write in flight until the guard drops: shutdown waits for it.

@@ -4,7 +4,7 @@
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use spade_model::read::SceneRead;
-use spade_planner::{PlanError, Planner, PlannerKind, PoseIndex};
+use spade_planner::{Overlay, PlanError, Planner, PlannerKind, PoseIndex};
 
 /// The most planners kept between plans: as many as plan at once on a busy server of a few
 /// cores; each keeps search buffers the size of the largest graph it has searched.
@@ -29,34 +29,38 @@ pub(crate) struct Planners {
 }
 
 impl Planners {
-    /// A planner of `kind` over `index` and `scene`: an idle one if one is over that index, else a
-    /// new one. Give it back when its plan is done.
+    /// A planner of `kind` over `index`, `overlay` and `scene`: an idle one if one is over that
+    /// index (planning on `overlay` if it is newer than its own), else a new one. Give it back
+    /// when its plan is done.
     ///
     /// # Errors
-    /// As [`Planner::with_index`]: for a flat baseline's first planner over an index, as
+    /// As [`Planner::with_parts`]: for a flat baseline's first planner over an index, as
     /// [`FlatGraph::build`](spade_planner::FlatGraph::build).
     pub fn take<S: SceneRead>(
         &self,
         scene: &S,
         index: Arc<PoseIndex>,
+        overlay: &Arc<Overlay>,
         kind: PlannerKind,
     ) -> Result<Planner, PlanError> {
         {
             let mut idle = lock(&self.idle);
             idle.retain(|planner| Arc::ptr_eq(planner.index(), &index));
             if let Some(at) = idle.iter().position(|planner| planner.kind() == kind) {
-                return Ok(idle.swap_remove(at));
+                let mut planner = idle.swap_remove(at);
+                planner.adopt_overlay(overlay);
+                return Ok(planner);
             }
         }
-        if kind == PlannerKind::Spade {
-            return Planner::with_index(scene, index, kind);
+        if kind.is_hierarchical() {
+            return Planner::with_parts(scene, index, Some(overlay.clone()), kind);
         }
         let mut flat = lock(&self.flat);
         flat.retain(|planner| Arc::ptr_eq(planner.index(), &index));
         if let Some(planner) = flat.iter().find(|planner| planner.kind() == kind) {
             return Ok(planner.clone());
         }
-        let planner = Planner::with_index(scene, index, kind)?;
+        let planner = Planner::with_parts(scene, index, None, kind)?;
         flat.push(planner.clone());
         Ok(planner)
     }

@@ -43,6 +43,17 @@ impl SceneRead for SharedScene<'_> {
     fn revision(&self) -> Result<u64, Self::Error> {
         self.0.revision()
     }
+
+    fn changes_since(
+        &self,
+        revision: u64,
+    ) -> Result<Option<spade_model::read::SceneChanges>, Self::Error> {
+        self.0.changes_since(revision)
+    }
+
+    fn crossing_scopes(&self, mode: TaskMode) -> Result<Vec<Scope>, Self::Error> {
+        self.0.crossing_scopes(mode)
+    }
 }
 
 impl SceneWrite for SharedScene<'_> {

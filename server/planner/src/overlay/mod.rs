@@ -348,7 +348,7 @@ impl Overlay {
 
     /// The overlay brought up to the scene's current revision: unchanged if it is current, else
     /// customised again where [`SceneRead::changes_since`] says the scene changed, or built
-    /// again when the scene cannot say.
+    /// again when the scene cannot say (or is at an earlier revision than the overlay).
     ///
     /// # Errors
     /// [`crate::PlanError::Scene`] if the scene cannot be read.
@@ -356,6 +356,11 @@ impl Overlay {
         let revision = scene.revision().map_err(scene_error)?;
         if revision == self.revision {
             return Ok((self.clone(), Customised::default()));
+        }
+        if revision < self.revision {
+            // Of a later history than the scene's (a store restored from a backup): its
+            // changes cannot be undone, only rebuilt.
+            return Overlay::build(scene);
         }
         match scene.changes_since(self.revision).map_err(scene_error)? {
             Some(changes) => self.apply(scene, &changes),

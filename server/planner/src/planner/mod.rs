@@ -308,6 +308,18 @@ impl Planner {
         &self.index
     }
 
+    /// Plans on `overlay` from now on if it is newer than the planner's own (another planner
+    /// brought it up to date first), so that a write is customised once.
+    pub fn adopt_overlay(&mut self, overlay: &Arc<Overlay>) {
+        let older = self
+            .overlay
+            .as_ref()
+            .is_none_or(|own| own.revision() < overlay.revision());
+        if older {
+            self.overlay = Some(overlay.clone());
+        }
+    }
+
     /// Spade's overlay (the revision it reflects is [`Overlay::revision`]); `None` for the other
     /// kinds unless the paper walk needed one to explain a failure.
     pub fn overlay(&self) -> Option<&Arc<Overlay>> {
