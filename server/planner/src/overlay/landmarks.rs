@@ -11,74 +11,98 @@ use super::search::{GoalSide, OverlayQuery, OverlaySearch, Potential, Weights, Z
 use crate::search::Counters;
 
 /// How many landmarks an overlay keeps (fewer when it has fewer nodes).
-pub const LANDMARKS: usize = 16;
+pub const LANDMARKS: usize = 32;
 /// How many of them one query uses: those with the best bound at its start.
 const ACTIVE: usize = 4;
 
-/// The landmarks of one overlay: per landmark, its node and the distance from it to every node
-/// (infinite where it cannot reach).
+/// The landmarks of one overlay: their nodes and the distance from each to every node
+/// (infinite where it cannot reach), node by node, so that a node's distances are read
+/// together.
 #[derive(Archive, Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
 pub struct Landmarks {
     /// The landmark nodes.
     pub nodes: Vec<u32>,
-    /// `nodes.len()` rows of one distance per overlay node.
-    pub distances: Vec<Vec<f64>>,
+    /// `nodes.len()` distances per overlay node: node `v`'s from landmark `l` at
+    /// `v * nodes.len() + l`.
+    pub distances: Vec<f64>,
 }
 
+/// The smallest piece of the map (in overlay nodes) that gets a landmark: smaller pieces (dead
+/// ends, islands) get none, so that the landmarks go where queries need goal direction.
+const MIN_PIECE_NODES: usize = 32;
+
 impl Landmarks {
-    /// Chooses and computes the landmarks of `overlay`: the first is the node farthest from
-    /// node 0, each next one the node farthest from those chosen (a node none of them reaches
-    /// first: so every piece of a map in pieces gets one), ties to the lowest node.
+    /// Chooses and computes the landmarks of `overlay`. The map's pieces (connected with
+    /// statuses ignored) of at least [`MIN_PIECE_NODES`] nodes share the [`LANDMARKS`] by size,
+    /// each at least one; inside a piece, the first is the node farthest from its lowest node,
+    /// each next the node farthest from those chosen there (ties to the lowest node).
     pub(crate) fn compute(overlay: &Overlay, search: &mut OverlaySearch) -> Landmarks {
         let nodes = overlay.nodes.node_count();
-        let count = LANDMARKS.min(nodes);
         let mut landmarks = Landmarks::default();
-        if count == 0 {
-            return landmarks;
-        }
         let mut counters = Counters::default();
-        // Distance from the nearest landmark chosen so far; infinite: reached by none.
-        let mut nearest = vec![f64::INFINITY; nodes];
-        let from_zero = distances_from(overlay, search, 0, &mut counters);
-        let mut next = farthest(&from_zero, None);
-        while landmarks.nodes.len() < count {
-            let Some(node) = next else {
-                break;
-            };
-            let row = distances_from(overlay, search, node, &mut counters);
-            for (slot, distance) in nearest.iter_mut().zip(&row) {
-                *slot = slot.min(*distance);
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        for (first, count) in shares(&pieces(overlay)) {
+            let from_first = distances_from(overlay, search, first, &mut counters);
+            // Distance from the nearest landmark chosen in this piece.
+            let mut nearest = vec![f64::INFINITY; nodes];
+            let mut next = farthest(&from_first, &[]);
+            let chosen_before = landmarks.nodes.len();
+            while landmarks.nodes.len() < chosen_before + count {
+                let Some(node) = next else {
+                    break;
+                };
+                let row = distances_from(overlay, search, node, &mut counters);
+                for (slot, distance) in nearest.iter_mut().zip(&row) {
+                    *slot = slot.min(*distance);
+                }
+                landmarks.nodes.push(node);
+                rows.push(row);
+                next = farthest(&nearest, &landmarks.nodes);
             }
-            landmarks.nodes.push(node);
-            landmarks.distances.push(row);
-            next = farthest(&nearest, Some(&landmarks.nodes));
         }
+        landmarks.distances = (0..nodes)
+            .flat_map(|node| {
+                rows.iter()
+                    .map(move |row| row.get(node).copied().unwrap_or(f64::INFINITY))
+            })
+            .collect();
         landmarks
+    }
+
+    /// Whether the distances fit an overlay of `nodes` nodes.
+    pub(crate) fn fits(&self, nodes: usize) -> bool {
+        self.distances.len() == nodes * self.nodes.len()
+    }
+
+    /// The distance from landmark `column` to `node`.
+    fn at(&self, node: u32, column: usize) -> f64 {
+        self.distances
+            .get(node as usize * self.nodes.len() + column)
+            .copied()
+            .unwrap_or(f64::INFINITY)
     }
 
     /// The potential of one query: the [`ACTIVE`] landmarks with the best bound at `sources`
     /// towards `goal`.
-    pub(crate) fn potential<'a>(
-        &'a self,
+    pub(crate) fn potential(
+        &self,
         overlay: &Overlay,
         sources: &[(u32, f64)],
         goal: &GoalSide,
-    ) -> LandmarkPotential<'a> {
+    ) -> LandmarkPotential<'_> {
         let first = overlay.nodes.first_of(goal.cell);
-        let mut all: Vec<ActiveLandmark<'a>> = self
-            .distances
-            .iter()
-            .map(|row| {
+        let mut all: Vec<ActiveLandmark> = (0..self.nodes.len())
+            .map(|column| {
                 // D: the landmark's distance to the goal side; M: the most a goal-cell node's
                 // distance from the landmark exceeds its finish (see `ActiveLandmark::bound`).
                 let mut to_goal = f64::INFINITY;
                 let mut past_goal = f64::NEG_INFINITY;
                 let mut goal_all_reached = true;
                 for (slot, &finish) in goal.finish.iter().enumerate() {
-                    let at = row
-                        .get(first as usize + slot)
-                        .copied()
-                        .unwrap_or(f64::INFINITY);
+                    let at = u32::try_from(slot)
+                        .ok()
+                        .and_then(|slot| first.checked_add(slot))
+                        .map_or(f64::INFINITY, |node| self.at(node, column));
                     if !finish.is_finite() {
                         continue;
                     }
@@ -90,17 +114,17 @@ impl Landmarks {
                     }
                 }
                 ActiveLandmark {
-                    row,
+                    column,
                     to_goal,
                     past_goal,
                     goal_all_reached,
                 }
             })
             .collect();
-        let score = |landmark: &ActiveLandmark<'_>| {
+        let score = |landmark: &ActiveLandmark| {
             sources
                 .iter()
-                .map(|(node, start)| start + landmark.bound(*node))
+                .map(|(node, start)| start + landmark.bound(self.at(*node, landmark.column)))
                 .fold(f64::INFINITY, f64::min)
         };
         let mut scored: Vec<(f64, usize)> = all
@@ -120,7 +144,10 @@ impl Landmarks {
                 active.push(landmark);
             }
         }
-        LandmarkPotential { active }
+        LandmarkPotential {
+            landmarks: self,
+            active,
+        }
     }
 }
 
@@ -143,15 +170,15 @@ fn distances_from(
         .collect()
 }
 
-/// The node of largest distance (an infinite one first), not among `taken`; ties to the
-/// lowest node. `None` when every node is taken.
-fn farthest(distances: &[f64], taken: Option<&[u32]>) -> Option<u32> {
+/// The node of largest finite distance, not among `taken`; ties to the lowest node. `None`
+/// when no such node is left.
+fn farthest(distances: &[f64], taken: &[u32]) -> Option<u32> {
     let mut best: Option<(f64, u32)> = None;
     for (node, &distance) in distances.iter().enumerate() {
         let Ok(node) = u32::try_from(node) else {
             break;
         };
-        if taken.is_some_and(|taken| taken.contains(&node)) {
+        if !distance.is_finite() || taken.contains(&node) {
             continue;
         }
         if best.is_none_or(|(known, _)| distance > known) {
@@ -161,9 +188,118 @@ fn farthest(distances: &[f64], taken: Option<&[u32]>) -> Option<u32> {
     best.map(|(_, node)| node)
 }
 
+/// The pieces of the overlay (joined by any arc of finite base weight): each piece's lowest
+/// node and its size, largest first (ties by lowest node).
+fn pieces(overlay: &Overlay) -> Vec<(u32, usize)> {
+    let graph = &overlay.nodes;
+    let nodes = graph.node_count();
+    let mut parent: Vec<u32> = (0..nodes)
+        .map(|node| u32::try_from(node).unwrap_or(0))
+        .collect();
+    fn root(parent: &mut [u32], node: u32) -> u32 {
+        let mut at = node;
+        while let Some(&up) = parent.get(at as usize) {
+            if up == at {
+                break;
+            }
+            // Path halving.
+            let grand = parent.get(up as usize).copied().unwrap_or(up);
+            if let Some(slot) = parent.get_mut(at as usize) {
+                *slot = grand;
+            }
+            at = grand;
+        }
+        at
+    }
+    let join = |parent: &mut Vec<u32>, a: u32, b: u32| {
+        let (ra, rb) = (root(parent, a), root(parent, b));
+        if ra != rb
+            && let Some(slot) = parent.get_mut(ra.max(rb) as usize)
+        {
+            *slot = ra.min(rb);
+        }
+    };
+    for node in 0..nodes {
+        let Ok(node) = u32::try_from(node) else { break };
+        for arc in graph.arcs(node) {
+            if let (Some(&head), Some(weight)) = (graph.heads.get(arc), graph.base.get(arc))
+                && weight.is_finite()
+            {
+                join(&mut parent, node, head);
+            }
+        }
+        if let (Some(cell), Some(slot)) = (graph.cell_of(node), graph.slot_of(node))
+            && let Some(row) = overlay.clique_row(cell, slot as usize, Weights::Base)
+        {
+            let first = graph.first_of(cell);
+            for (other, weight) in row.iter().enumerate() {
+                if weight.is_finite() {
+                    join(&mut parent, node, first + other as u32);
+                }
+            }
+        }
+    }
+    let mut sizes: std::collections::BTreeMap<u32, usize> = std::collections::BTreeMap::new();
+    for node in 0..nodes {
+        let Ok(node) = u32::try_from(node) else { break };
+        *sizes.entry(root(&mut parent, node)).or_default() += 1;
+    }
+    // A root is its piece's lowest node (joins keep the lower root).
+    let mut pieces: Vec<(u32, usize)> = sizes.into_iter().collect();
+    pieces.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    pieces
+}
+
+/// How many landmarks each piece gets: those of at least [`MIN_PIECE_NODES`] nodes share
+/// [`LANDMARKS`] by size, each at least one, the largest first (at most one per node).
+fn shares(pieces: &[(u32, usize)]) -> Vec<(u32, usize)> {
+    let big: Vec<(u32, usize)> = pieces
+        .iter()
+        .copied()
+        .filter(|(_, size)| *size >= MIN_PIECE_NODES)
+        .take(LANDMARKS)
+        .collect();
+    let big = if big.is_empty() {
+        pieces.iter().copied().take(1).collect()
+    } else {
+        big
+    };
+    let total: usize = big.iter().map(|(_, size)| size).sum();
+    let mut shares: Vec<(u32, usize)> = big
+        .iter()
+        .map(|&(first, size)| {
+            let share = (LANDMARKS * size / total.max(1)).max(1).min(size);
+            (first, share)
+        })
+        .collect();
+    let mut given: usize = shares.iter().map(|(_, share)| share).sum();
+    // The rest to the largest pieces, round by round.
+    let mut round = 0;
+    while given < LANDMARKS && round < LANDMARKS {
+        for (index, (_, share)) in shares.iter_mut().enumerate() {
+            if given < LANDMARKS && *share < big.get(index).map_or(0, |(_, size)| *size) {
+                *share += 1;
+                given += 1;
+            }
+        }
+        round += 1;
+    }
+    while given > LANDMARKS {
+        match shares.iter_mut().rev().find(|(_, share)| *share > 1) {
+            Some((_, share)) => {
+                *share -= 1;
+                given -= 1;
+            }
+            None => break,
+        }
+    }
+    shares
+}
+
 /// One landmark as a query uses it.
-pub(crate) struct ActiveLandmark<'a> {
-    row: &'a [f64],
+pub(crate) struct ActiveLandmark {
+    /// Its column in [`Landmarks::distances`].
+    column: usize,
     /// `D`: the least (distance from the landmark to a goal-cell node plus that node's finish).
     to_goal: f64,
     /// `M`: the most (distance from the landmark to a goal-cell node minus its finish).
@@ -173,18 +309,14 @@ pub(crate) struct ActiveLandmark<'a> {
     goal_all_reached: bool,
 }
 
-impl ActiveLandmark<'_> {
-    /// A lower bound of the distance from `node` to the goal side, by the triangle inequality
-    /// on an undirected graph: `D - d(L, v)` and `d(L, v) - M` over the goal-cell nodes in the
-    /// landmark's piece of the map (both consistent: they change by at most an edge's base
-    /// weight along it). Infinite when the node cannot reach the goal side: it is in the
-    /// landmark's piece and no goal-cell node is, or it is not and every goal-cell node is.
-    fn bound(&self, node: u32) -> f64 {
-        let at = self
-            .row
-            .get(node as usize)
-            .copied()
-            .unwrap_or(f64::INFINITY);
+impl ActiveLandmark {
+    /// A lower bound of the distance to the goal side from a node the landmark is `at` from,
+    /// by the triangle inequality on an undirected graph: `D - d(L, v)` and `d(L, v) - M` over
+    /// the goal-cell nodes in the landmark's piece of the map (both consistent: they change by
+    /// at most an edge's base weight along it). Infinite when the node cannot reach the goal
+    /// side: it is in the landmark's piece and no goal-cell node is, or it is not and every
+    /// goal-cell node is.
+    fn bound(&self, at: f64) -> f64 {
         match (at.is_finite(), self.to_goal.is_finite()) {
             (true, true) => (self.to_goal - at).max(at - self.past_goal).max(0.0),
             (true, false) => f64::INFINITY,
@@ -196,14 +328,23 @@ impl ActiveLandmark<'_> {
 
 /// The potential of one query (the best [`ACTIVE`] landmarks' bounds).
 pub(crate) struct LandmarkPotential<'a> {
-    active: Vec<ActiveLandmark<'a>>,
+    landmarks: &'a Landmarks,
+    active: Vec<ActiveLandmark>,
 }
 
 impl Potential for LandmarkPotential<'_> {
     fn at(&self, node: u32) -> f64 {
+        let count = self.landmarks.nodes.len();
+        let row = self
+            .landmarks
+            .distances
+            .get(node as usize * count..(node as usize + 1) * count)
+            .unwrap_or(&[]);
         self.active
             .iter()
-            .map(|landmark| landmark.bound(node))
+            .map(|landmark| {
+                landmark.bound(row.get(landmark.column).copied().unwrap_or(f64::INFINITY))
+            })
             .fold(0.0, f64::max)
     }
 }

@@ -561,10 +561,7 @@ impl Overlay {
         let ordered = cells.windows(2).all(|pair| pair[0].target < pair[1].target);
         let cells: Vec<Arc<Cell>> = cells.into_iter().map(Arc::new).collect();
         let numbered = NodeGraph::build(&cells);
-        let fits = landmarks
-            .distances
-            .iter()
-            .all(|row| row.len() == numbered.node_count());
+        let fits = landmarks.fits(numbered.node_count());
         if !ordered || numbered != nodes || !fits {
             return None;
         }

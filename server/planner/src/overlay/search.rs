@@ -30,6 +30,9 @@ pub(crate) enum Via {
 #[derive(Clone, Copy, Debug)]
 struct NodeState {
     dist: f64,
+    /// The node's potential, computed once per search when the node is first reached
+    /// (infinite: it cannot reach the goal, and is never queued).
+    potential: f64,
     via: Via,
     stamp: u32,
 }
@@ -38,6 +41,7 @@ impl Default for NodeState {
     fn default() -> NodeState {
         NodeState {
             dist: f64::INFINITY,
+            potential: 0.0,
             via: Via::Source,
             stamp: 0,
         }
@@ -170,24 +174,11 @@ impl OverlaySearch {
         } = *query;
         let graph = &overlay.nodes;
         self.begin(graph.node_count());
-        let epoch = self.epoch;
         for &(node, start) in sources {
             if !(start >= 0.0 && start.is_finite()) {
                 continue;
             }
-            let key = start + potential.at(node);
-            let Some(state) = self.state.get_mut(node as usize) else {
-                continue;
-            };
-            if !key.is_finite() || (state.stamp == epoch && state.dist <= start) {
-                continue;
-            }
-            *state = NodeState {
-                dist: start,
-                via: Via::Source,
-                stamp: epoch,
-            };
-            self.heap.push(entry(key, start, node));
+            self.relax(node, start, Via::Source, potential);
         }
         let mut best: Option<(u32, f64)> = None;
         let mut bound = best_known;
@@ -257,19 +248,20 @@ impl OverlaySearch {
         let Some(state) = self.state.get_mut(head as usize) else {
             return;
         };
-        if state.stamp == epoch && state.dist <= dist {
+        if state.stamp != epoch {
+            *state = NodeState {
+                dist: f64::INFINITY,
+                potential: potential.at(head),
+                via: Via::Source,
+                stamp: epoch,
+            };
+        }
+        if state.dist <= dist || !state.potential.is_finite() {
             return;
         }
-        let key = dist + potential.at(head);
-        if !key.is_finite() {
-            return;
-        }
-        *state = NodeState {
-            dist,
-            via,
-            stamp: epoch,
-        };
-        self.heap.push(entry(key, dist, head));
+        state.dist = dist;
+        state.via = via;
+        self.heap.push(entry(dist + state.potential, dist, head));
     }
 
     /// The nodes of the last search's path to `node`, its source first, each with how it was
