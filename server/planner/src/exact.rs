@@ -133,6 +133,17 @@ fn hop_of(cell: &Cell, head: u32, arc: u32) -> Option<Hop> {
     })
 }
 
+/// The cells of the query's start and goal targets.
+fn cell_indexes(overlay: &Overlay, query: &Query<'_>) -> Result<(u32, u32)> {
+    let start = overlay
+        .cell_index(query.start_target)
+        .ok_or_else(|| missing_from_overlay(query.start_target))?;
+    let goal = overlay
+        .cell_index(query.goal_target)
+        .ok_or_else(|| missing_from_overlay(query.goal_target))?;
+    Ok((start, goal))
+}
+
 fn missing_from_overlay(node_id: NodeId) -> PlanError {
     PlanError::Inconsistent {
         node_id,
@@ -141,7 +152,10 @@ fn missing_from_overlay(node_id: NodeId) -> PlanError {
 }
 
 impl ExactState {
-    /// The shortest route of `query`, or `None` when there is none.
+    /// The shortest route of `query`, or `None` when there is none: inside the start cell from
+    /// the start, inside the goal cell from the goal poses, then over the overlay between the
+    /// start cell's boundary and the goal cell's (or inside the start cell alone, when it is
+    /// the goal's and that is cheaper).
     ///
     /// # Errors
     /// [`PlanError::Inconsistent`] when a target or a pose is not in the overlay.
@@ -151,103 +165,35 @@ impl ExactState {
         query: &Query<'_>,
         counters: &mut QueryCounters,
     ) -> Result<Option<Found>> {
-        let Query {
-            start_target,
-            start,
-            goal_target,
-            goals,
-            weights,
-        } = *query;
-        let (Some(s_index), Some(t_index)) = (
-            overlay.cell_index(start_target),
-            overlay.cell_index(goal_target),
-        ) else {
-            return Err(missing_from_overlay(
-                if overlay.cell_index(start_target).is_none() {
-                    start_target
-                } else {
-                    goal_target
-                },
-            ));
-        };
+        let (s_index, t_index) = cell_indexes(overlay, query)?;
         let (Some(s_cell), Some(t_cell)) = (overlay.cell(s_index), overlay.cell(t_index)) else {
-            return Err(missing_from_overlay(start_target));
+            return Err(missing_from_overlay(query.start_target));
         };
-        let source = s_cell
-            .index_of(start.0)
-            .ok_or_else(|| missing_from_overlay(start))?;
-        let goal_nodes: Vec<u32> = goals
+        let goal_nodes: Vec<u32> = query
+            .goals
             .iter()
             .filter_map(|goal| t_cell.index_of(goal.0))
             .collect();
         if goal_nodes.is_empty() {
             return Ok(None);
         }
-        counters.cell_edges += (s_cell.graph.arc_count() / 2) as u64;
-        self.start.settle(
-            &s_cell.graph,
-            weights_of(s_cell, weights),
-            &[(source, 0.0)],
-            None,
-            &mut counters.cells,
-        );
-        // Inside the start cell alone, when it is the goal's.
-        let mut direct: Option<(u32, f64)> = None;
-        if s_index == t_index {
-            for &goal in &goal_nodes {
-                let distance = self.start.distance(goal as usize);
-                if distance.is_finite() && direct.is_none_or(|(_, best)| distance < best) {
-                    direct = Some((goal, distance));
-                }
-            }
-        }
+        let direct =
+            self.search_start_cell(s_cell, query, &goal_nodes, s_index == t_index, counters)?;
         if s_index != t_index {
             counters.cell_edges += (t_cell.graph.arc_count() / 2) as u64;
         }
-        let goal_sources: Vec<(u32, f64)> = goal_nodes.iter().map(|&goal| (goal, 0.0)).collect();
-        self.goal.settle(
-            &t_cell.graph,
-            weights_of(t_cell, weights),
-            &goal_sources,
-            None,
-            &mut counters.cells,
+        let goal_side =
+            self.search_goal_cell(t_cell, t_index, query.weights, &goal_nodes, counters);
+        let sources = self.overlay_sources(overlay, s_cell, s_index);
+        let best_known = direct.map_or(f64::INFINITY, |(_, cost)| cost);
+        let via_overlay = self.search_overlay(
+            overlay,
+            query.weights,
+            &sources,
+            &goal_side,
+            best_known,
+            counters,
         );
-        let finish: Vec<f64> = t_cell
-            .boundary
-            .iter()
-            .map(|&node| self.goal.distance(node as usize))
-            .collect();
-        let s_first = overlay.nodes.first_of(s_index);
-        let sources: Vec<(u32, f64)> = s_cell
-            .boundary
-            .iter()
-            .enumerate()
-            .filter_map(|(slot, &node)| {
-                let distance = self.start.distance(node as usize);
-                let overlay_node = s_first.checked_add(u32::try_from(slot).ok()?)?;
-                distance.is_finite().then_some((overlay_node, distance))
-            })
-            .collect();
-        let goal_side = GoalSide {
-            cell: t_index,
-            finish,
-        };
-        let query = OverlayQuery {
-            weights,
-            sources: &sources,
-            goal: Some(&goal_side),
-            best_known: direct.map_or(f64::INFINITY, |(_, cost)| cost),
-        };
-        let via_overlay = if sources.is_empty() || goal_side.finish.iter().all(|f| !f.is_finite()) {
-            None
-        } else if overlay.landmarks().nodes.is_empty() {
-            self.overlay
-                .run(overlay, &query, &Zero, &mut counters.overlay)
-        } else {
-            let potential = overlay.landmarks().potential(overlay, &sources, &goal_side);
-            self.overlay
-                .run(overlay, &query, &potential, &mut counters.overlay)
-        };
         let (pieces, cost_m) = match (via_overlay, direct) {
             (Some((node, cost)), _) => (self.pieces(overlay, s_cell, t_cell, node)?, cost),
             (None, Some((goal, cost))) => {
@@ -260,11 +206,115 @@ impl ExactState {
             (None, None) => return Ok(None),
         };
         Ok(Some(Found {
-            start,
+            start: query.start,
             pieces,
             cost_m,
-            weights,
+            weights: query.weights,
         }))
+    }
+
+    /// Settles the start cell from the start pose; when it is also the goal cell (`same`), the
+    /// nearest goal pose inside it and its distance.
+    fn search_start_cell(
+        &mut self,
+        s_cell: &Cell,
+        query: &Query<'_>,
+        goal_nodes: &[u32],
+        same: bool,
+        counters: &mut QueryCounters,
+    ) -> Result<Option<(u32, f64)>> {
+        let source = s_cell
+            .index_of(query.start.0)
+            .ok_or_else(|| missing_from_overlay(query.start))?;
+        counters.cell_edges += (s_cell.graph.arc_count() / 2) as u64;
+        self.start.settle(
+            &s_cell.graph,
+            weights_of(s_cell, query.weights),
+            &[(source, 0.0)],
+            None,
+            &mut counters.cells,
+        );
+        let mut direct: Option<(u32, f64)> = None;
+        if same {
+            for &goal in goal_nodes {
+                let distance = self.start.distance(goal as usize);
+                if distance.is_finite() && direct.is_none_or(|(_, best)| distance < best) {
+                    direct = Some((goal, distance));
+                }
+            }
+        }
+        Ok(direct)
+    }
+
+    /// Settles the goal cell from the goal poses: its boundary's distance to the nearest one.
+    fn search_goal_cell(
+        &mut self,
+        t_cell: &Cell,
+        t_index: u32,
+        weights: Weights,
+        goal_nodes: &[u32],
+        counters: &mut QueryCounters,
+    ) -> GoalSide {
+        let goal_sources: Vec<(u32, f64)> = goal_nodes.iter().map(|&goal| (goal, 0.0)).collect();
+        self.goal.settle(
+            &t_cell.graph,
+            weights_of(t_cell, weights),
+            &goal_sources,
+            None,
+            &mut counters.cells,
+        );
+        GoalSide {
+            cell: t_index,
+            finish: t_cell
+                .boundary
+                .iter()
+                .map(|&node| self.goal.distance(node as usize))
+                .collect(),
+        }
+    }
+
+    /// The start cell's boundary nodes the start search reached, with their distances.
+    fn overlay_sources(&self, overlay: &Overlay, s_cell: &Cell, s_index: u32) -> Vec<(u32, f64)> {
+        let s_first = overlay.nodes.first_of(s_index);
+        s_cell
+            .boundary
+            .iter()
+            .enumerate()
+            .filter_map(|(slot, &node)| {
+                let distance = self.start.distance(node as usize);
+                let overlay_node = s_first.checked_add(u32::try_from(slot).ok()?)?;
+                distance.is_finite().then_some((overlay_node, distance))
+            })
+            .collect()
+    }
+
+    /// The overlay search from `sources` to `goal_side`, goal-directed by the landmarks.
+    fn search_overlay(
+        &mut self,
+        overlay: &Overlay,
+        weights: Weights,
+        sources: &[(u32, f64)],
+        goal_side: &GoalSide,
+        best_known: f64,
+        counters: &mut QueryCounters,
+    ) -> Option<(u32, f64)> {
+        if sources.is_empty() || goal_side.finish.iter().all(|f| !f.is_finite()) {
+            return None;
+        }
+        let query = OverlayQuery {
+            weights,
+            sources,
+            goal: Some(goal_side),
+            best_known,
+        };
+        if overlay.landmarks().nodes.is_empty() {
+            self.overlay
+                .run(overlay, &query, &Zero, &mut counters.overlay)
+        } else {
+            let potential = overlay.landmarks().potential(overlay, sources, goal_side);
+            self.overlay
+                .run(overlay, &query, &potential, &mut counters.overlay)
+        }
     }
 
     /// The pieces of the route the overlay search found, ending at overlay node `last`.

@@ -6,14 +6,20 @@ use std::collections::BTreeMap;
 use std::num::NonZero;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use rkyv::{Archive, Deserialize, Serialize};
 // Ids are not attacker-chosen keys here, and at 1M nodes the index's maps are a good part of
 // building it: the Fx hash rather than SipHash.
 use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 use spade_model::read::SceneRead;
-use spade_model::{AttrValue, Layer, LayerFields, Node, NodeId};
+use spade_model::{Layer, NodeId};
 
-use crate::{PlanError, Result, scene_error};
+mod parts;
+
+pub use parts::{
+    ArchivedPoseIndexParts, FeatureClassPart, FeaturePart, LevelPart, POSE_INDEX_PARTS_VERSION,
+    PoseIndexParts, PosePart, TargetPart,
+};
+
+use crate::{PlanError, Result};
 
 /// The attribute of a Level node that designates its transition pose (an `Int` pose id).
 pub const TRANSITION_POSE_ATTRIBUTE: &str = "transition_pose";
@@ -118,168 +124,6 @@ pub struct PoseIndex {
     targets_by_class: BTreeMap<String, Vec<NodeId>>,
 }
 
-/// What [`PoseIndex`] needs of the map's nodes, as plain data: read from a scene by
-/// [`PoseIndexParts::from_scene`] and turned into the index by [`PoseIndex::from_parts`].
-/// Reading it is what costs at 1M nodes (every node decoded); it archives with rkyv, so a store
-/// can keep a copy stamped with the revision it reflects and a process can skip the read.
-///
-/// Each list is in the scene's node order (by id). Bump [`POSE_INDEX_PARTS_VERSION`] whenever
-/// a field changes, so that an archive of the old layout is never read as the new one.
-#[derive(Archive, Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
-pub struct PoseIndexParts {
-    /// Every Target node.
-    pub targets: Vec<TargetPart>,
-    /// Every Level node.
-    pub levels: Vec<LevelPart>,
-    /// Every Pose node.
-    pub poses: Vec<PosePart>,
-    /// Every Feature node that has a parent pose, grouped by class (sorted by class): a city
-    /// has several features per pose, and one class string per group rather than per feature
-    /// keeps the archive small and its reading free of a string allocation per feature.
-    pub features: Vec<FeatureClassPart>,
-}
-
-/// The layout version of [`PoseIndexParts`]: part of the name a stored copy is kept under.
-pub const POSE_INDEX_PARTS_VERSION: u32 = 2;
-
-/// What the index keeps of a Target node.
-#[derive(Archive, Serialize, Deserialize, Clone, Debug, PartialEq)]
-pub struct TargetPart {
-    /// Target id.
-    pub id: NodeId,
-    /// Name.
-    pub name: String,
-    /// Semantic class.
-    pub class: String,
-    /// Position, metres, map frame.
-    pub position: [f64; 3],
-    /// The designated transition level (`LayerFields::Target::transition_level`).
-    pub transition_level: Option<NodeId>,
-}
-
-/// What the index keeps of a Level node.
-#[derive(Archive, Serialize, Deserialize, Clone, Debug, PartialEq)]
-pub struct LevelPart {
-    /// Level id.
-    pub id: NodeId,
-    /// Its target (the node's parent).
-    pub target: Option<NodeId>,
-    /// Name.
-    pub name: String,
-    /// Level index (0 = ground).
-    pub index: i32,
-    /// Position, metres, map frame.
-    pub position: [f64; 3],
-    /// The pose its [`TRANSITION_POSE_ATTRIBUTE`] designates, if that is a non-negative `Int`.
-    pub designated_pose: Option<NodeId>,
-}
-
-/// What the index keeps of a Pose node.
-#[derive(Archive, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
-pub struct PosePart {
-    /// Pose id.
-    pub id: NodeId,
-    /// Its level (the node's parent).
-    pub level: Option<NodeId>,
-    /// Position, metres, map frame.
-    pub position: [f64; 3],
-    /// Heading, radians.
-    pub yaw_rad: f64,
-    /// Whether it is named [`DEFAULT_TRANSITION_POSE_NAME`].
-    pub default_name: bool,
-}
-
-/// The Feature nodes of one semantic class, in the scene's node order.
-#[derive(Archive, Serialize, Deserialize, Clone, Debug, PartialEq)]
-pub struct FeatureClassPart {
-    /// Semantic class.
-    pub class: String,
-    /// Its features.
-    pub features: Vec<FeaturePart>,
-}
-
-/// What the index keeps of a Feature node (its class is its group's).
-#[derive(Archive, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
-pub struct FeaturePart {
-    /// Feature id.
-    pub id: NodeId,
-    /// The pose that observes it (its parent).
-    pub pose: NodeId,
-    /// Position, metres, map frame.
-    pub position: [f64; 3],
-}
-
-impl PoseIndexParts {
-    /// Reads every node of `scene` once and keeps what the index needs.
-    ///
-    /// # Errors
-    /// [`PlanError::Scene`] if the scene cannot be read.
-    pub fn from_scene<S: SceneRead>(scene: &S) -> Result<PoseIndexParts> {
-        let mut parts = PoseIndexParts::default();
-        let mut features: BTreeMap<String, Vec<FeaturePart>> = BTreeMap::new();
-        scene
-            .for_each_node(&mut |node| match &node.fields {
-                LayerFields::Target {
-                    transition_level, ..
-                } => parts.targets.push(TargetPart {
-                    id: node.id,
-                    name: node.name.clone(),
-                    class: node.class.clone(),
-                    position: node.position,
-                    transition_level: *transition_level,
-                }),
-                LayerFields::Level { index } => parts.levels.push(LevelPart {
-                    id: node.id,
-                    target: node.parent,
-                    name: node.name.clone(),
-                    index: *index,
-                    position: node.position,
-                    designated_pose: designated_pose(node),
-                }),
-                LayerFields::Pose { yaw_rad } => parts.poses.push(PosePart {
-                    id: node.id,
-                    level: node.parent,
-                    position: node.position,
-                    yaw_rad: *yaw_rad,
-                    default_name: node.name == DEFAULT_TRANSITION_POSE_NAME,
-                }),
-                LayerFields::Feature => {
-                    let Some(pose) = node.parent else {
-                        return;
-                    };
-                    let feature = FeaturePart {
-                        id: node.id,
-                        pose,
-                        position: node.position,
-                    };
-                    match features.get_mut(node.class.as_str()) {
-                        Some(group) => group.push(feature),
-                        None => {
-                            features.insert(node.class.clone(), vec![feature]);
-                        }
-                    }
-                }
-            })
-            .map_err(scene_error)?;
-        parts.features = features
-            .into_iter()
-            .map(|(class, features)| FeatureClassPart { class, features })
-            .collect();
-        Ok(parts)
-    }
-}
-
-/// The pose a level's [`TRANSITION_POSE_ATTRIBUTE`] designates.
-fn designated_pose(node: &Node) -> Option<NodeId> {
-    match node.attributes.get(TRANSITION_POSE_ATTRIBUTE) {
-        Some(AttrValue::Int(id)) => u64::try_from(*id).ok().map(NodeId),
-        Some(
-            AttrValue::Bool(_) | AttrValue::Float(_) | AttrValue::Text(_) | AttrValue::Vector(_),
-        )
-        | None => None,
-    }
-}
-
 /// How many poses the localisation looks at to break a distance tie by heading.
 const LOCALIZE_CANDIDATES: usize = 8;
 /// Distances closer than this count as a tie (metres).
@@ -325,151 +169,12 @@ impl PoseIndex {
             poses: pose_parts,
             features: feature_parts,
         } = parts;
-
-        let mut features_by_class: BTreeMap<String, Vec<FeatureEntry>> = BTreeMap::new();
-        for group in feature_parts {
-            let entries = group
-                .features
-                .into_iter()
-                .filter(|feature| finite(feature.position))
-                .map(|feature| FeatureEntry {
-                    id: feature.id,
-                    pose: feature.pose,
-                    position: feature.position,
-                });
-            // A class is listed once it has a feature the index keeps.
-            let mut entries = entries.peekable();
-            if entries.peek().is_some() {
-                features_by_class
-                    .entry(group.class)
-                    .or_default()
-                    .extend(entries);
-            }
-        }
-
-        let mut targets = BTreeMap::new();
-        let mut target_names: BTreeMap<String, Vec<NodeId>> = BTreeMap::new();
-        let mut targets_by_class: BTreeMap<String, Vec<NodeId>> = BTreeMap::new();
-        let mut designated = HashMap::default();
-        for part in target_parts {
-            if let Some(level) = part.transition_level {
-                designated.insert(part.id, level);
-            }
-            target_names
-                .entry(part.name.clone())
-                .or_default()
-                .push(part.id);
-            targets_by_class
-                .entry(part.class.clone())
-                .or_default()
-                .push(part.id);
-            targets.insert(
-                part.id,
-                TargetEntry {
-                    id: part.id,
-                    name: part.name,
-                    class: part.class,
-                    position: part.position,
-                    transition_level: None,
-                    levels: Vec::new(),
-                },
-            );
-        }
-
-        let mut levels = HashMap::default();
-        let mut level_attrs: HashMap<NodeId, Option<NodeId>> = HashMap::default();
-        for part in level_parts {
-            let Some(target) = part.target.filter(|id| targets.contains_key(id)) else {
-                return Err(PlanError::Inconsistent {
-                    node_id: part.id,
-                    reason: "a level whose target is not in the map".to_owned(),
-                });
-            };
-            level_attrs.insert(part.id, part.designated_pose);
-            if let Some(entry) = targets.get_mut(&target) {
-                entry.levels.push(part.id);
-            }
-            levels.insert(
-                part.id,
-                LevelEntry {
-                    id: part.id,
-                    target,
-                    name: part.name,
-                    index: part.index,
-                    position: part.position,
-                    transition_pose: None,
-                    poses: Vec::new(),
-                    tree: None,
-                },
-            );
-        }
-
-        let mut poses = Vec::with_capacity(pose_parts.len());
-        let mut default_named: HashSet<NodeId> = HashSet::default();
-        for part in pose_parts {
-            let Some(level) = part.level.and_then(|id| levels.get_mut(&id)) else {
-                return Err(PlanError::Inconsistent {
-                    node_id: part.id,
-                    reason: "a pose whose level is not in the map".to_owned(),
-                });
-            };
-            level.poses.push(part.id);
-            if part.default_name {
-                default_named.insert(part.id);
-            }
-            poses.push(PoseEntry {
-                id: part.id,
-                level: level.id,
-                target: level.target,
-                position: part.position,
-                yaw_rad: part.yaw_rad,
-            });
-        }
-
-        // Transition poses and per-level trees.
-        let positions: HashMap<NodeId, [f64; 3]> =
-            poses.iter().map(|pose| (pose.id, pose.position)).collect();
-        for level in levels.values_mut() {
-            level.poses.sort_unstable();
-            let designated = level_attrs
-                .get(&level.id)
-                .copied()
-                .flatten()
-                .filter(|pose| level.poses.binary_search(pose).is_ok());
-            let by_name = level
-                .poses
-                .iter()
-                .copied()
-                .find(|pose| default_named.contains(pose));
-            level.transition_pose = designated
-                .or(by_name)
-                .or_else(|| level.poses.first().copied());
-            let points: Vec<[f64; 3]> = level
-                .poses
-                .iter()
-                .filter_map(|pose| positions.get(pose).copied())
-                .filter(|position| finite(*position))
-                .collect();
-            if points.len() == level.poses.len() && !points.is_empty() {
-                level.tree = Some(ImmutableKdTree::new_from_slice(&points));
-            }
-        }
-
-        // Transition levels.
-        for target in targets.values_mut() {
-            target.levels.sort_unstable();
-            let designated = designated
-                .get(&target.id)
-                .copied()
-                .filter(|level| target.levels.binary_search(level).is_ok());
-            let lowest = target
-                .levels
-                .iter()
-                .filter_map(|id| levels.get(id))
-                .min_by_key(|level| (level.index != 0, level.index, level.id))
-                .map(|level| level.id);
-            target.transition_level = designated.or(lowest);
-        }
+        let features_by_class = features_by_class(feature_parts);
+        let mut targets = TargetTables::from_parts(target_parts);
+        let (mut levels, designated_poses) = levels_of(level_parts, &mut targets.entries)?;
+        let (mut poses, default_named) = poses_of(pose_parts, &mut levels)?;
+        transition_poses(&mut levels, &poses, &designated_poses, &default_named);
+        transition_levels(&mut targets, &levels);
 
         poses.sort_unstable_by_key(|pose| pose.id);
         let pose_slot = poses
@@ -493,10 +198,10 @@ impl PoseIndex {
             poses,
             pose_slot,
             levels,
-            targets,
-            target_names,
+            targets: targets.entries,
+            target_names: targets.names,
             features_by_class,
-            targets_by_class,
+            targets_by_class: targets.by_class,
         })
     }
 
@@ -723,5 +428,198 @@ impl PoseIndex {
         };
         ranked.sort_by(|(da, a), (db, b)| da.total_cmp(db).then(a.cmp(b)));
         ranked.into_iter().map(|(_, pose)| pose).collect()
+    }
+}
+
+/// The features the index keeps (finite positions), by class; a class is listed once it has one.
+fn features_by_class(groups: Vec<FeatureClassPart>) -> BTreeMap<String, Vec<FeatureEntry>> {
+    let mut features_by_class: BTreeMap<String, Vec<FeatureEntry>> = BTreeMap::new();
+    for group in groups {
+        let mut entries = group
+            .features
+            .into_iter()
+            .filter(|feature| finite(feature.position))
+            .map(|feature| FeatureEntry {
+                id: feature.id,
+                pose: feature.pose,
+                position: feature.position,
+            })
+            .peekable();
+        if entries.peek().is_some() {
+            features_by_class
+                .entry(group.class)
+                .or_default()
+                .extend(entries);
+        }
+    }
+    features_by_class
+}
+
+/// The targets and their name and class tables, with the transition levels they designate.
+struct TargetTables {
+    entries: BTreeMap<NodeId, TargetEntry>,
+    names: BTreeMap<String, Vec<NodeId>>,
+    by_class: BTreeMap<String, Vec<NodeId>>,
+    designated: HashMap<NodeId, NodeId>,
+}
+
+impl TargetTables {
+    fn from_parts(parts: Vec<TargetPart>) -> TargetTables {
+        let mut tables = TargetTables {
+            entries: BTreeMap::new(),
+            names: BTreeMap::new(),
+            by_class: BTreeMap::new(),
+            designated: HashMap::default(),
+        };
+        for part in parts {
+            if let Some(level) = part.transition_level {
+                tables.designated.insert(part.id, level);
+            }
+            tables
+                .names
+                .entry(part.name.clone())
+                .or_default()
+                .push(part.id);
+            tables
+                .by_class
+                .entry(part.class.clone())
+                .or_default()
+                .push(part.id);
+            tables.entries.insert(
+                part.id,
+                TargetEntry {
+                    id: part.id,
+                    name: part.name,
+                    class: part.class,
+                    position: part.position,
+                    transition_level: None,
+                    levels: Vec::new(),
+                },
+            );
+        }
+        tables
+    }
+}
+
+/// Levels by id.
+type Levels = HashMap<NodeId, LevelEntry>;
+/// The pose each level designates as its transition pose, by level.
+type DesignatedPoses = HashMap<NodeId, Option<NodeId>>;
+
+/// The levels, each listed under its target, and the pose each designates.
+fn levels_of(
+    parts: Vec<LevelPart>,
+    targets: &mut BTreeMap<NodeId, TargetEntry>,
+) -> Result<(Levels, DesignatedPoses)> {
+    let mut levels = HashMap::default();
+    let mut designated: HashMap<NodeId, Option<NodeId>> = HashMap::default();
+    for part in parts {
+        let Some(target) = part.target.and_then(|id| targets.get_mut(&id)) else {
+            return Err(PlanError::Inconsistent {
+                node_id: part.id,
+                reason: "a level whose target is not in the map".to_owned(),
+            });
+        };
+        target.levels.push(part.id);
+        designated.insert(part.id, part.designated_pose);
+        levels.insert(
+            part.id,
+            LevelEntry {
+                id: part.id,
+                target: target.id,
+                name: part.name,
+                index: part.index,
+                position: part.position,
+                transition_pose: None,
+                poses: Vec::new(),
+                tree: None,
+            },
+        );
+    }
+    Ok((levels, designated))
+}
+
+/// The poses, each listed under its level, and those named [`DEFAULT_TRANSITION_POSE_NAME`].
+fn poses_of(
+    parts: Vec<PosePart>,
+    levels: &mut HashMap<NodeId, LevelEntry>,
+) -> Result<(Vec<PoseEntry>, HashSet<NodeId>)> {
+    let mut poses = Vec::with_capacity(parts.len());
+    let mut default_named: HashSet<NodeId> = HashSet::default();
+    for part in parts {
+        let Some(level) = part.level.and_then(|id| levels.get_mut(&id)) else {
+            return Err(PlanError::Inconsistent {
+                node_id: part.id,
+                reason: "a pose whose level is not in the map".to_owned(),
+            });
+        };
+        level.poses.push(part.id);
+        if part.default_name {
+            default_named.insert(part.id);
+        }
+        poses.push(PoseEntry {
+            id: part.id,
+            level: level.id,
+            target: level.target,
+            position: part.position,
+            yaw_rad: part.yaw_rad,
+        });
+    }
+    Ok((poses, default_named))
+}
+
+/// Each level's transition pose (designated, else named, else lowest id) and its k-d tree.
+fn transition_poses(
+    levels: &mut HashMap<NodeId, LevelEntry>,
+    poses: &[PoseEntry],
+    designated: &HashMap<NodeId, Option<NodeId>>,
+    default_named: &HashSet<NodeId>,
+) {
+    let positions: HashMap<NodeId, [f64; 3]> =
+        poses.iter().map(|pose| (pose.id, pose.position)).collect();
+    for level in levels.values_mut() {
+        level.poses.sort_unstable();
+        let designated = designated
+            .get(&level.id)
+            .copied()
+            .flatten()
+            .filter(|pose| level.poses.binary_search(pose).is_ok());
+        let by_name = level
+            .poses
+            .iter()
+            .copied()
+            .find(|pose| default_named.contains(pose));
+        level.transition_pose = designated
+            .or(by_name)
+            .or_else(|| level.poses.first().copied());
+        let points: Vec<[f64; 3]> = level
+            .poses
+            .iter()
+            .filter_map(|pose| positions.get(pose).copied())
+            .filter(|position| finite(*position))
+            .collect();
+        if points.len() == level.poses.len() && !points.is_empty() {
+            level.tree = Some(ImmutableKdTree::new_from_slice(&points));
+        }
+    }
+}
+
+/// Each target's transition level: its designated one if it is a level of the target, else its
+/// level of index 0, else its lowest level.
+fn transition_levels(targets: &mut TargetTables, levels: &HashMap<NodeId, LevelEntry>) {
+    for target in targets.entries.values_mut() {
+        target.levels.sort_unstable();
+        let designated = targets
+            .designated
+            .get(&target.id)
+            .copied()
+            .filter(|level| target.levels.binary_search(level).is_ok());
+        let lowest = target
+            .levels
+            .iter()
+            .filter_map(|id| levels.get(id))
+            .min_by_key(|level| (level.index != 0, level.index, level.id))
+            .map(|level| level.id);
+        target.transition_level = designated.or(lowest);
     }
 }
