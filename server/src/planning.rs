@@ -101,11 +101,11 @@ impl PlannerRpc for PlannerService {
         let start = robot_pose_from_wire(&request.start, "start").in_request(MESSAGE)?;
         let kind = planner_from_wire(request.planner, "planner").in_request(MESSAGE)?;
         let options = options(request.max_distance_m, request.alternatives);
-        if kind != PlannerKind::Spade && options.alternatives > 0 {
+        if !kind.is_hierarchical() && options.alternatives > 0 {
             return Err(RpcError::invalid(
                 MESSAGE,
                 "alternatives",
-                "only the spade planner gives alternatives",
+                "only the spade and paper planners give alternatives",
             )
             .into());
         }

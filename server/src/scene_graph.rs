@@ -2,10 +2,12 @@
 
 use std::sync::Arc;
 
+use spade_model::read::SceneRead;
 use spade_model::{EdgeId, Layer, NodeId, Scope};
+use spade_planner::{MapWarning, PlanError, change_warnings};
 use spade_proto::convert::{
-    edge_from_wire, edge_to_wire, layer_from_wire, node_from_wire, node_to_wire, optional_id,
-    required_point, scope_from_wire,
+    edge_from_wire, edge_to_wire, layer_from_wire, map_warning_to_wire, node_from_wire,
+    node_to_wire, optional_id, required_point, scope_from_wire,
 };
 use spade_proto::v1::{self, batch_op::Op, scene_graph_server::SceneGraph};
 use spade_proto::{WireError, WireErrorKind};
@@ -137,6 +139,29 @@ fn page(
     Ok(list)
 }
 
+/// The warnings about what the revisions after `before` up to `after` touched (a batch's, and
+/// any that committed meanwhile); none when nothing changed. The batch is committed already: a
+/// failure to work them out is logged, not returned.
+fn batch_warnings(state: &State, before: u64, after: u64) -> Vec<MapWarning> {
+    if after <= before {
+        return Vec::new();
+    }
+    let scene = state.scene();
+    let warnings = scene
+        .changes_since(before)
+        .map_err(|error| PlanError::Scene {
+            source: Box::new(error),
+        })
+        .and_then(|changes| match changes {
+            Some(changes) => change_warnings(&scene, &changes),
+            None => Ok(Vec::new()),
+        });
+    warnings.unwrap_or_else(|error| {
+        tracing::warn!(%error, "the batch is committed; its map warnings could not be worked out");
+        Vec::new()
+    })
+}
+
 #[tonic::async_trait]
 impl SceneGraph for SceneGraphService {
     async fn apply_batch(
@@ -147,13 +172,15 @@ impl SceneGraph for SceneGraphService {
         let nodes = changes_nodes(&batch);
         let state = self.state.clone();
         let guard = state.write_guard();
-        let commit = blocking(move || {
+        let (commit, warnings) = blocking(move || {
             let _guard = guard;
+            let before = state.store.revision()?;
             let commit = state.store.apply(&batch)?;
             if nodes && commit.nodes_changed > 0 {
                 state.nodes_changed();
             }
-            Ok(commit)
+            let warnings = batch_warnings(&state, before, commit.revision);
+            Ok((commit, warnings))
         })
         .await?;
         tracing::debug!(revision = commit.revision, "batch applied");
@@ -161,6 +188,7 @@ impl SceneGraph for SceneGraphService {
             revision: commit.revision,
             nodes_changed: commit.nodes_changed as u64,
             edges_changed: commit.edges_changed as u64,
+            warnings: warnings.iter().map(map_warning_to_wire).collect(),
         }))
     }
 

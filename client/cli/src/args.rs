@@ -98,11 +98,11 @@ pub enum Command {
         from: [f64; 4],
         /// The goal.
         goal: String,
-        /// spade (hierarchical), flat (the whole original pose graph) or flat-subsampled (its
-        /// traversable edges only).
+        /// spade (exact and hierarchical), paper (the paper's walk: heuristic), flat (the whole
+        /// original pose graph) or flat-subsampled (its traversable edges only).
         #[arg(long, default_value = "spade")]
         planner: spade_planner::PlannerKind,
-        /// Also report this many next-best global routes (spade only).
+        /// Also report this many next-best global routes (spade and paper only).
         #[arg(long, default_value_t = 0)]
         alternatives: usize,
         /// The farthest the robot may be from every pose, metres.

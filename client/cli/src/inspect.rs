@@ -235,6 +235,12 @@ pub fn nodes(
 pub fn check(store: &Store, json: bool) -> Result<()> {
     let started = Instant::now();
     let report = store.check_consistency()?;
+    // Warnings are read only from a consistent store: an inconsistent one may not read.
+    let warnings = if report.is_consistent() {
+        spade_planner::map_warnings(store).context("working out the map's warnings")?
+    } else {
+        Vec::new()
+    };
     let seconds = started.elapsed().as_secs_f64();
     if json {
         let view = serde_json::json!({
@@ -243,6 +249,7 @@ pub fn check(store: &Store, json: bool) -> Result<()> {
             "edges": report.edges,
             "mismatches_per_index": report.mismatches_per_index,
             "problems": report.problems,
+            "warnings": warnings.iter().map(ToString::to_string).collect::<Vec<_>>(),
             "seconds": seconds,
         });
         println!("{}", serde_json::to_string_pretty(&view)?);
@@ -256,6 +263,9 @@ pub fn check(store: &Store, json: bool) -> Result<()> {
         }
         for problem in &report.problems {
             println!("  problem: {problem}");
+        }
+        for warning in &warnings {
+            println!("  warning: {warning}");
         }
     }
     if !report.is_consistent() {

@@ -82,3 +82,34 @@ fn wire_start_field(field: &str) -> String {
         axis => format!("position.{axis}"),
     }
 }
+
+/// A wire map warning.
+pub fn map_warning_to_wire(warning: &p::MapWarning) -> v1::MapWarning {
+    use v1::MapWarningKind as K;
+    let (kind, node_id, other_id, pieces) = match warning {
+        p::MapWarning::LevelInPieces {
+            level,
+            target,
+            pieces,
+        } => (
+            K::LevelInPieces,
+            level.0,
+            target.0,
+            u32::try_from(*pieces).unwrap_or(u32::MAX),
+        ),
+        p::MapWarning::LevelWithoutPoses { level, target } => {
+            (K::LevelWithoutPoses, level.0, target.0, 0)
+        }
+        p::MapWarning::TargetWithoutPoses { target } => (K::TargetWithoutPoses, target.0, 0, 0),
+        p::MapWarning::CrossingWithoutTargetEdge { a, b } => {
+            (K::CrossingWithoutTargetEdge, a.0, b.0, 0)
+        }
+    };
+    v1::MapWarning {
+        kind: kind.into(),
+        node_id,
+        other_id,
+        pieces,
+        message: warning.to_string(),
+    }
+}

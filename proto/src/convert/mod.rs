@@ -35,7 +35,7 @@ pub use enums::{
     planner_to_wire, status_from_wire,
 };
 #[cfg(feature = "model")]
-pub use failures::plan_failure;
+pub use failures::{map_warning_to_wire, plan_failure};
 #[cfg(feature = "model")]
 pub use geometry::{
     aabb_from_wire, point_from_wire, point_to_wire, points_from_wire, required_point,

@@ -112,6 +112,7 @@ mod planner;
 mod resolve;
 mod route;
 mod search;
+mod warnings;
 
 pub use flat::FlatGraph;
 pub use goal::{Goal, GoalParseError, MAX_GOAL_BYTES, parse_goal};
@@ -128,6 +129,7 @@ pub use overlay::{
 pub use planner::{MAX_ALTERNATIVES, PlanOptions, Planner, PlannerKind, UnknownPlanner};
 pub use resolve::{NameKind, Terminal, resolve, terminal_poses};
 pub use route::{GlobalRoute, Route, RoutePose, Segment, Step, StepStats, Touched};
+pub use warnings::{MapWarning, change_warnings, map_warnings};
 
 /// What planning can fail with.
 #[derive(Debug, thiserror::Error)]

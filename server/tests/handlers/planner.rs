@@ -67,7 +67,7 @@ async fn plan_refuses_with_the_code_and_typed_failure_of_what_is_wrong() {
     refused(
         planner.plan(Request::new(flat_alternatives)).await,
         Code::InvalidArgument,
-        "spade.v1.PlanRequest.alternatives: only the spade planner gives alternatives",
+        "spade.v1.PlanRequest.alternatives: only the spade and paper planners give alternatives",
     );
     let far = v1::PlanRequest {
         start: Some(pose_at([1e5, 1e5, 0.0])),

@@ -10,4 +10,5 @@ mod regressions;
 mod replanning;
 mod support;
 mod walk;
+mod warnings;
 mod yen;
