@@ -69,3 +69,145 @@ pub fn save_overlay(store: &Store, overlay: &Overlay) {
         tracing::warn!(%error, "cannot store the overlay; the next open builds it again");
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use spade_model::read::StatusWrite;
+    use spade_model::{Edge, EdgeId, NodeId, Relation, RelationKind, TraversalStatus};
+    use spade_sim::{City, IrregularConfig};
+    use spade_storage::WriteBatch;
+
+    use super::*;
+
+    /// An irregular city (Level-0s in pieces, crossings without Target-Target edges) in a store.
+    fn stored_city(dir: &std::path::Path) -> (City, Store) {
+        let city = City::irregular(&IrregularConfig {
+            targets: 30,
+            seed: 9,
+            extra_edges: 1,
+        });
+        let store = spade_migrations::open(dir).expect("a new store");
+        let mut batch = WriteBatch::new("fixture");
+        for node in &city.nodes {
+            batch.upsert_node(node.clone());
+        }
+        for edge in &city.edges {
+            batch.upsert_edge(edge.clone());
+        }
+        store.apply(&batch).expect("the city commits");
+        (city, store)
+    }
+
+    fn rebuilt(store: &Store) -> OverlayParts {
+        Overlay::build(store).expect("builds").0.to_parts()
+    }
+
+    #[test]
+    fn the_stored_overlay_is_read_as_is_then_customised_where_the_store_changed() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let (city, store) = stored_city(dir.path());
+        let (built, source) = load_or_build_overlay(&store).expect("built");
+        assert_eq!(source, OverlaySource::Built);
+        let (again, source) = load_or_build_overlay(&store).expect("read");
+        assert_eq!(source, OverlaySource::Stored);
+        assert_eq!(again.to_parts(), built.to_parts());
+
+        // A status write, a cost change and a new crossing: the stored copy is stale.
+        let traversable: Vec<&Edge> = city
+            .edges
+            .iter()
+            .filter(|edge| edge.relation.kind() == RelationKind::Traversable)
+            .collect();
+        store
+            .set_edge_statuses(&[StatusWrite {
+                edge_id: traversable[3].id,
+                status: TraversalStatus::Blocked,
+                reason: "test",
+            }])
+            .expect("a status write");
+        let mut batch = WriteBatch::new("fixture");
+        let mut cheaper = traversable[7].clone();
+        if let Relation::Traversable { cost, .. } = &mut cheaper.relation {
+            *cost *= 0.5;
+        }
+        batch.upsert_edge(cheaper);
+        let poses: Vec<NodeId> = city
+            .nodes
+            .iter()
+            .filter(|node| node.layer() == spade_model::Layer::Pose)
+            .map(|node| node.id)
+            .collect();
+        batch.upsert_edge(Edge::new(
+            EdgeId(city.edges.len() as u64 + 1),
+            poses[0],
+            poses[poses.len() - 1],
+            Relation::traversable(500.0),
+        ));
+        store.apply(&batch).expect("a batch");
+        let (updated, source) = load_or_build_overlay(&store).expect("updated");
+        assert!(
+            matches!(source, OverlaySource::Updated { cells } if cells > 0 && cells < 30),
+            "{source:?}"
+        );
+        assert_eq!(updated.revision(), store.revision().expect("readable"));
+        assert_eq!(updated.to_parts(), rebuilt(&store));
+        save_overlay(&store, &updated);
+
+        // A new pose joined to a street pose, and an edge removed.
+        let street = city
+            .nodes
+            .iter()
+            .find(|node| node.layer() == spade_model::Layer::Pose)
+            .expect("a pose");
+        let pose = spade_model::Node::pose(
+            NodeId(city.nodes.len() as u64 + 100),
+            street.parent.expect("a level"),
+            "added",
+            [
+                street.position[0] + 2.0,
+                street.position[1],
+                street.position[2],
+            ],
+            0.0,
+        );
+        let mut batch = WriteBatch::new("fixture");
+        batch.upsert_node(pose.clone());
+        batch.upsert_edge(Edge::new(
+            EdgeId(city.edges.len() as u64 + 2),
+            pose.id,
+            street.id,
+            Relation::traversable(2.0),
+        ));
+        batch.delete_edge(traversable[11].id);
+        store.apply(&batch).expect("a batch");
+        let (updated, source) = load_or_build_overlay(&store).expect("updated");
+        assert!(
+            matches!(source, OverlaySource::Updated { .. }),
+            "{source:?}"
+        );
+        assert_eq!(updated.to_parts(), rebuilt(&store));
+    }
+
+    #[test]
+    fn a_damaged_or_foreign_stored_overlay_is_built_again() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let (_, store) = stored_city(dir.path());
+        let (built, _) = load_or_build_overlay(&store).expect("built");
+        // Not an overlay at all under the overlay's name.
+        store
+            .put_derived(&overlay_name(), built.revision(), &vec![1u64, 2, 3])
+            .expect("written");
+        let (again, source) = load_or_build_overlay(&store).expect("rebuilt");
+        assert_eq!(source, OverlaySource::Built);
+        assert_eq!(again.to_parts(), built.to_parts());
+        // An overlay of a later revision than the store's (a store restored from a backup).
+        let mut later = built.to_parts();
+        later.revision += 10;
+        store
+            .put_derived(&overlay_name(), later.revision, &later)
+            .expect("written");
+        let (again, _) = load_or_build_overlay(&store).expect("rebuilt");
+        assert_eq!(again.revision(), store.revision().expect("readable"));
+        assert_eq!(again.to_parts(), built.to_parts());
+    }
+}

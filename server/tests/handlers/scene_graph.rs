@@ -67,6 +67,55 @@ async fn apply_batch_commits_a_new_revision_or_refuses_the_whole_batch() {
 }
 
 #[tokio::test]
+async fn apply_batch_warns_of_a_new_target_without_poses_and_commits_it() {
+    let fixture = Fixture::new();
+    let service = &fixture.services.scene_graph;
+    let mut kiosk = fixture.targets()[0].clone();
+    kiosk.id = spade_model::NodeId(fixture.free_id());
+    kiosk.name = "empty-kiosk".to_owned();
+    kiosk.fields = spade_model::LayerFields::Target {
+        inspection: spade_model::InspectionStatus::Pending,
+        transition_level: None,
+    };
+    let level = spade_model::Node::level(
+        spade_model::NodeId(kiosk.id.0 + 1),
+        kiosk.id,
+        "level-0",
+        0,
+        kiosk.position,
+    );
+    let committed = answer(
+        service
+            .apply_batch(batch(vec![
+                Op::UpsertNode(node_to_wire(&kiosk)),
+                Op::UpsertNode(node_to_wire(&level)),
+            ]))
+            .await,
+        "a target with an empty level",
+    );
+    assert_eq!(committed.nodes_changed, 2);
+    let kinds: Vec<(i32, u64, u64)> = committed
+        .warnings
+        .iter()
+        .map(|warning| (warning.kind, warning.node_id, warning.other_id))
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            (
+                v1::MapWarningKind::LevelWithoutPoses as i32,
+                level.id.0,
+                kiosk.id.0
+            ),
+            (v1::MapWarningKind::TargetWithoutPoses as i32, kiosk.id.0, 0),
+        ],
+        "{:?}",
+        committed.warnings
+    );
+    assert!(committed.warnings[0].message.contains("has no pose"));
+}
+
+#[tokio::test]
 async fn get_node_and_get_edge_answer_what_is_stored_or_not_found() {
     let fixture = Fixture::new();
     let service = &fixture.services.scene_graph;
