@@ -125,6 +125,8 @@ pub struct Report {
     pub projection_vs_filter: Vec<ProjectionRow>,
     /// Planner: one row per city and planner.
     pub planner: Vec<planner::PlannerRow>,
+    /// Planner: the exact planner's customisation, one row per city.
+    pub customise: Vec<planner::CustomiseRow>,
     /// The mission.
     pub mission: Option<mission::MissionReport>,
     /// The peers.
@@ -145,6 +147,7 @@ impl Report {
             open_and_project: Vec::new(),
             projection_vs_filter: Vec::new(),
             planner: Vec::new(),
+            customise: Vec::new(),
             mission: None,
             peers: None,
             cold_start: None,
@@ -172,7 +175,7 @@ pub fn run(quick: bool, suite: Suite, work: &Path, out: Option<&Path>) -> Result
                 report.open_and_project = storage.open_and_project;
                 report.projection_vs_filter = storage.projection_vs_filter;
             }
-            Suite::Planner => report.planner = planner::run(&sizes)?,
+            Suite::Planner => (report.planner, report.customise) = planner::run(&sizes)?,
             Suite::Mission => mission_suite(&sizes, out, &mut report)?,
             Suite::Peers => peers_suite(&sizes, work, out, &mut report)?,
             Suite::Cold => report.cold_start = Some(cold::run(&sizes, work)?),

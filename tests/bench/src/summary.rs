@@ -130,20 +130,53 @@ fn planner(md: &mut String, report: &Report) {
     if !report.planner.is_empty() {
         let _ = writeln!(
             md,
-            "## Planner (cross-city queries)\n\n| targets | K | planner | median µs | p90 µs | edges exposed | cost ratio (median / max) |\n|--:|--:|---|--:|--:|--:|--:|"
+            "## Planner (cross-city queries)\n\n| city | targets | K | planner | answered | median µs | p90 µs | x flat-subsampled | edges exposed | cost ratio (median / max) |\n|---|--:|--:|---|--:|--:|--:|--:|--:|--:|"
         );
         for row in &report.planner {
+            let subsampled = report.planner.iter().find(|other| {
+                other.planner == "flat-subsampled"
+                    && (other.city, other.targets, other.extra_edges)
+                        == (row.city, row.targets, row.extra_edges)
+            });
+            let speedup = subsampled.map_or(f64::NAN, |other| other.median_us / row.median_us);
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {:.0} | {:.0} | {} | {:.3} / {:.3} |",
+                "| {} | {} | {} | {} | {}/{} | {:.0} | {:.0} | {:.1} | {} | {:.3} / {:.3} |",
+                row.city,
                 row.targets,
                 row.extra_edges,
                 row.planner,
+                row.answered,
+                row.queries,
                 row.median_us,
                 row.p90_us,
+                speedup,
                 row.median_edges_exposed,
                 row.median_cost_ratio,
                 row.max_cost_ratio
+            );
+        }
+        md.push('\n');
+    }
+    if !report.customise.is_empty() {
+        let _ = writeln!(
+            md,
+            "## Customising the exact planner's overlay\n\n| city | targets | K | overlay nodes | crossing arcs | every cell s | status writes | after one: p50 µs | p90 µs | cells |\n|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|"
+        );
+        for row in &report.customise {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {:.2} | {} | {:.0} | {:.0} | {} |",
+                row.city,
+                row.targets,
+                row.extra_edges,
+                row.overlay_nodes,
+                row.overlay_arcs,
+                row.build_s,
+                row.status_writes,
+                row.status_write_p50_us,
+                row.status_write_p90_us,
+                row.status_write_cells
             );
         }
         md.push('\n');
