@@ -360,20 +360,16 @@ impl ExactState {
                         cost_m: self.overlay.distance(node) - self.overlay.distance(from),
                     });
                 }
-                Via::Crossing { arc, .. } => {
-                    let arc = arc as usize;
-                    let (Some(&edge), Some(&cost_m), Some(&passable)) = (
-                        overlay.nodes.edges.get(arc),
-                        overlay.nodes.base.get(arc),
-                        overlay.nodes.passable.get(arc),
-                    ) else {
-                        return Err(broken());
-                    };
+                Via::Crossing { from, arc } => {
+                    let from_cell = overlay.nodes.cell_of(from).ok_or_else(broken)?;
+                    let crossing = overlay
+                        .crossing(from_cell, arc as usize)
+                        .ok_or_else(broken)?;
                     pieces.push(Piece::Cross(Hop {
                         pose: NodeId(*cell.graph.node_ids.get(index as usize).ok_or_else(broken)?),
-                        edge: EdgeId(edge),
-                        cost_m,
-                        passable: passable.is_finite(),
+                        edge: EdgeId(crossing.edge),
+                        cost_m: crossing.weight,
+                        passable: crossing.is_passable(),
                     }));
                 }
             }

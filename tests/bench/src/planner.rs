@@ -339,6 +339,9 @@ impl KindRun {
         self.ratios
             .push(route.cost_m / optimum.max(f64::MIN_POSITIVE));
         for _ in 0..repetitions {
+            // Each repetition searches: the exact planner would answer a plan from a pose of
+            // its last route to the same goal with the rest of that route.
+            planner.forget_last_route();
             let started = Instant::now();
             let again = planner.plan(scene, query.start, &query.goal, options)?;
             self.times.push(started.elapsed());

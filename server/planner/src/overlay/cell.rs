@@ -35,6 +35,14 @@ impl CrossArc {
     pub fn is_passable(&self) -> bool {
         passable_status(self.status)
     }
+
+    /// Its cost over `weights`: infinite if it is Blocked and only passable edges count.
+    pub(crate) fn weight_over(&self, weights: super::search::Weights) -> f64 {
+        match weights {
+            super::search::Weights::Current if !self.is_passable() => f64::INFINITY,
+            super::search::Weights::Current | super::search::Weights::Base => self.weight,
+        }
+    }
 }
 
 /// A target as a cell of the overlay.
@@ -61,7 +69,8 @@ pub struct Cell {
     pub passable: Vec<f64>,
     /// Per arc: its weight if it may be used with any status (finite, `>= 0`), else infinity.
     pub base: Vec<f64>,
-    /// Crossing arcs out of the cell, by (other target, edge id).
+    /// Crossing arcs out of the cell, by (node index of their end here, edge id): the order of
+    /// the overlay node graph's arcs out of this cell.
     pub crossings: Vec<CrossArc>,
     /// Node indexes of the boundary poses, ascending.
     pub boundary: Vec<u32>,
@@ -183,13 +192,13 @@ impl Cell {
         let base = arc_weights(&graph, false);
 
         crossings.retain(|arc| usable_weight(arc.weight) && pose_index(arc.from).is_some());
-        crossings.sort_unstable_by_key(|arc| (arc.to_target, arc.edge));
+        // By tail pose, then edge: the order of the node graph's arcs out of this cell.
+        crossings.sort_unstable_by_key(|arc| (pose_index(arc.from), arc.edge));
         crossings.dedup_by_key(|arc| arc.edge);
         let mut boundary: Vec<u32> = crossings
             .iter()
             .filter_map(|arc| pose_index(arc.from))
             .collect();
-        boundary.sort_unstable();
         boundary.dedup();
 
         let clique = clique_of(&graph, &passable, &boundary, search);

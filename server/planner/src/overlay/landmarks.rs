@@ -221,14 +221,19 @@ fn pieces(overlay: &Overlay) -> Vec<(u32, usize)> {
     };
     for node in 0..nodes {
         let Ok(node) = u32::try_from(node) else { break };
+        let Some(cell) = graph.cell_of(node) else {
+            continue;
+        };
         for arc in graph.arcs(node) {
-            if let (Some(&head), Some(weight)) = (graph.heads.get(arc), graph.base.get(arc))
-                && weight.is_finite()
+            if let (Some(&head), Some(crossing)) =
+                (graph.heads.get(arc), overlay.crossing(cell, arc))
+                && head != super::NO_NODE
+                && crossing.weight_over(Weights::Base).is_finite()
             {
                 join(&mut parent, node, head);
             }
         }
-        if let (Some(cell), Some(slot)) = (graph.cell_of(node), graph.slot_of(node))
+        if let Some(slot) = graph.slot_of(node)
             && let Some(row) = overlay.clique_row(cell, slot as usize, Weights::Base)
         {
             let first = graph.first_of(cell);

@@ -47,15 +47,15 @@ pub struct NodeGraph {
     pub cell: Vec<u32>,
     /// Per node, its arcs: `offsets[node]..offsets[node + 1]`.
     pub offsets: Vec<u32>,
-    /// Per arc, its head node.
+    /// Per arc, its head node ([`NO_NODE`] if its far end is no boundary pose).
     pub heads: Vec<u32>,
-    /// Per arc, its cost if passable now, else infinity.
-    pub passable: Vec<f64>,
-    /// Per arc, its cost whatever its status.
-    pub base: Vec<f64>,
     /// Per arc, its edge id.
     pub edges: Vec<u64>,
 }
+
+/// The head of an arc whose far end is not a boundary pose of a cell (never the case for a
+/// consistent overlay; such an arc is never searched over).
+pub const NO_NODE: u32 = u32::MAX;
 
 impl NodeGraph {
     /// Number of overlay nodes.
@@ -91,16 +91,18 @@ impl NodeGraph {
         }
     }
 
-    pub(crate) fn weight(&self, arc: usize, weights: Weights) -> Option<&f64> {
-        match weights {
-            Weights::Current => self.passable.get(arc),
-            Weights::Base => self.base.get(arc),
-        }
+    /// The first arc of a cell's nodes: a cell's arcs are those of its nodes, contiguous, in
+    /// the order of its [`Cell::crossings`].
+    pub(crate) fn first_arc_of(&self, cell: u32) -> usize {
+        self.offsets
+            .get(self.first_of(cell) as usize)
+            .map_or(usize::MAX, |arc| *arc as usize)
     }
 
-    /// Numbers the boundary poses of `cells` and joins them by their crossing arcs (an arc
-    /// whose far end is not a boundary pose of a cell is left out: it cannot be, since both
-    /// ends' cells read the same crossing scope).
+    /// Numbers the boundary poses of `cells` and joins them by their crossing arcs, each cell's
+    /// arcs in the order of its crossings (an arc whose far end is not a boundary pose of a cell
+    /// gets the head [`NO_NODE`]: it cannot happen, since both ends' cells read the same
+    /// crossing scope, and the arc keeps its place so that the order holds).
     fn build(cells: &[Arc<Cell>]) -> NodeGraph {
         let mut first = Vec::with_capacity(cells.len() + 1);
         let mut cell_of = Vec::new();
@@ -122,25 +124,17 @@ impl NodeGraph {
             let slot = cell.slot_of(cell.index_of(pose)?)?;
             Some(first.get(index)? + u32::try_from(slot).ok()?)
         };
-        // Arcs grouped by tail node: each cell's crossings, ordered by tail slot.
-        let mut arcs: Vec<(u32, u32, f64, f64, u64)> = Vec::new();
+        // Each cell's crossings are sorted by tail slot, then edge: the node graph's arc order.
+        let mut arcs: Vec<(u32, u32, u64)> = Vec::new();
         for cell in cells {
             for arc in &cell.crossings {
-                let (Some(tail), Some(head)) = (
-                    node_of(cell.target, arc.from),
-                    node_of(arc.to_target, arc.to),
-                ) else {
+                let Some(tail) = node_of(cell.target, arc.from) else {
                     continue;
                 };
-                let passable = if arc.is_passable() {
-                    arc.weight
-                } else {
-                    f64::INFINITY
-                };
-                arcs.push((tail, head, passable, arc.weight, arc.edge));
+                let head = node_of(arc.to_target, arc.to).unwrap_or(NO_NODE);
+                arcs.push((tail, head, arc.edge));
             }
         }
-        arcs.sort_unstable_by_key(|arc| (arc.0, arc.4));
         let mut offsets = vec![0u32; total as usize + 1];
         for arc in &arcs {
             if let Some(count) = offsets.get_mut(arc.0 as usize + 1) {
@@ -155,9 +149,7 @@ impl NodeGraph {
             cell: cell_of,
             offsets,
             heads: arcs.iter().map(|arc| arc.1).collect(),
-            passable: arcs.iter().map(|arc| arc.2).collect(),
-            base: arcs.iter().map(|arc| arc.3).collect(),
-            edges: arcs.iter().map(|arc| arc.4).collect(),
+            edges: arcs.iter().map(|arc| arc.2).collect(),
         }
     }
 }
@@ -253,6 +245,15 @@ impl Overlay {
         self.cells.get(index as usize).map(Arc::as_ref)
     }
 
+    /// The crossing arc `arc` of the node graph, out of a node of `cell`.
+    pub(crate) fn crossing(&self, cell: u32, arc: usize) -> Option<&CrossArc> {
+        let first = self.nodes.first_arc_of(cell);
+        self.cells
+            .get(cell as usize)?
+            .crossings
+            .get(arc.checked_sub(first)?)
+    }
+
     /// One row of a cell's clique (current or base), by boundary slot.
     pub(crate) fn clique_row(&self, cell: u32, slot: usize, weights: Weights) -> Option<&[f64]> {
         let cell = self.cells.get(cell as usize)?;
@@ -323,23 +324,35 @@ impl Overlay {
 
     /// The overlay of `cells`, numbered and with its landmarks (those of `keep` when given).
     fn assemble(revision: u64, cells: Vec<Arc<Cell>>, keep: Option<Arc<Landmarks>>) -> Overlay {
-        let level_cell = cells
-            .iter()
-            .enumerate()
-            .flat_map(|(index, cell)| {
-                let index = u32::try_from(index).unwrap_or(u32::MAX);
-                cell.levels.iter().map(move |level| (*level, index))
-            })
-            .collect();
-        let nodes = Arc::new(NodeGraph::build(&cells));
+        Overlay::assemble_from(revision, cells, Kept::default().with_landmarks(keep))
+    }
+
+    /// The overlay of `cells` with what `kept` carries over from the previous one (what a
+    /// change did not touch), the rest computed.
+    fn assemble_from(revision: u64, cells: Vec<Arc<Cell>>, kept: Kept) -> Overlay {
+        let level_cell = kept.level_cell.unwrap_or_else(|| {
+            Arc::new(
+                cells
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(index, cell)| {
+                        let index = u32::try_from(index).unwrap_or(u32::MAX);
+                        cell.levels.iter().map(move |level| (*level, index))
+                    })
+                    .collect(),
+            )
+        });
+        let nodes = kept
+            .nodes
+            .unwrap_or_else(|| Arc::new(NodeGraph::build(&cells)));
         let mut overlay = Overlay {
             revision,
             cells,
-            level_cell: Arc::new(level_cell),
+            level_cell,
             nodes,
             landmarks: Arc::new(Landmarks::default()),
         };
-        overlay.landmarks = match keep {
+        overlay.landmarks = match kept.landmarks {
             Some(landmarks) => landmarks,
             None => Arc::new(Landmarks::compute(&overlay, &mut OverlaySearch::default())),
         };
@@ -427,7 +440,13 @@ impl Overlay {
         let mut search = Search::default();
         let mut cells: Vec<Arc<Cell>> = Vec::with_capacity(targets.len());
         let mut customised = Customised::default();
-        let mut structure_changed = dirty.targets && targets.len() != self.cells.len();
+        let same_targets = targets.len() == self.cells.len()
+            && targets
+                .iter()
+                .zip(&self.cells)
+                .all(|(target, cell)| *target == cell.target);
+        let mut structure_changed = !same_targets;
+        let mut levels_changed = !same_targets;
         for target in &targets {
             let previous = self
                 .cell_index(NodeId(*target))
@@ -462,14 +481,20 @@ impl Overlay {
                     || previous.base_clique != cell.base_clique
                     || base_crossings_differ(previous, &cell)
             });
-            let renumber = previous.is_none_or(|previous| previous.boundary != cell.boundary);
-            customised.renumbered |= renumber;
+            customised.renumbered |= previous.is_none_or(|previous| {
+                previous.boundary != cell.boundary || crossing_ends_differ(previous, &cell)
+            });
+            levels_changed |= previous.is_none_or(|previous| previous.levels != cell.levels);
             cells.push(Arc::new(cell));
         }
-        customised.renumbered |= structure_changed && dirty.targets;
+        customised.renumbered |= !same_targets;
         customised.landmarks = structure_changed;
-        let keep = (!structure_changed).then(|| self.landmarks.clone());
-        let overlay = Overlay::assemble(changes.revision, cells, keep);
+        let kept = Kept {
+            landmarks: (!structure_changed).then(|| self.landmarks.clone()),
+            nodes: (!customised.renumbered).then(|| self.nodes.clone()),
+            level_cell: (!levels_changed).then(|| self.level_cell.clone()),
+        };
+        let overlay = Overlay::assemble_from(changes.revision, cells, kept);
         Ok((overlay, customised))
     }
 
@@ -674,6 +699,30 @@ fn merged_level_scopes(
         .into_iter()
         .filter(|(a, b)| has(*a) && has(*b))
         .collect()
+}
+
+/// What an update carries over from the overlay it updates.
+#[derive(Default)]
+struct Kept {
+    landmarks: Option<Arc<Landmarks>>,
+    nodes: Option<Arc<NodeGraph>>,
+    level_cell: Option<Arc<HashMap<u64, u32>>>,
+}
+
+impl Kept {
+    fn with_landmarks(mut self, landmarks: Option<Arc<Landmarks>>) -> Kept {
+        self.landmarks = landmarks;
+        self
+    }
+}
+
+/// Whether two versions of a cell differ in their crossings' edges or ends (what numbers the
+/// node graph's arcs), costs and statuses aside.
+fn crossing_ends_differ(a: &Cell, b: &Cell) -> bool {
+    a.crossings.len() != b.crossings.len()
+        || a.crossings.iter().zip(&b.crossings).any(|(x, y)| {
+            (x.edge, x.from, x.to_target, x.to) != (y.edge, y.from, y.to_target, y.to)
+        })
 }
 
 /// Whether two versions of a cell differ in their crossings' ends or costs (statuses aside).

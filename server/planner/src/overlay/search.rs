@@ -223,13 +223,17 @@ impl OverlaySearch {
             }
             // Over the crossing edges, into other cells.
             let arcs = graph.arcs(node);
+            let first_arc = graph.first_arc_of(cell);
             counters.relaxed += arcs.len() as u64;
-            for arc in arcs {
-                let (Some(&head), Some(&weight)) =
-                    (graph.heads.get(arc), graph.weight(arc, weights))
-                else {
+            let crossings = overlay
+                .cell(cell)
+                .and_then(|cell| cell.crossings.get(arcs.start.checked_sub(first_arc)?..))
+                .unwrap_or(&[]);
+            for (arc, crossing) in arcs.zip(crossings) {
+                let Some(&head) = graph.heads.get(arc) else {
                     continue;
                 };
+                let weight = crossing.weight_over(weights);
                 if !weight.is_finite() {
                     continue;
                 }

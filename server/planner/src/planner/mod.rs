@@ -308,6 +308,12 @@ impl Planner {
         &self.index
     }
 
+    /// Forgets the last exact route, so that the next plan searches again even from a pose of
+    /// it to the same goal (a benchmark timing the search does this before each plan).
+    pub fn forget_last_route(&mut self) {
+        self.memo = None;
+    }
+
     /// Plans on `overlay` from now on if it is newer than the planner's own (another planner
     /// brought it up to date first), so that a write is customised once.
     pub fn adopt_overlay(&mut self, overlay: &Arc<Overlay>) {
