@@ -25,6 +25,21 @@ pub enum NavigationError {
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    /// A status write was committed (every read saw it, the route given after it included) but
+    /// the flush meant to make it durable failed: a restart may lose it. The writer's error is
+    /// the source.
+    #[error(
+        "the status write of revision {revision} (edge {edge_id}) was committed but not made durable"
+    )]
+    NotDurable {
+        /// The revision the write created.
+        revision: u64,
+        /// The first edge it wrote.
+        edge_id: EdgeId,
+        /// The writer's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// The session has ended (reached or unreachable): start a new one for a new goal.
     #[error("the navigation session has ended: {outcome}")]
     Ended {

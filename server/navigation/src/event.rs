@@ -4,6 +4,7 @@ use std::fmt;
 use std::time::Instant;
 
 use spade_model::{EdgeId, NodeId};
+use spade_planner::Step;
 
 /// What happened.
 #[derive(Clone, Debug, PartialEq)]
@@ -30,13 +31,16 @@ pub enum EventKind {
         /// The pose edge marked Blocked.
         blocked_edge: EdgeId,
     },
-    /// The local layers had no way around: the segment's Target-Target edge was marked Blocked
-    /// and the route replanned on the global layer from the current target.
+    /// The local layers had no way around: the whole route was replanned from the robot (with
+    /// the paper's walk, after the segment's Target-Target edge was marked Blocked, from the
+    /// current target on the global layer).
     GlobalReplan {
         /// The pose edge marked Blocked first, if the repair started from one.
         blocked_pose_edge: Option<EdgeId>,
-        /// The Target-Target edge marked Blocked (none for the terminal segment, which has no
-        /// Target-Target edge).
+        /// The Target-Target edge marked Blocked: only by a planner that routes on the target
+        /// graph (the paper's walk; none for the terminal segment, which has no Target-Target
+        /// edge), or when the edge itself was reported blocked. The exact planner routes on pose
+        /// edges alone, and two targets may still be joined by other crossings, so it marks none.
         blocked_target_edge: Option<EdgeId>,
     },
     /// The robot was localised at the goal's terminal pose.
@@ -94,7 +98,10 @@ pub struct EventTiming {
     /// Geometric detour searches in the local voxel map (a failed one precedes every replan
     /// of an obstruction).
     pub detour_micros: u64,
-    /// Durable status writes (on a store: one committed, flushed batch each).
+    /// Status writes: committing them (on a store one batch each, visible to every read). The
+    /// flush that makes a write the robot's route follows from durable runs beside the event and
+    /// is not in it ([`PendingDurable::wait`](crate::PendingDurable::wait) times it); a write no
+    /// route follows from is durable here.
     pub write_micros: u64,
     /// Planner calls, failed ones included: reading the local graphs and searching them.
     pub plan_micros: u64,
@@ -130,4 +137,14 @@ pub struct Event {
     pub micros: u64,
     /// Where `micros` went.
     pub timing: EventTiming,
+    /// The revision of the status write this event follows from, when the write was committed
+    /// (every read, the event's plans included, sees it) but not yet known durable as the event
+    /// was logged: the route is given to the robot at once, and the host waits for the write
+    /// ([`Navigation::take_pending_durable`](crate::Navigation::take_pending_durable)) and says
+    /// when it is durable. `None` when the event wrote nothing.
+    pub pending_durable: Option<u64>,
+    /// The planner steps of the event's plans that returned a route, in order: a search shows
+    /// its steps ([`Step::Cells`] and [`Step::Overlay`] for the exact planner), a plan that
+    /// reused the rest of the previous route only [`Step::Unpack`].
+    pub plan_steps: Vec<Step>,
 }

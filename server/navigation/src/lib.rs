@@ -4,7 +4,8 @@
 //! Pure: no I/O, no async. The session owns a [`Planner`](spade_planner::Planner) and the
 //! local [`OccupancyMap`](spade_geometry::OccupancyMap); the scene is passed to each call and
 //! every status change goes through [`SceneWrite`](spade_model::read::SceneWrite), so on a
-//! store each is a durable, versioned write with its reason.
+//! store each is a versioned write with its reason, made durable beside the route it leads to
+//! (below).
 //!
 //! # The cascade
 //!
@@ -20,20 +21,35 @@
 //!    Found: the pose edge is marked Blocked (the reason names the obstruction) and the new
 //!    segment taken ([`EventKind::LocalReplan`]).
 //! 3. **Global replan**: else (no local route into that target, or this is the terminal
-//!    segment) the pose edge and the segment's Target-Target edge are marked Blocked together
-//!    and the route replanned on `G_T` from the current target to the goal; only the new
-//!    route's first segment's local graphs are loaded, the later ones as the robot advances
-//!    ([`EventKind::GlobalReplan`]). No route: [`EventKind::Unreachable`] with every edge the
-//!    session blocked.
+//!    segment) the pose edge is marked Blocked and the whole route replanned from the robot
+//!    ([`EventKind::GlobalReplan`]); only the new route's first segment's local graphs are
+//!    unpacked, the later ones as the robot advances. No route: [`EventKind::Unreachable`]
+//!    with every edge the session blocked.
+//!    * With the exact planner (kind `spade`, the default) the replan is exact from here and
+//!      the pose edge is the only write (`blocked_target_edge: None`): the exact planner routes
+//!      on pose edges alone, and a Target-Target edge marked Blocked would often be false (the
+//!      two targets may still be joined by other crossings, from another piece of a Level-0).
+//!      The flat baselines do the same.
+//!    * With the paper's walk (kind `paper`), which routes on the target graph, the segment's
+//!      Target-Target edge is marked Blocked with the pose edge, in the same write, and the
+//!      route replanned on `G_T` from the current target.
 //!
-//! Each decision is one durable, versioned write ([`SceneWrite::set_edge_statuses`](spade_model::read::SceneWrite::set_edge_statuses):
-//! on a store one committed, flushed batch), made before the robot is given the new route:
-//! the pose edge alone for a local replan, both edges, each with its reason, for a global one.
-//! (The terminal segment has no Target-Target edge: its pose edge is written before its
-//! replan, which is a plan to the goal.)
+//! # Writes and durability
+//!
+//! Each decision is one versioned write ([`SceneWrite::commit_edge_statuses`](spade_model::read::SceneWrite::commit_edge_statuses),
+//! its edges in one batch, each with its reason): the pose edge alone, or for the paper's walk
+//! both edges. The write is committed before the robot is given the route it follows from, so
+//! every read (the replan's own, other sessions') sees it, and the route is returned as soon as
+//! it is planned: the session does not wait for the write to be durable. The event carries the
+//! write's revision ([`Event::pending_durable`]); the host takes the pending writes
+//! ([`Navigation::take_pending_durable`]) and waits for each ([`PendingDurable::wait`], on a
+//! store while its background flush runs beside the robot acting on the route), then tells the
+//! robot the revision is durable, or that the flush failed
+//! ([`NavigationError::NotDurable`]). A write no route follows from (an edge reported blocked
+//! off the route, a clear) is durable before its call returns.
 //!
 //! Every event says what its plans touched, failed ones included ([`Event::edges_exposed`]),
-//! and where its time went ([`EventTiming`]: detour searches, durable writes, plans).
+//! and where its time went ([`EventTiming`]: detour searches, status writes, plans).
 //!
 //! The new segment is checked again, so one report can cause several repairs (bounded by
 //! [`NavigationConfig::max_repairs_per_report`]). [`Navigation::report_clear`] clears voxels
@@ -46,7 +62,9 @@
 //! [`Navigation::start`] plans the first segment ([`EventKind::Plan`]);
 //! [`Navigation::robot_localised`] advances along it, and into the next target plans the
 //! next segment (the paper: a segment is done once the robot is localised in the local layers
-//! of the next target); at the terminal pose the session ends [`Outcome::Reached`].
+//! of the next target); at the terminal pose the session ends [`Outcome::Reached`]. While
+//! nothing was written since the last plan, the exact planner answers that segment plan with the
+//! rest of the route it already found, without a search ([`Event::plan_steps`] shows it).
 //!
 //! ```
 //! use spade_geometry::Robot;
@@ -93,4 +111,6 @@ mod session;
 
 pub use error::{NavigationError, Result};
 pub use event::{Event, EventKind, EventTiming};
-pub use session::{BlockedEdge, Navigation, NavigationConfig, Obstruction, Outcome};
+pub use session::{
+    BlockedEdge, Navigation, NavigationConfig, Obstruction, Outcome, PendingDurable,
+};

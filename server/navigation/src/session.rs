@@ -1,9 +1,11 @@
 //! The navigation session's API: start a goal, the robot's localisations, obstruction and clear
-//! reports, and what the session knows. The replanning cascade is in [`cascade`], the durable
-//! status writes it makes in [`writes`].
+//! reports, and what the session knows. The replanning cascade is in [`cascade`], its status
+//! writes (and the pending ones the host makes durable) in [`writes`].
 
 mod cascade;
 mod writes;
+
+pub use self::writes::PendingDurable;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -12,8 +14,8 @@ use spade_geometry::{MapConfig, OccupancyMap, Robot, SearchOptions};
 use spade_model::read::{SceneRead, SceneWrite};
 use spade_model::{EdgeId, NodeId, TraversalStatus};
 use spade_planner::{
-    Localized, PlanError, PlanOptions, Planner, Route, RoutePose, Segment, Terminal, parse_goal,
-    resolve,
+    Localized, PlanError, PlanOptions, Planner, Route, RoutePose, Segment, Step, Terminal,
+    parse_goal, resolve,
 };
 
 use self::cascade::StoredDetour;
@@ -117,8 +119,9 @@ pub struct BlockedEdge {
 ///
 /// The session owns a [`Planner`] and the local [`OccupancyMap`]; the scene is passed to every
 /// call, so that the caller keeps it (a store, a [`spade_planner::MemoryScene`]) and every
-/// status change goes through [`SceneWrite`]. Deterministic: the same scene, calls and reports
-/// give the same log (but for `micros`).
+/// status change goes through [`SceneWrite`]. After each call that may write, the host takes
+/// the writes still to be made durable ([`Navigation::take_pending_durable`]). Deterministic: the
+/// same scene, calls and reports give the same log (but for `micros`).
 #[derive(Debug)]
 pub struct Navigation {
     planner: Planner,
@@ -137,6 +140,12 @@ pub struct Navigation {
     outcome: Option<Outcome>,
     /// Where the time of the event being decided went so far.
     spent: EventTiming,
+    /// The planner steps of the event being decided so far.
+    steps: Vec<Step>,
+    /// Writes committed for the event being decided, handed to it when it is logged.
+    uncarried: Vec<PendingDurable>,
+    /// Writes committed and carried by an event, not yet taken by the host.
+    pending: Vec<PendingDurable>,
 }
 
 impl Navigation {
@@ -192,6 +201,9 @@ impl Navigation {
             events: Vec::new(),
             outcome: None,
             spent: EventTiming::default(),
+            steps: Vec::new(),
+            uncarried: Vec::new(),
+            pending: Vec::new(),
         };
         let planned = navigation.plan_to(&*scene, &terminal);
         let edges_exposed = navigation.planner.last_touched().edges_exposed;
@@ -324,7 +336,7 @@ impl Navigation {
     pub fn robot_localised<S: SceneWrite>(&mut self, scene: &mut S, pose: [f64; 4]) -> Result<()> {
         self.ensure_navigating()?;
         let started = Instant::now();
-        self.spent = EventTiming::default();
+        self.begin_event();
         let at = self
             .planner
             .index()
@@ -363,7 +375,7 @@ impl Navigation {
         obstruction: &Obstruction,
     ) -> Result<&[Event]> {
         self.ensure_navigating()?;
-        self.spent = EventTiming::default();
+        self.begin_event();
         let first_new = self.events.len();
         match obstruction {
             Obstruction::Box { min_m, max_m } => {
@@ -447,15 +459,33 @@ impl Navigation {
         }
     }
 
+    /// Starts deciding a new event: nothing spent, no steps yet; writes of a decision that
+    /// failed before logging its event stay pending without one.
+    fn begin_event(&mut self) {
+        self.spent = EventTiming::default();
+        self.steps.clear();
+        self.release_uncarried();
+    }
+
     fn push(&mut self, kind: EventKind, edges_exposed: u64, started: Instant) {
         let step = self.events.len() as u64;
+        let pending_durable = self.carry_commits(step, started);
         self.events.push(Event {
             step,
             kind,
             edges_exposed,
             micros: micros_since(started),
             timing: std::mem::take(&mut self.spent),
+            pending_durable,
+            plan_steps: std::mem::take(&mut self.steps),
         });
+    }
+
+    /// Counts the steps of a plan that returned a route in the event being decided.
+    fn note_steps(&mut self, planned: &spade_planner::Result<Route>) {
+        if let Ok(route) = planned {
+            self.steps.extend(route.steps.iter().map(|step| step.step));
+        }
     }
 
     /// Plans from the robot to `terminal` with the session's options, timed.
@@ -469,6 +499,7 @@ impl Navigation {
             .planner
             .plan_from(scene, &self.at, terminal, &self.config.plan);
         self.spent.plan_micros += micros_since(started);
+        self.note_steps(&planned);
         planned
     }
 
@@ -485,6 +516,7 @@ impl Navigation {
             .planner
             .plan_segment_avoiding(scene, &self.at, to_target, avoid_edges);
         self.spent.plan_micros += micros_since(started);
+        self.note_steps(&planned);
         planned
     }
 

@@ -1,17 +1,17 @@
 //! The replanning cascade of DESIGN.md step 7: a geometric detour, else a local replan, else a
-//! global replan, each decision written before the robot is given the new route.
+//! global replan, each decision's write committed before the robot is given the new route and
+//! made durable beside it.
 
 use std::time::Instant;
 
 use spade_geometry::{Bounds, DetourOutcome, SearchOptions};
 use spade_model::read::SceneWrite;
 use spade_model::{EdgeId, NodeId, Scope, TaskMode};
-use spade_planner::{PlanError, RoutePose};
+use spade_planner::{PlanError, PlannerKind, Route, RoutePose};
 
-use super::writes::Unflushed;
 use super::{BlockedEdge, Navigation};
 use crate::error::{NavigationError, Result};
-use crate::event::{EventKind, EventTiming, micros_since};
+use crate::event::{EventKind, micros_since};
 
 /// A detour of one pose edge: waypoints from `from` to `to`.
 #[derive(Clone, Debug, PartialEq)]
@@ -30,7 +30,7 @@ impl Navigation {
                 return Ok(());
             }
             let started = Instant::now();
-            self.spent = EventTiming::default();
+            self.begin_event();
             let (points, owners) = self.polyline();
             if points.len() < 2 {
                 return Ok(());
@@ -177,7 +177,8 @@ impl Navigation {
     }
 
     /// An explicit blocked edge: marked, and if the current segment uses it ahead, replanned
-    /// (locally for a pose edge, globally for the segment's Target-Target edge).
+    /// (locally for a pose edge, globally for the segment's Target-Target edge). An edge off
+    /// the route is durable before the call returns: no route follows from it.
     pub(super) fn report_edge<S: SceneWrite>(
         &mut self,
         scene: &mut S,
@@ -200,11 +201,11 @@ impl Navigation {
         if ahead {
             return self.replan_local_then_global(scene, reported, started);
         }
-        let unflushed = self.commit_all(scene, vec![reported])?;
         if target_edge == Some(edge_id) {
-            self.replan_global(scene, unflushed, None, Some(edge_id), 0, started)
+            self.commit_blocked(scene, vec![reported])?;
+            self.replan_global(scene, None, Some(edge_id), 0, started)
         } else {
-            self.wait_flushed(scene, unflushed)
+            self.block_durably(scene, reported)
         }
     }
 
@@ -236,19 +237,31 @@ impl Navigation {
             .min())
     }
 
+    /// Whether a global replan marks the segment's Target-Target edge Blocked with its pose
+    /// edge: only for a planner that routes on the target graph (the paper's walk). The exact
+    /// planner and the flat baselines route on pose edges alone, and the two targets may still
+    /// be joined by other crossings (another piece of a Level-0): marking the edge Blocked
+    /// would state what is not known, and cost a read of the target graph.
+    fn blocks_target_edges(&self) -> bool {
+        match self.planner.kind() {
+            PlannerKind::Paper => true,
+            PlannerKind::Spade | PlannerKind::Flat | PlannerKind::FlatSubsampled => false,
+        }
+    }
+
     /// Replans the current segment into the same next target around the pose edge
     /// `pose_edge` (only its local layer graphs, no global route:
     /// [`Planner::plan_segment_avoiding`](spade_planner::Planner::plan_segment_avoiding), the
-    /// edge treated as Blocked in memory); when they have no way around, marks the
-    /// Target-Target edge Blocked and replans globally. A failed local plan's work is counted
-    /// in the global replan's event.
+    /// edge treated as Blocked in memory); when they have no way around, replans the whole
+    /// route from the robot. A failed local plan's work is counted in the global replan's
+    /// event.
     ///
-    /// One durable write per decision: the pose edge alone when the local replan succeeds, or
-    /// the pose edge and the Target-Target edge together (one batch, one revision, each with
-    /// its reason) when it fails, always durable before the new route is taken. A write that
-    /// a plan follows (the global replan, or the terminal segment's plan to the goal: it has
-    /// no Target-Target edge, so its pose edge is written first) is only committed before the
-    /// plan, which reads it, and the store flushes it while the plan runs.
+    /// One write per decision, committed before the new route is taken (every read sees it)
+    /// and made durable beside it ([`Navigation::take_pending_durable`]): the pose edge alone,
+    /// or for the paper's walk, when the local plan fails, the pose edge and the Target-Target
+    /// edge together (one batch, one revision, each with its reason). The terminal segment has
+    /// no next target to replan into: its pose edge is written first and the plan goes to the
+    /// goal, a local replan if it stays inside the target.
     fn replan_local_then_global<S: SceneWrite>(
         &mut self,
         scene: &mut S,
@@ -257,45 +270,32 @@ impl Navigation {
     ) -> Result<()> {
         let (from_target, to_target) = (self.segment.from_target, self.segment.to_target);
         let pose_edge_id = pose_edge.edge_id;
-        let mut unwritten = Some(pose_edge);
-        let planned = if self.is_terminal_segment() {
-            let unflushed = match unwritten.take() {
-                Some(pose_edge) => self.commit_all(scene, vec![pose_edge])?,
-                None => None,
-            };
+        if self.is_terminal_segment() {
+            self.commit_blocked(scene, vec![pose_edge])?;
             let terminal = self.terminal;
             let planned = self.plan_to(&*scene, &terminal);
-            self.wait_flushed(scene, unflushed)?;
-            planned
-        } else {
-            self.plan_into(&*scene, to_target, &[pose_edge_id])
-        };
+            let edges_exposed = self.planner.last_touched().edges_exposed;
+            if let Ok(route) = &planned
+                && route.targets == [from_target]
+            {
+                return self.take_local(route, pose_edge_id, edges_exposed, started);
+            }
+            let replan = GlobalReplan {
+                pose_edge: Some(pose_edge_id),
+                target_edge: None,
+                edges_exposed,
+                started,
+            };
+            return self.take_global(planned, &replan);
+        }
+        let planned = self.plan_into(&*scene, to_target, &[pose_edge_id]);
         let edges_exposed = self.planner.last_touched().edges_exposed;
         match planned {
-            Ok(route) => {
-                let same_way = if from_target == to_target {
-                    route.targets == [from_target]
-                } else {
-                    route.targets == [from_target, to_target]
-                };
-                if same_way {
-                    // Durable before the robot acts on the new route.
-                    if let Some(pose_edge) = unwritten.take() {
-                        self.block(scene, pose_edge)?;
-                    }
-                    self.take_route(&route)?;
-                    self.push(
-                        EventKind::LocalReplan {
-                            blocked_edge: pose_edge_id,
-                        },
-                        edges_exposed,
-                        started,
-                    );
-                    self.check_reached(started);
-                    return Ok(());
-                }
+            Ok(route) if route.targets == [from_target, to_target] => {
+                self.commit_blocked(scene, vec![pose_edge])?;
+                return self.take_local(&route, pose_edge_id, edges_exposed, started);
             }
-            Err(PlanError::NoPath { .. }) => {}
+            Ok(_) | Err(PlanError::NoPath { .. }) => {}
             Err(PlanError::UnknownNode { node_id }) => {
                 return Err(NavigationError::Inconsistent {
                     reason: format!("target #{node_id} has no transition level"),
@@ -304,8 +304,12 @@ impl Navigation {
             Err(error) => return Err(error.into()),
         }
         // 3. The local layers have no way around.
-        let target_edge = self.target_edge(scene)?;
-        let mut writes: Vec<BlockedEdge> = unwritten.into_iter().collect();
+        let target_edge = if self.blocks_target_edges() {
+            self.target_edge(scene)?
+        } else {
+            None
+        };
+        let mut writes = vec![pose_edge];
         if let Some(target_edge) = target_edge {
             writes.push(BlockedEdge {
                 edge_id: target_edge,
@@ -317,10 +321,9 @@ impl Navigation {
                 caused_by: Some(pose_edge_id),
             });
         }
-        let unflushed = self.commit_all(scene, writes)?;
+        self.commit_blocked(scene, writes)?;
         self.replan_global(
             scene,
-            unflushed,
             Some(pose_edge_id),
             target_edge,
             edges_exposed,
@@ -328,13 +331,32 @@ impl Navigation {
         )
     }
 
-    /// Replans the whole route from the robot, while the store flushes `unflushed` (the
-    /// statuses the replan avoids), and waits for that flush before the new route is taken
-    /// or the goal is found unreachable.
+    /// Takes `route`, the segment replanned around `pose_edge` (already written), as a
+    /// [`EventKind::LocalReplan`].
+    fn take_local(
+        &mut self,
+        route: &Route,
+        pose_edge: EdgeId,
+        edges_exposed: u64,
+        started: Instant,
+    ) -> Result<()> {
+        self.take_route(route)?;
+        self.push(
+            EventKind::LocalReplan {
+                blocked_edge: pose_edge,
+            },
+            edges_exposed,
+            started,
+        );
+        self.check_reached(started);
+        Ok(())
+    }
+
+    /// Replans the whole route from the robot on the statuses just committed (the store
+    /// flushes them meanwhile; the host waits for that beside the robot acting on the route).
     fn replan_global<S: SceneWrite>(
         &mut self,
         scene: &mut S,
-        unflushed: Option<Unflushed>,
         pose_edge: Option<EdgeId>,
         target_edge: Option<EdgeId>,
         edges_exposed: u64,
@@ -342,27 +364,50 @@ impl Navigation {
     ) -> Result<()> {
         let terminal = self.terminal;
         let planned = self.plan_to(&*scene, &terminal);
-        self.wait_flushed(scene, unflushed)?;
-        let edges_exposed = edges_exposed + self.planner.last_touched().edges_exposed;
+        let replan = GlobalReplan {
+            pose_edge,
+            target_edge,
+            edges_exposed: edges_exposed + self.planner.last_touched().edges_exposed,
+            started,
+        };
+        self.take_global(planned, &replan)
+    }
+
+    /// Takes the route of a global replan as a [`EventKind::GlobalReplan`], or ends the
+    /// session Unreachable when there is none.
+    fn take_global(
+        &mut self,
+        planned: spade_planner::Result<Route>,
+        replan: &GlobalReplan,
+    ) -> Result<()> {
         match planned {
             Ok(route) => {
                 self.take_route(&route)?;
                 self.push(
                     EventKind::GlobalReplan {
-                        blocked_pose_edge: pose_edge,
-                        blocked_target_edge: target_edge,
+                        blocked_pose_edge: replan.pose_edge,
+                        blocked_target_edge: replan.target_edge,
                     },
-                    edges_exposed,
-                    started,
+                    replan.edges_exposed,
+                    replan.started,
                 );
-                self.check_reached(started);
+                self.check_reached(replan.started);
                 Ok(())
             }
             Err(error @ PlanError::NoPath { .. }) => {
-                self.unreachable(error.to_string(), edges_exposed, started);
+                self.unreachable(error.to_string(), replan.edges_exposed, replan.started);
                 Ok(())
             }
             Err(error) => Err(error.into()),
         }
     }
+}
+
+/// What a global replan's event says besides its route.
+struct GlobalReplan {
+    pose_edge: Option<EdgeId>,
+    target_edge: Option<EdgeId>,
+    /// Edges exposed by every plan of the event, failed ones included.
+    edges_exposed: u64,
+    started: Instant,
 }

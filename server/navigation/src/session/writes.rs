@@ -1,5 +1,6 @@
-//! The session's Blocked writes: each decision's edges in one batch (one revision), counted as
-//! blocked by the session only once durable; and the error that names the edge a write failed on.
+//! The session's Blocked writes: each decision's edges in one batch (one revision). A write a
+//! route follows from is committed first and handed to the host to be made durable beside it
+//! ([`PendingDurable`]); a write no route follows from is durable before the call returns.
 
 use std::time::Instant;
 
@@ -10,14 +11,44 @@ use super::{BlockedEdge, Navigation};
 use crate::error::{NavigationError, Result};
 use crate::event::micros_since;
 
-/// A status write committed but maybe not yet durable: its revision and the edges it
-/// blocked.
-#[derive(Debug)]
-pub(super) struct Unflushed {
-    revision: u64,
-    /// The first of `blocked`: an error of the write names it.
+/// A status write the session committed (every read sees it, the session's own plans
+/// included) and gave the robot a route after, not yet known durable: the host waits for it
+/// ([`PendingDurable::wait`]) beside the robot acting on the route, and says when it is durable.
+///
+/// The edges count as blocked by the session from the commit on.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PendingDurable {
+    /// The revision the write created (the scene's current one if every edge had its status
+    /// already).
+    pub revision: u64,
+    /// The step of the event that follows from it ([`Event::pending_durable`](crate::Event::pending_durable)
+    /// is this revision); `None` when the decision failed before it logged an event.
+    pub step: Option<u64>,
+    /// The edges it marked Blocked, in the order written.
+    pub edges: Vec<EdgeId>,
+    /// The first of `edges`: an error of the write names it.
     first: EdgeId,
-    blocked: Vec<BlockedEdge>,
+    /// When the event's decision started (the commit, for a write no event carries).
+    started: Instant,
+}
+
+impl PendingDurable {
+    /// Waits until the write is durable ([`SceneWrite::wait_flushed`]; at once on a scene whose
+    /// writes are durable when committed). Answers the microseconds from the start of the
+    /// event's decision until now: the time until the write was durable, as the host saw it.
+    ///
+    /// # Errors
+    /// [`NavigationError::NotDurable`] if the flush meant to make it durable failed.
+    pub fn wait<S: SceneWrite>(&self, scene: &mut S) -> Result<u64> {
+        scene
+            .wait_flushed(self.revision)
+            .map_err(|error| NavigationError::NotDurable {
+                revision: self.revision,
+                edge_id: self.first,
+                source: Box::new(error),
+            })?;
+        Ok(micros_since(self.started))
+    }
 }
 
 /// The error of a status write, naming `edge_id`.
@@ -30,75 +61,98 @@ pub(super) fn write_error<E: std::error::Error + Send + Sync + 'static>(
     }
 }
 
+/// The status writes of `blocked`: each edge Blocked, with its reason.
+fn status_writes(blocked: &[BlockedEdge]) -> Vec<StatusWrite<'_>> {
+    blocked
+        .iter()
+        .map(|edge| StatusWrite {
+            edge_id: edge.edge_id,
+            status: TraversalStatus::Blocked,
+            reason: &edge.reason,
+        })
+        .collect()
+}
+
 impl Navigation {
-    /// Marks one edge Blocked in one durable write, with its reason.
-    pub(super) fn block<S: SceneWrite>(
+    /// The status writes the session committed and has not handed over yet, oldest first: the
+    /// host waits for each ([`PendingDurable::wait`], on a blocking thread or after the call)
+    /// and tells the robot once it is durable. Call it after every call that may write
+    /// (reports and localisations); a write not taken is still made durable by the scene, but
+    /// nobody is told.
+    pub fn take_pending_durable(&mut self) -> Vec<PendingDurable> {
+        let mut pending = std::mem::take(&mut self.pending);
+        pending.append(&mut self.uncarried);
+        pending
+    }
+
+    /// Marks every edge of `blocked` Blocked in one write (one revision), each with its reason,
+    /// committed but not yet durable: the route that follows is given at once, and the write
+    /// handed to the host ([`Navigation::take_pending_durable`]) with the next event logged.
+    pub(super) fn commit_blocked<S: SceneWrite>(
+        &mut self,
+        scene: &mut S,
+        blocked: Vec<BlockedEdge>,
+    ) -> Result<()> {
+        let Some(first) = blocked.first().map(|edge| edge.edge_id) else {
+            return Ok(());
+        };
+        let started = Instant::now();
+        let committed = scene
+            .commit_edge_statuses(&status_writes(&blocked))
+            .map_err(write_error(first));
+        self.spent.write_micros += micros_since(started);
+        let revision = committed?;
+        self.uncarried.push(PendingDurable {
+            revision,
+            step: None,
+            edges: blocked.iter().map(|edge| edge.edge_id).collect(),
+            first,
+            started,
+        });
+        self.remember_blocked(blocked);
+        Ok(())
+    }
+
+    /// Marks `blocked` Blocked in one durable write (no route follows from it, so nothing waits
+    /// beside it), with its reason.
+    pub(super) fn block_durably<S: SceneWrite>(
         &mut self,
         scene: &mut S,
         blocked: BlockedEdge,
     ) -> Result<()> {
-        self.block_all(scene, vec![blocked])
-    }
-
-    /// Marks every edge of `blocked` Blocked in one durable write (one revision), each with
-    /// its reason.
-    fn block_all<S: SceneWrite>(&mut self, scene: &mut S, blocked: Vec<BlockedEdge>) -> Result<()> {
-        let unflushed = self.commit_all(scene, blocked)?;
-        self.wait_flushed(scene, unflushed)
-    }
-
-    /// Marks every edge of `blocked` Blocked in one write (one revision), each with its reason,
-    /// committed but not yet durable: what follows (the replan) reads it while the store
-    /// flushes, and [`Navigation::wait_flushed`] must come before anything is told of it.
-    pub(super) fn commit_all<S: SceneWrite>(
-        &mut self,
-        scene: &mut S,
-        blocked: Vec<BlockedEdge>,
-    ) -> Result<Option<Unflushed>> {
-        let Some(first) = blocked.first().map(|edge| edge.edge_id) else {
-            return Ok(None);
-        };
-        let writes: Vec<StatusWrite<'_>> = blocked
-            .iter()
-            .map(|edge| StatusWrite {
-                edge_id: edge.edge_id,
-                status: TraversalStatus::Blocked,
-                reason: &edge.reason,
-            })
-            .collect();
         let started = Instant::now();
-        let committed = scene
-            .commit_edge_statuses(&writes)
-            .map_err(write_error(first));
+        let written = scene
+            .set_edge_statuses(&status_writes(std::slice::from_ref(&blocked)))
+            .map_err(write_error(blocked.edge_id));
         self.spent.write_micros += micros_since(started);
-        let revision = committed?;
-        Ok(Some(Unflushed {
-            revision,
-            first,
-            blocked,
-        }))
+        written?;
+        self.remember_blocked(vec![blocked]);
+        Ok(())
     }
 
-    /// Waits until the write of [`Navigation::commit_all`] (if it wrote anything) is durable,
-    /// and only then counts its edges as blocked by this session; the wait counts as the
-    /// write's time.
-    pub(super) fn wait_flushed<S: SceneWrite>(
-        &mut self,
-        scene: &mut S,
-        unflushed: Option<Unflushed>,
-    ) -> Result<()> {
-        let Some(unflushed) = unflushed else {
-            return Ok(());
-        };
-        let started = Instant::now();
-        let flushed = scene
-            .wait_flushed(unflushed.revision)
-            .map_err(write_error(unflushed.first));
-        self.spent.write_micros += micros_since(started);
-        flushed?;
-        for edge in unflushed.blocked {
+    fn remember_blocked(&mut self, blocked: Vec<BlockedEdge>) {
+        for edge in blocked {
             self.blocked.insert(edge.edge_id, edge);
         }
-        Ok(())
+    }
+
+    /// Hands the writes committed since the last event to the event being logged as `step`
+    /// (started at `started`); answers the newest one's revision, the event's
+    /// [`Event::pending_durable`](crate::Event::pending_durable).
+    pub(super) fn carry_commits(&mut self, step: u64, started: Instant) -> Option<u64> {
+        let mut newest = None;
+        for mut pending in self.uncarried.drain(..) {
+            pending.step = Some(step);
+            pending.started = started;
+            newest = newest.max(Some(pending.revision));
+            self.pending.push(pending);
+        }
+        newest
+    }
+
+    /// Writes committed by a decision that failed before logging an event stay pending
+    /// without one.
+    pub(super) fn release_uncarried(&mut self) {
+        self.pending.append(&mut self.uncarried);
     }
 }

@@ -2,5 +2,6 @@
 
 mod flushing;
 mod invariants;
+mod reuse;
 mod scenarios;
 mod scenes;

@@ -2,9 +2,11 @@
 
 use spade_model::{EdgeId, NodeId, TraversalStatus};
 use spade_navigation::{EventKind, Navigation, Obstruction, Outcome};
-use spade_planner::MemoryScene;
+use spade_planner::{MemoryScene, PlannerKind};
 
-use crate::scenes::{HUB_START, STREET_START, assert_follows_no_blocked_edge, hub, start, street};
+use crate::scenes::{
+    HUB_START, STREET_START, assert_follows_no_blocked_edge, hub, start, start_with, street,
+};
 
 fn kinds(navigation: &Navigation) -> Vec<EventKind> {
     navigation
@@ -21,7 +23,16 @@ fn plan(from: u64, to: u64) -> EventKind {
     }
 }
 
-fn global(pose_edge: u64, target_edge: u64) -> EventKind {
+/// A global replan of the exact planner: the pose edge alone is marked Blocked.
+fn global(pose_edge: u64) -> EventKind {
+    EventKind::GlobalReplan {
+        blocked_pose_edge: Some(EdgeId(pose_edge)),
+        blocked_target_edge: None,
+    }
+}
+
+/// A global replan of the paper's walk: the pose edge and the segment's Target-Target edge.
+fn paper_global(pose_edge: u64, target_edge: u64) -> EventKind {
     EventKind::GlobalReplan {
         blocked_pose_edge: Some(EdgeId(pose_edge)),
         blocked_target_edge: Some(EdgeId(target_edge)),
@@ -151,32 +162,82 @@ fn a_wall_without_a_gap_forces_a_local_replan_over_the_footbridge() {
     assert!(local.timing.write_micros <= local.micros);
 }
 
+/// The urban case's reports: the north and west streets seen closed first (off the route), then
+/// the east street, the route's: each new global route meets a closed street in turn. Answers
+/// the events of the last report.
+fn close_three_streets(scene: &mut MemoryScene, navigation: &mut Navigation) -> usize {
+    let north = wall([-50.0, 14.8, 0.0], [50.0, 15.2, 3.0]);
+    let west = wall([-15.2, -50.0, 0.0], [-14.8, 50.0, 3.0]);
+    assert_eq!(report(scene, navigation, &north), 0);
+    assert_eq!(report(scene, navigation, &west), 0);
+    let east = wall([14.8, -50.0, 0.0], [15.2, 50.0, 3.0]);
+    report(scene, navigation, &east)
+}
+
+/// Down the south street to the goal.
+fn drive_south(scene: &mut MemoryScene, navigation: &mut Navigation) {
+    let exits: Vec<_> = navigation.segment().poses.iter().map(|p| p.pose).collect();
+    assert_eq!(exits, [NodeId(102), NodeId(106), NodeId(142)]);
+    localise(scene, navigation, [0.0, -5.0, 1.0]);
+    localise(scene, navigation, [0.0, -35.0, 1.0]);
+    localise(scene, navigation, [0.0, -45.0, 1.0]);
+    localise(scene, navigation, [0.0, -100.0, 1.0]);
+}
+
 #[test]
 fn the_urban_case_needs_three_global_replans_before_a_way_around_is_found() {
     let mut scene = hub();
     let mut navigation = start(&mut scene, "GoTo #152", HUB_START);
-    // The robot's sensors see the north and west streets closed first: not on its route.
-    let north = wall([-50.0, 14.8, 0.0], [50.0, 15.2, 3.0]);
-    let west = wall([-15.2, -50.0, 0.0], [-14.8, 50.0, 3.0]);
-    assert_eq!(report(&mut scene, &mut navigation, &north), 0);
-    assert_eq!(report(&mut scene, &mut navigation, &west), 0);
-    // Then the east street, its route: each new global route meets a closed street in turn.
-    let east = wall([14.8, -50.0, 0.0], [15.2, 50.0, 3.0]);
-    assert_eq!(report(&mut scene, &mut navigation, &east), 3);
-    let exits: Vec<_> = navigation.segment().poses.iter().map(|p| p.pose).collect();
-    assert_eq!(exits, [NodeId(102), NodeId(106), NodeId(142)]);
-
-    localise(&mut scene, &mut navigation, [0.0, -5.0, 1.0]);
-    localise(&mut scene, &mut navigation, [0.0, -35.0, 1.0]);
-    localise(&mut scene, &mut navigation, [0.0, -45.0, 1.0]);
-    localise(&mut scene, &mut navigation, [0.0, -100.0, 1.0]);
+    assert_eq!(close_three_streets(&mut scene, &mut navigation), 3);
+    drive_south(&mut scene, &mut navigation);
     assert_eq!(
         kinds(&navigation),
         [
             plan(100, 110),
-            global(11, 21),
-            global(12, 22),
-            global(13, 23),
+            global(11),
+            global(12),
+            global(13),
+            plan(140, 150),
+            plan(150, 150),
+            EventKind::Reached { pose: NodeId(152) },
+        ]
+    );
+    // The exact planner routes on pose edges alone: each global replan marks only the pose
+    // edge Blocked (a Target-Target edge Blocked would claim the two targets are cut apart,
+    // which other crossings may belie), one write per replan, each its own revision.
+    let blocked: Vec<_> = scene.status_log().iter().map(|c| c.edge_id).collect();
+    assert_eq!(
+        blocked,
+        [11, 12, 13].map(EdgeId),
+        "one pose edge per street"
+    );
+    let revisions: Vec<u64> = scene.status_log().iter().map(|c| c.revision).collect();
+    assert!(
+        revisions.windows(2).all(|pair| pair[0] < pair[1]),
+        "{revisions:?}"
+    );
+    assert!(scene.status_log()[0].reason.contains("obstruction at"));
+    for target_edge in [21, 22, 23] {
+        assert_eq!(
+            scene.status_of(EdgeId(target_edge)),
+            Some(TraversalStatus::Traversable)
+        );
+    }
+}
+
+#[test]
+fn the_paper_walk_blocks_the_target_target_edge_with_the_pose_edge() {
+    let mut scene = hub();
+    let mut navigation = start_with(PlannerKind::Paper, &mut scene, "GoTo #152", HUB_START);
+    assert_eq!(close_three_streets(&mut scene, &mut navigation), 3);
+    drive_south(&mut scene, &mut navigation);
+    assert_eq!(
+        kinds(&navigation),
+        [
+            plan(100, 110),
+            paper_global(11, 21),
+            paper_global(12, 22),
+            paper_global(13, 23),
             plan(140, 150),
             plan(150, 150),
             EventKind::Reached { pose: NodeId(152) },
@@ -188,8 +249,8 @@ fn the_urban_case_needs_three_global_replans_before_a_way_around_is_found() {
         [11, 21, 12, 22, 13, 23].map(EdgeId),
         "pose edge, then its Target-Target edge, per street"
     );
-    // One durable write per global replan: each street's two edges share one revision, and
-    // each street has its own.
+    // One write per global replan: each street's two edges share one revision, and each
+    // street has its own.
     let revisions: Vec<u64> = scene.status_log().iter().map(|c| c.revision).collect();
     assert_eq!(revisions.len(), 6);
     for pair in revisions.chunks(2) {
@@ -222,7 +283,8 @@ fn a_goal_sealed_off_is_unreachable_with_the_blocked_edges() {
     else {
         panic!("expected unreachable: {:?}", kinds(&navigation));
     };
-    assert_eq!(blocked_edges, [EdgeId(7), EdgeId(9)]);
+    // The pose edge alone: the exact planner does not mark the Target-Target edge 9 Blocked.
+    assert_eq!(blocked_edges, [EdgeId(7)]);
     assert!(reason.contains("no path"), "{reason}");
     assert_eq!(
         kinds(&navigation),
@@ -230,7 +292,7 @@ fn a_goal_sealed_off_is_unreachable_with_the_blocked_edges() {
             plan(10, 20),
             plan(20, 30),
             EventKind::Unreachable {
-                blocked_edges: vec![EdgeId(7), EdgeId(9)],
+                blocked_edges: vec![EdgeId(7)],
                 reason,
             },
         ]
@@ -252,14 +314,15 @@ fn a_cleared_obstruction_makes_its_edges_usable_again() {
         report(&mut scene, &mut navigation, &wall(east_min, east_max)),
         1
     );
-    assert_eq!(kinds(&navigation)[1], global(11, 21));
-    assert_eq!(navigation.blocked_edges(), [EdgeId(11), EdgeId(21)]);
+    // The exact planner's global replan marks the pose edge alone Blocked.
+    assert_eq!(kinds(&navigation)[1], global(11));
+    assert_eq!(navigation.blocked_edges(), [EdgeId(11)]);
 
-    // The truck leaves: the crossing is free, and with it the Target-Target edge.
+    // The truck leaves: the crossing is free.
     let cleared = navigation
         .report_clear(&mut scene, east_min, east_max)
         .expect("clear");
-    assert_eq!(cleared, [EdgeId(11), EdgeId(21)]);
+    assert_eq!(cleared, [EdgeId(11)]);
     assert_eq!(
         scene.status_of(EdgeId(11)),
         Some(TraversalStatus::Traversable)

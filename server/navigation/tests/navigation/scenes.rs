@@ -156,7 +156,17 @@ pub fn config() -> NavigationConfig {
 }
 
 pub fn start(scene: &mut MemoryScene, goal: &str, at: [f64; 4]) -> Navigation {
-    let planner = Planner::new(&*scene, PlannerKind::Spade).expect("a planner");
+    start_with(PlannerKind::Spade, scene, goal, at)
+}
+
+/// [`start`] with a planner of `kind`.
+pub fn start_with(
+    kind: PlannerKind,
+    scene: &mut MemoryScene,
+    goal: &str,
+    at: [f64; 4],
+) -> Navigation {
+    let planner = Planner::new(&*scene, kind).expect("a planner");
     let navigation = Navigation::start(scene, planner, config(), goal, at).expect("started");
     assert_follows_no_blocked_edge(scene, &navigation);
     navigation
