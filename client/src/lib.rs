@@ -254,7 +254,9 @@ impl Navigator {
 
     /// Sends `request` and reads the messages it caused, through the one that ends them: a
     /// feedback (the goal goes on), a result (it ended) or a rejection. A pre-empted goal's result
-    /// comes before the new goal's messages and ends nothing (the proto's lockstep rule).
+    /// comes before the new goal's messages and ends nothing (the proto's lockstep rule). The
+    /// `durable` messages that arrive meanwhile (of earlier routes' writes) are among those
+    /// returned.
     ///
     /// # Errors
     /// As [`Navigator::send`] and [`Navigator::next`]; CANCELLED if the server ends the stream
@@ -275,7 +277,8 @@ impl Navigator {
             let last = match &message.response {
                 Some(Out::Result(result)) => result.code() != v1::ResultCode::Preempted,
                 Some(Out::Feedback(_) | Out::Rejected(_)) => true,
-                Some(Out::Event(_) | Out::Route(_)) | None => false,
+                // A `durable` belongs to an earlier answer's route: read past it.
+                Some(Out::Event(_) | Out::Route(_) | Out::Durable(_)) | None => false,
             };
             messages.push(message);
             if last {

@@ -3,12 +3,19 @@
 //! the new events, a route update when the route changed, feedback after a robot state, and a
 //! result when the goal ended. The task ends, and its session with it, when the client closes or
 //! drops its side, when the client stops reading, or when the server shuts down.
+//!
+//! A route is sent as soon as it is planned, its status write committed but maybe not yet
+//! durable. A second task per stream ([`confirm_durable`]) waits for each such write on a
+//! blocking thread, in order, and sends its `durable` message once the store's flush is done
+//! (or failed), while the first goes on answering requests.
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use spade_geometry::Robot;
-use spade_navigation::{EventKind, Navigation, NavigationConfig, NavigationError, Outcome};
+use spade_navigation::{
+    EventKind, Navigation, NavigationConfig, NavigationError, Outcome, PendingDurable,
+};
 use spade_planner::{PlannerKind, RoutePose};
 use spade_proto::WireError;
 use spade_proto::convert::{
@@ -20,7 +27,7 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Status, Streaming};
 
-use crate::error::RpcError;
+use crate::error::{RpcError, store_code};
 use crate::planning::options;
 use crate::state::{NavigationSlot, State};
 
@@ -48,7 +55,11 @@ pub(crate) fn open(
             limit: state.navigations_limit(),
         })?;
     let (outbox, receiver) = mpsc::channel(OUTBOX);
-    tokio::spawn(run(state, slot, inbound, outbox));
+    let (writes, to_confirm) = mpsc::unbounded_channel();
+    let flushes = state.clone();
+    let wait = move |write: PendingDurable| write.wait(&mut flushes.scene());
+    tokio::spawn(confirm_durable(wait, to_confirm, outbox.clone()));
+    tokio::spawn(run(state, slot, inbound, outbox, writes));
     Ok(ReceiverStream::new(receiver))
 }
 
@@ -62,10 +73,38 @@ struct Goal {
     sent: usize,
 }
 
-/// What one request leaves: the goal (if one is still active) and the messages to send.
+/// What one request leaves: the goal (if one is still active), the messages to send, and the
+/// status writes their routes follow from, still to be made durable.
 struct Handled {
     goal: Option<Goal>,
     messages: Vec<v1::NavigateResponse>,
+    pending: Vec<Pending>,
+}
+
+impl Handled {
+    fn new(goal: Option<Goal>, messages: Vec<v1::NavigateResponse>) -> Handled {
+        Handled {
+            goal,
+            messages,
+            pending: Vec::new(),
+        }
+    }
+}
+
+/// A status write a route was sent before it was durable, and the goal it was written for.
+struct Pending {
+    goal_seq: u64,
+    write: PendingDurable,
+}
+
+/// The writes `goal`'s session committed and has not handed over yet.
+fn take_pending(goal: &mut Goal) -> Vec<Pending> {
+    let goal_seq = goal.seq;
+    goal.navigation
+        .take_pending_durable()
+        .into_iter()
+        .map(|write| Pending { goal_seq, write })
+        .collect()
 }
 
 async fn run(
@@ -73,6 +112,7 @@ async fn run(
     slot: NavigationSlot,
     mut inbound: Streaming<v1::NavigateRequest>,
     outbox: mpsc::Sender<Result<v1::NavigateResponse, Status>>,
+    writes: mpsc::UnboundedSender<Pending>,
 ) {
     let _slot = slot;
     let mut shutdown = state.shutdown.clone();
@@ -123,8 +163,83 @@ async fn run(
                 return;
             }
         }
+        // After the answer that announced them: each `durable` follows its route.
+        for pending in handled.pending {
+            if writes.send(pending).is_err() {
+                return;
+            }
+        }
     }
     tracing::debug!("navigation stream ended");
+}
+
+/// Waits with `wait` ([`PendingDurable::wait`] on the store), in the order written, until each
+/// status write a route was sent before is durable (on a blocking thread: a flush is disk
+/// work), and sends its `durable` message; ends when the stream's task has ended and every
+/// write it handed over is confirmed, or the client is gone.
+async fn confirm_durable<W>(
+    wait: W,
+    mut writes: mpsc::UnboundedReceiver<Pending>,
+    outbox: mpsc::Sender<Result<v1::NavigateResponse, Status>>,
+) where
+    W: Fn(PendingDurable) -> spade_navigation::Result<u64> + Clone + Send + 'static,
+{
+    while let Some(pending) = writes.recv().await {
+        let wait = wait.clone();
+        let write = pending.write.clone();
+        let waited = tokio::task::spawn_blocking(move || wait(write)).await;
+        let durable = match waited {
+            Ok(Ok(_micros)) => durable(pending.write.revision, None),
+            Ok(Err(error)) => durable(pending.write.revision, Some(&error)),
+            Err(error) => {
+                let _ = outbox.send(Err(RpcError::from(error).into())).await;
+                return;
+            }
+        };
+        if outbox
+            .send(Ok(message(pending.goal_seq, Out::Durable(durable))))
+            .await
+            .is_err()
+        {
+            return;
+        }
+    }
+}
+
+/// The `durable` message of the write of `revision`: durable, or its flush failed with `error`.
+fn durable(revision: u64, error: Option<&NavigationError>) -> v1::Durable {
+    let Some(error) = error else {
+        return v1::Durable {
+            revision,
+            failure: None,
+            code: 0,
+        };
+    };
+    tracing::error!(error = %error, "a navigation's status write was not made durable");
+    let code = std::error::Error::source(error)
+        .and_then(|source| source.downcast_ref::<spade_storage::Error>())
+        .map_or(tonic::Code::Internal, store_code);
+    v1::Durable {
+        revision,
+        failure: Some(v1::PlanFailure {
+            reason: v1::FailureReason::Internal.into(),
+            message: with_sources(error),
+            ..v1::PlanFailure::default()
+        }),
+        code: code as i32,
+    }
+}
+
+/// `error` and its sources, `: `-separated.
+fn with_sources(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(cause) = source {
+        text.push_str(": ");
+        text.push_str(&cause.to_string());
+        source = cause.source();
+    }
+    text
 }
 
 fn message(goal_seq: u64, response: Out) -> v1::NavigateResponse {
@@ -197,7 +312,9 @@ fn navigation_failure(error: &NavigationError, field: &str) -> (v1::PlanFailure,
             },
             false,
         ),
-        NavigationError::Write { .. } | NavigationError::Inconsistent { .. } => {
+        NavigationError::Write { .. }
+        | NavigationError::NotDurable { .. }
+        | NavigationError::Inconsistent { .. } => {
             tracing::error!(error = %error, "navigation failed");
             (
                 v1::PlanFailure {
@@ -223,17 +340,14 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
             Handled {
                 goal: started.goal,
                 messages,
+                pending: started.pending,
             }
         }
         In::Cancel(_) => match goal {
-            Some(goal) => Handled {
-                messages: vec![result(goal.seq, v1::ResultCode::Canceled, None)],
-                goal: None,
-            },
-            None => Handled {
-                goal: None,
-                messages: vec![rejected(seq, "cancel", "no goal is active")],
-            },
+            Some(goal) => {
+                Handled::new(None, vec![result(goal.seq, v1::ResultCode::Canceled, None)])
+            }
+            None => Handled::new(None, vec![rejected(seq, "cancel", "no goal is active")]),
         },
         In::RobotState(pose) => with_goal(goal, seq, "robot_state", |goal| {
             let pose = robot_pose_from_wire(&Some(pose), "robot_state")
@@ -291,19 +405,14 @@ fn with_goal(
     act: impl FnOnce(&mut Goal) -> Result<spade_navigation::Result<()>, Box<v1::NavigateResponse>>,
 ) -> Handled {
     let Some(mut goal) = goal else {
-        return Handled {
-            goal: None,
-            messages: vec![rejected(seq, field, "no goal is active: send a goal first")],
-        };
+        return Handled::new(
+            None,
+            vec![rejected(seq, field, "no goal is active: send a goal first")],
+        );
     };
     let outcome = match act(&mut goal) {
         Ok(done) => done,
-        Err(rejection) => {
-            return Handled {
-                goal: Some(goal),
-                messages: vec![*rejection],
-            };
-        }
+        Err(rejection) => return Handled::new(Some(goal), vec![*rejection]),
     };
     let mut messages = Vec::new();
     if let Err(error) = outcome {
@@ -317,7 +426,9 @@ fn with_goal(
             ));
         } else {
             messages.push(result(goal.seq, v1::ResultCode::Failed, Some(failure)));
+            // Writes the session committed before it failed are still made durable.
             return Handled {
+                pending: take_pending(&mut goal),
                 goal: None,
                 messages,
             };
@@ -327,9 +438,11 @@ fn with_goal(
 }
 
 fn start(state: &State, request: &v1::NavigateGoal, seq: u64) -> Handled {
-    let failed = |failure: v1::PlanFailure| Handled {
-        goal: None,
-        messages: vec![result(seq, v1::ResultCode::Failed, Some(failure))],
+    let failed = |failure: v1::PlanFailure| {
+        Handled::new(
+            None,
+            vec![result(seq, v1::ResultCode::Failed, Some(failure))],
+        )
     };
     let invalid = |field: &str, reason: String| {
         failed(v1::PlanFailure {
@@ -385,8 +498,10 @@ fn start(state: &State, request: &v1::NavigateGoal, seq: u64) -> Handled {
 
 /// The goal's new events, a route update if the route changed, feedback, and the result if the
 /// goal ended: every request is answered by messages that end with exactly one feedback (the goal
-/// goes on), result (it ended) or rejection.
+/// goes on), result (it ended) or rejection. The writes the new routes follow from go with them,
+/// to be confirmed durable after.
 fn report(mut goal: Goal, mut messages: Vec<v1::NavigateResponse>) -> Handled {
+    let pending = take_pending(&mut goal);
     let events = goal.navigation.events();
     let new = events.get(goal.sent..).unwrap_or(&[]);
     let route_changed = new.iter().any(|event| match event.kind {
@@ -414,6 +529,7 @@ fn report(mut goal: Goal, mut messages: Vec<v1::NavigateResponse>) -> Handled {
         None => Handled {
             goal: Some(goal),
             messages,
+            pending,
         },
         Some(Outcome::Reached { pose }) => {
             messages.push(message(
@@ -427,6 +543,7 @@ fn report(mut goal: Goal, mut messages: Vec<v1::NavigateResponse>) -> Handled {
             Handled {
                 goal: None,
                 messages,
+                pending,
             }
         }
         Some(Outcome::Unreachable {
@@ -443,6 +560,7 @@ fn report(mut goal: Goal, mut messages: Vec<v1::NavigateResponse>) -> Handled {
             Handled {
                 goal: None,
                 messages,
+                pending,
             }
         }
     }
@@ -499,3 +617,6 @@ fn progress(goal: &Goal) -> v1::Feedback {
         navigation_time_s: goal.accepted.elapsed().as_secs_f64(),
     }
 }
+
+#[cfg(test)]
+mod tests;

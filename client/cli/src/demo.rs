@@ -281,7 +281,7 @@ async fn exchange(
                     .unwrap_or_default();
                 bail!("the server rejected a request: {why}");
             }
-            None => {}
+            Some(Out::Durable(_)) | None => {}
         }
     }
     Ok(ended)

@@ -321,7 +321,7 @@ pub fn navigate(addr: &str, start: [f64; 4], goal: &str, max_messages: usize) ->
                         let reason = rejected.failure.as_ref().map_or("", |f| f.message.as_str());
                         bail!("the server rejected a request: {reason}");
                     }
-                    Some(Out::Event(_)) | None => {}
+                    Some(Out::Event(_) | Out::Durable(_)) | None => {}
                 }
             }
             // The robot walks on to the pose after the one it is at.

@@ -13,6 +13,7 @@ pub fn event_to_wire(event: &nav::Event) -> v1::NavigationEvent {
         step: event.step,
         edges_exposed: event.edges_exposed,
         micros: event.micros,
+        pending_revision: event.pending_durable.unwrap_or(0),
         ..v1::NavigationEvent::default()
     };
     let kind = match &event.kind {

@@ -1,4 +1,5 @@
-//! The Navigate stream over loopback: replanning, pre-emption, cancel, limits, disconnects.
+//! The Navigate stream over loopback: replanning, durability of its writes, pre-emption,
+//! cancel, limits, disconnects.
 
 use std::time::{Duration, Instant};
 
@@ -131,12 +132,88 @@ async fn ingest_plan_obstruct_and_replan_through_the_navigate_stream() {
                 server.stop().await;
                 return;
             }
-            other @ (Out::Route(_) | Out::Event(_) | Out::Rejected(_)) => {
+            other @ (Out::Route(_) | Out::Event(_) | Out::Rejected(_) | Out::Durable(_)) => {
                 panic!("unexpected {other:?}")
             }
         }
     }
     panic!("the robot never reached the goal");
+}
+
+/// The next message of the stream, within 30 s.
+async fn next(navigator: &mut Navigator) -> v1::NavigateResponse {
+    tokio::time::timeout(Duration::from_secs(30), navigator.next())
+        .await
+        .expect("a message within 30 s")
+        .expect("the stream goes on")
+        .expect("the stream has not ended")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replan_s_route_comes_before_its_write_is_confirmed_durable_with_the_write_s_revision() {
+    let server = Server::start(Limits::default()).await;
+    let mut client = server.client().await;
+    let city = city(12);
+    ingest(&mut client, &city).await;
+    let names = target_names(&city);
+    let start = target_start(&mut client, &names[0]).await;
+    let mut navigator = client.navigate().await.expect("a navigation stream");
+    let first = exchange(&mut navigator, goal(&format!("GoTo {}", names[11]), start)).await;
+    let local = route(&first).expect("a route update").local;
+    let pending: Vec<u64> = first
+        .iter()
+        .filter_map(|message| match &message.response {
+            Some(Out::Event(event)) => Some(event.pending_revision),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(pending, [0], "a plan writes nothing");
+
+    let door = local[1].via_edge_id;
+    let answer = exchange(
+        &mut navigator,
+        In::Obstruction(v1::ObstructionReport {
+            obstruction: Some(v1::obstruction_report::Obstruction::EdgeId(door)),
+        }),
+    )
+    .await;
+    // The answer carries the new route and the revision of the write it follows from, and no
+    // word of durability yet: that comes after it.
+    let replan = answer
+        .iter()
+        .find_map(|message| match &message.response {
+            Some(Out::Event(event)) => Some(*event),
+            _ => None,
+        })
+        .expect("a replan event");
+    let revision = replan.pending_revision;
+    assert_ne!(revision, 0, "{replan:?}");
+    assert!(route(&answer).is_some(), "{answer:?}");
+    assert!(
+        !answer
+            .iter()
+            .any(|message| matches!(message.response, Some(Out::Durable(_)))),
+        "{answer:?}"
+    );
+    let confirmed = next(&mut navigator).await;
+    assert_eq!(confirmed.goal_seq, 1);
+    let Some(Out::Durable(durable)) = confirmed.response else {
+        panic!("not a durable message: {confirmed:?}");
+    };
+    assert_eq!(durable.revision, revision);
+    assert_eq!(durable.failure, None);
+    assert_eq!(durable.code, 0);
+
+    // That revision is the write: the door edge Blocked by this navigation, with its reason.
+    let change = client
+        .store
+        .get_change(v1::GetChangeRequest { revision })
+        .await
+        .expect("the change record")
+        .into_inner();
+    assert_eq!(change.edge_ids, [door], "{change:?}");
+    assert!(change.reason.contains("reported blocked"), "{change:?}");
+    server.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -1,5 +1,7 @@
 //! The global strategy's runner: on any obstruction in the way, the pose edge is marked
-//! Blocked and the whole route replanned over the entire graph with a flat planner.
+//! Blocked and the whole route replanned over the entire graph with a flat planner. As spade's
+//! cascade, it commits the write, plans while the store flushes it, takes the route, then
+//! waits for the write to be durable.
 
 use std::collections::BTreeSet;
 use std::time::Instant;
@@ -143,8 +145,8 @@ impl Mission<'_> {
         Ok(true)
     }
 
-    /// Marks `edge_id` Blocked: committed, its flush left to the replan's
-    /// ([`GlobalRun::unflushed`]), and patched into the planner's graph; the write's time is
+    /// Marks `edge_id` Blocked: committed, its flush waited for after the replan
+    /// ([`GlobalRun::unflushed`]), and patched into the planner's graph; the commit's time is
     /// the run's.
     fn global_block<S: SceneWrite>(
         &mut self,
@@ -176,8 +178,9 @@ impl Mission<'_> {
     }
 
     /// Plans from `at` over the whole graph, while the store flushes the run's status write
-    /// ([`GlobalRun::unflushed`]), and waits for that flush; logs `kind` (with the run's time
-    /// spent so far and the plan's), or Unreachable (returning false).
+    /// ([`GlobalRun::unflushed`]); logs `kind` (with the run's time spent so far and the
+    /// plan's: the route is available), or Unreachable (returning false); then waits for that
+    /// flush, the event's time until durable.
     fn global_plan<S: SceneWrite>(
         &mut self,
         scene: &mut S,
@@ -192,22 +195,16 @@ impl Mission<'_> {
         let plan_started = Instant::now();
         let planned = planner.plan_from(&*scene, at, &run.terminal, &PlanOptions::default());
         spent.plan_micros += micros_since(plan_started);
-        if let Some(revision) = run.unflushed.take() {
-            let wait_started = Instant::now();
-            scene
-                .wait_flushed(revision)
-                .map_err(SimError::scene(format!("flushing revision {revision}")))?;
-            spent.write_micros += micros_since(wait_started);
-        }
         let edges_exposed = planner.last_touched().edges_exposed;
-        match planned {
+        let reached = match planned {
             Ok(route) => {
                 run.poses = route.poses();
                 run.poses.dedup_by_key(|pose| pose.pose);
                 run.progress = 0;
                 let micros = micros_since(started);
-                self.push(goal_index, kind, edges_exposed, micros, spent);
-                Ok(true)
+                let steps = route.steps.iter().map(|step| step.step).collect();
+                self.push(goal_index, kind, edges_exposed, micros, spent, steps);
+                true
             }
             Err(error @ PlanError::NoPath { .. }) => {
                 let micros = micros_since(started);
@@ -218,18 +215,34 @@ impl Mission<'_> {
                     blocked_edges,
                     reason: error.to_string(),
                 };
-                self.push(goal_index, kind, edges_exposed, micros, spent);
-                Ok(false)
+                self.push(goal_index, kind, edges_exposed, micros, spent, Vec::new());
+                false
             }
-            Err(error) => Err(error.into()),
+            Err(error) => return Err(error.into()),
+        };
+        if let Some(revision) = run.unflushed.take() {
+            scene
+                .wait_flushed(revision)
+                .map_err(SimError::scene(format!("flushing revision {revision}")))?;
+            if let Some(event) = self.report.events.last_mut() {
+                event.durable_micros = Some(micros_since(started));
+            }
         }
+        Ok(reached)
     }
 
     fn push_reached(&mut self, goal_index: usize, run: &GlobalRun) {
         if let Some(last) = run.poses.last() {
             let pose = last.pose;
             let timing = EventTiming::default();
-            self.push(goal_index, EventKind::Reached { pose }, 0, 0, timing);
+            self.push(
+                goal_index,
+                EventKind::Reached { pose },
+                0,
+                0,
+                timing,
+                Vec::new(),
+            );
         }
     }
 }
@@ -246,7 +259,7 @@ struct GlobalRun {
     /// Where the time of the event being decided went so far.
     spent: EventTiming,
     /// The revision of the event's status write, committed and flushing while the replan
-    /// runs: waited for before the event is logged.
+    /// runs: waited for once the event is logged.
     unflushed: Option<u64>,
 }
 

@@ -21,10 +21,16 @@
 //! When a report changes its route mid-stretch it goes back to the pose it left (the way it
 //! came is free) and follows the new route from there.
 //!
+//! Both strategies hand the robot a replan's route as soon as it is planned, its status write
+//! committed but not yet durable, and then wait for the write: an event's `micros` is the time
+//! until the route was available, its `durable_micros` the time until the write was durable.
+//!
 
 mod global;
 mod obstacles;
 mod spade;
+#[cfg(test)]
+mod tests;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
@@ -36,7 +42,7 @@ use spade_geometry::{GeometryError, MapConfig, Robot};
 use spade_model::read::SceneWrite;
 use spade_model::{EdgeId, NodeId};
 use spade_navigation::{EventKind, EventTiming, NavigationError};
-use spade_planner::{PlanError, PlanOptions, Planner, PlannerKind, PoseIndex, RoutePose};
+use spade_planner::{PlanError, PlanOptions, Planner, PlannerKind, PoseIndex, RoutePose, Step};
 
 use self::obstacles::pose_edges;
 use crate::robot::{SAME_POINT_M, SimRobot, distance_m};
@@ -209,10 +215,33 @@ pub struct MissionEvent {
     pub kind: EventKind,
     /// Edges of the graphs the event's plans were given.
     pub edges_exposed: u64,
-    /// Wall time of the decision, microseconds (not deterministic).
+    /// Wall time of the decision until its route was available to the robot, microseconds (not
+    /// deterministic).
     pub micros: u64,
-    /// Where `micros` went: detour searches, status writes, plans (not deterministic).
+    /// Where `micros` went: detour searches, status writes (their commits), plans (not
+    /// deterministic).
     pub timing: EventTiming,
+    /// Wall time from the decision's start until its status write was durable, microseconds,
+    /// as the runner saw it (it waits once the call that logged the event returns); `None` when
+    /// the event left no write to flush (not deterministic).
+    pub durable_micros: Option<u64>,
+    /// The planner steps of the event's plans that returned a route: a plan that reused the
+    /// rest of the previous route has no search step ([`is_search`]).
+    pub plan_steps: Vec<Step>,
+}
+
+/// Whether a planner step searched a graph (rather than customise, unpack, localise or resolve):
+/// a plan without one reused the rest of the previous route.
+pub fn is_search(step: &Step) -> bool {
+    match step {
+        Step::Global
+        | Step::Segment { .. }
+        | Step::Terminal { .. }
+        | Step::Flat
+        | Step::Cells
+        | Step::Overlay => true,
+        Step::Localize | Step::Resolve | Step::Customise | Step::Unpack => false,
+    }
 }
 
 /// How a goal ended.
@@ -282,8 +311,13 @@ pub struct MissionSummary {
     pub step_limit: usize,
     /// Events per kind, every kind of [`EVENT_KINDS`] present.
     pub counts: BTreeMap<&'static str, u64>,
-    /// Planning time of every event, microseconds.
+    /// Planning time of every event, microseconds (each until its route was available).
     pub planning_micros: u64,
+    /// Plan events (a segment planned at the start or on entering the next target, or off the
+    /// route).
+    pub plans: u64,
+    /// Plan events whose plan searched; the rest reused the previous route.
+    pub plans_searched: u64,
     /// Median edges exposed over the replanning events (local and global replans; a
     /// geometric detour exposes none), `None` without any.
     pub median_edges_exposed_per_replan: Option<u64>,
@@ -320,6 +354,11 @@ impl MissionReport {
                 )
             })
             .collect();
+        let plans: Vec<&MissionEvent> = self
+            .events
+            .iter()
+            .filter(|event| matches!(event.kind, EventKind::Plan { .. }))
+            .collect();
         MissionSummary {
             goals: self.goals.len(),
             reached: count(GoalOutcome::Reached),
@@ -327,6 +366,11 @@ impl MissionReport {
             step_limit: count(GoalOutcome::StepLimit),
             counts,
             planning_micros: self.events.iter().map(|event| event.micros).sum(),
+            plans: plans.len() as u64,
+            plans_searched: plans
+                .iter()
+                .filter(|event| event.plan_steps.iter().any(is_search))
+                .count() as u64,
             median_edges_exposed_per_replan: median(
                 replans.iter().map(|event| event.edges_exposed).collect(),
             ),
@@ -541,7 +585,8 @@ impl Mission<'_> {
         }
     }
 
-    /// Logs an event at the current time step.
+    /// Logs an event at the current time step; its durability, if it wrote, is set once waited
+    /// for.
     fn push(
         &mut self,
         goal_index: usize,
@@ -549,6 +594,7 @@ impl Mission<'_> {
         edges_exposed: u64,
         micros: u64,
         timing: EventTiming,
+        plan_steps: Vec<Step>,
     ) {
         self.report.events.push(MissionEvent {
             goal_index,
@@ -557,6 +603,8 @@ impl Mission<'_> {
             edges_exposed,
             micros,
             timing,
+            durable_micros: None,
+            plan_steps,
         });
     }
 }

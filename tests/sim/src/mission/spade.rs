@@ -1,6 +1,8 @@
-//! The spade strategy's runner: a [`Navigation`] session per goal.
+//! The spade strategy's runner: a [`Navigation`] session per goal. After each call of the
+//! session the runner waits for the status writes whose routes it was given
+//! ([`Navigation::take_pending_durable`]), as a host does beside the robot driving on.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 use spade_model::read::SceneWrite;
 use spade_navigation::{Navigation, NavigationConfig, Obstruction, Outcome};
@@ -23,6 +25,9 @@ impl Mission<'_> {
         nav_config.search.max_expansions = self.config.detour_max_expansions;
         let [x, y, z] = self.robot.position_m();
         let mut navigation = Navigation::start(scene, planner, nav_config, goal, [x, y, z, 0.0])?;
+        // Per event step of the session: microseconds until its write was durable.
+        let mut durable = BTreeMap::new();
+        settle(scene, &mut navigation, &mut durable)?;
         let mut logged = 0;
         let mut seen = BTreeSet::new();
         let mut waypoints: Vec<[f64; 3]> = Vec::new();
@@ -38,7 +43,11 @@ impl Mission<'_> {
                     event.edges_exposed,
                     event.micros,
                     event.timing,
+                    event.plan_steps.clone(),
                 );
+                if let Some(logged) = self.report.events.last_mut() {
+                    logged.durable_micros = durable.remove(&event.step);
+                }
             }
             logged = navigation.events().len();
             self.blocked.extend(navigation.blocked_edges());
@@ -63,6 +72,7 @@ impl Mission<'_> {
             if let Some(pose) = next.filter(|_| arrived) {
                 self.traversed(pose.via_edge);
                 navigation.robot_localised(scene, self.pose4(&pose))?;
+                settle(scene, &mut navigation, &mut durable)?;
                 self.robot.anchor();
                 // The window moved: what is in range is perceived (and reported) again.
                 seen.clear();
@@ -70,6 +80,7 @@ impl Mission<'_> {
                 // Nowhere to go on the route: localise where it stands, so the session decides.
                 let [x, y, z] = self.robot.position_m();
                 navigation.robot_localised(scene, [x, y, z, 0.0])?;
+                settle(scene, &mut navigation, &mut durable)?;
                 self.robot.anchor();
             }
             if navigation.outcome().is_some() {
@@ -81,10 +92,27 @@ impl Mission<'_> {
                     max_m: obstruction.max_m,
                 };
                 navigation.report_obstruction(scene, &report)?;
+                settle(scene, &mut navigation, &mut durable)?;
                 if navigation.outcome().is_some() {
                     break;
                 }
             }
         }
     }
+}
+
+/// Waits for every status write the session handed over, recording per event step the time
+/// from the event's start until its write was durable.
+fn settle<S: SceneWrite>(
+    scene: &mut S,
+    navigation: &mut Navigation,
+    durable: &mut BTreeMap<u64, u64>,
+) -> Result<(), SimError> {
+    for write in navigation.take_pending_durable() {
+        let micros = write.wait(scene)?;
+        if let Some(step) = write.step {
+            durable.insert(step, micros);
+        }
+    }
+    Ok(())
 }
