@@ -13,7 +13,9 @@
 //! Obstructions: every `block_every` steps, before the step is timed, spade plans it once and
 //! the middle pose edge of that route is marked Blocked through [`SceneWrite`] (an obstruction
 //! found ahead of the robot); then all three plan (each once to warm up, then 5 times timed,
-//! median). The flat planners rebuild their graph after
+//! median; before each of spade's timed plans an untimed plan to the robot's own pose, so that
+//! the timed one searches as a new step's query does instead of reusing the route it just
+//! found). The flat planners rebuild their graph after
 //! each write (timed apart, `rebuild_ms`, not in the path computation time). The robot then
 //! moves to the end of spade's route.
 //!
@@ -238,6 +240,11 @@ pub fn bench_mission(config: &CityConfig, block_every: usize) -> Result<MissionR
         }
         let mut row = Vec::with_capacity(planners.len());
         let mut next_start = None;
+        // Spade answers the same query again from the route it just found; a plan to the
+        // robot's own pose in between replaces that route.
+        let elsewhere = index
+            .localize(start, options.max_distance_m)
+            .map(|at| format!("GoTo #{}", at.pose))?;
         for planner in &mut planners {
             // Warm-up (also the figures), then the median of `REPETITIONS` timed plans: one
             // sample per step would be at the mercy of the shared machine's scheduler.
@@ -245,6 +252,10 @@ pub fn bench_mission(config: &CityConfig, block_every: usize) -> Result<MissionR
             let mut samples = Vec::with_capacity(REPETITIONS);
             if result.is_ok() {
                 for _ in 0..REPETITIONS {
+                    if planner.kind() == PlannerKind::Spade {
+                        let replaced = planner.plan(&scene, start, &elsewhere, &options);
+                        std::hint::black_box(replaced.is_ok());
+                    }
                     let started = Instant::now();
                     let again = planner.plan(&scene, start, &goal, &options);
                     samples.push(started.elapsed().as_secs_f64() * 1e6);

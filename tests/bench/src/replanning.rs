@@ -5,15 +5,25 @@
 //! Each city is generated once and loaded into a store (durable batches, as `spade
 //! generate`). Every (seed, strategy) mission then runs on its own fresh copy of that store,
 //! reopened, so both strategies face the same city, goals and obstructions, and every status
-//! change is a durable, flushed write to a store as `spade simulate` does it.
+//! change is a versioned write to a store as `spade simulate` does it: committed, the route
+//! handed to the robot, and the write made durable beside it (both strategies alike).
 //!
-//! A **replanning event** is a local or a global replan (a geometric detour replans nothing
-//! and exposes no graph; it is counted and timed separately). Per event the mission records
-//! its edges exposed (every plan of the event, failed ones included) and where its time went:
-//! the failed detour search before it (spade), the durable status write(s), the plans. The
-//! figures are medians over the replanning events of every seed of a size, and their ratios
-//! global / spade from the same run: with the durable write and without it (the write costs
-//! both strategies the same; on these VMs a flush is cheap, MEASURED.md).
+//! A **replanning event** is a local or a global replan after a pose edge is found blocked (a
+//! geometric detour replans nothing and exposes no graph; it is counted and timed separately).
+//! Per event the mission records its edges exposed (every plan of the event, failed ones
+//! included), the time until its new route was available to the robot (before its write is
+//! durable) and until its write was durable, and where the first went: the failed detour search
+//! before it (spade), the status write's commit, the plans. The figures are medians over the
+//! replanning events of every seed of a size, and their ratios global / spade from the same run.
+//!
+//! Per mission, the total planning time of each strategy (every event until its route) and
+//! their ratio per seed; with the plans that searched and those that reused the rest of the
+//! previous route (spade, while nothing was written since).
+//!
+//! Goals (issue 16): a replanning event at least [`REPLAN_SPEEDUP_GOAL`] times faster than the
+//! global strategy's, until the route is available; per mission, spade's planning time at most
+//! 1 / [`MISSION_PLANNING_GOAL`] of the global strategy's, at 1,000 and 10,000 targets (the
+//! full run's sizes).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -34,6 +44,11 @@ use crate::stats::median;
 /// edge.
 const CITY_SEED: u64 = 1;
 const EXTRA_EDGES: u32 = 2;
+
+/// Issue 16's goal: global / spade time per replanning event, until the route is available.
+pub const REPLAN_SPEEDUP_GOAL: f64 = 10.0;
+/// Issue 16's goal: global / spade total planning time per mission.
+pub const MISSION_PLANNING_GOAL: f64 = 3.0;
 
 /// Sizes and missions.
 struct Plan {
@@ -83,12 +98,19 @@ pub struct MissionRow {
     pub obstructions: usize,
     /// Events per kind.
     pub counts: BTreeMap<&'static str, u64>,
-    /// Planning time of every event, milliseconds.
+    /// The mission's total planning time: every event until its route was available,
+    /// milliseconds.
     pub planning_ms: f64,
+    /// Plan events (the start of a goal, each next segment, a plan from off the route).
+    pub plans: u64,
+    /// Plan events that searched; the others reused the rest of the previous route.
+    pub plans_searched: u64,
     /// Median edges exposed per replanning event.
     pub median_edges_exposed_per_replan: Option<u64>,
-    /// Median microseconds per replanning event.
+    /// Median microseconds per replanning event until its route was available.
     pub median_us_per_replan: Option<u64>,
+    /// Median microseconds per replanning event until its write was durable.
+    pub median_durable_us_per_replan: Option<u64>,
     /// Points of the robot's path inside a true obstruction (must be 0).
     pub collisions: u64,
     /// Blocked edges followed (must be 0).
@@ -104,13 +126,17 @@ pub struct EventStats {
     pub events: usize,
     /// Median edges exposed.
     pub median_edges_exposed: Option<u64>,
-    /// Median wall time, microseconds.
+    /// Median wall time until the new route was available to the robot (its status write
+    /// committed, not yet durable), microseconds.
     pub median_us: Option<u64>,
-    /// Median wall time without the durable status writes, microseconds.
+    /// Median wall time until the event's status write was durable, from the decision's
+    /// start, microseconds (events that wrote).
+    pub median_durable_us: Option<u64>,
+    /// Median of `median_us`'s times without the status write's commit, microseconds.
     pub median_us_without_write: Option<u64>,
     /// Median time of the failed geometric detour search before the replan, microseconds.
     pub median_detour_us: Option<u64>,
-    /// Median time of the durable status writes, microseconds.
+    /// Median time of the status write's commit, microseconds.
     pub median_write_us: Option<u64>,
     /// Median time of the plans (failed ones included), microseconds.
     pub median_plan_us: Option<u64>,
@@ -133,6 +159,10 @@ pub struct StrategyRow {
     pub counts: BTreeMap<&'static str, u64>,
     /// Median planning time of all events of a mission, over the missions, milliseconds.
     pub median_planning_ms_per_mission: f64,
+    /// Plan events over the missions.
+    pub plans: u64,
+    /// Of those, the plans that searched (the rest reused the previous route).
+    pub plans_searched: u64,
     /// Every replanning event (local and global replans).
     pub replans: EventStats,
     /// Local replans only.
@@ -143,6 +173,19 @@ pub struct StrategyRow {
     pub geometric_detours: EventStats,
 }
 
+/// One seed's missions: total planning time of each strategy and their ratio.
+#[derive(Debug, Serialize)]
+pub struct MissionRatio {
+    /// The mission's seed.
+    pub seed: u64,
+    /// Spade's total planning time, milliseconds.
+    pub spade_planning_ms: f64,
+    /// The global strategy's, milliseconds.
+    pub global_planning_ms: f64,
+    /// global / spade; the goal is at least [`MISSION_PLANNING_GOAL`].
+    pub ratio: Option<f64>,
+}
+
 /// global / spade of one size, from the same run.
 #[derive(Debug, Serialize)]
 pub struct RatioRow {
@@ -150,14 +193,23 @@ pub struct RatioRow {
     pub targets: usize,
     /// Median edges exposed per replanning event, global / spade.
     pub edges_exposed_per_replan: Option<f64>,
-    /// Median time per replanning event, global / spade.
+    /// Median time per replanning event until the new route is available to the robot,
+    /// global / spade; the goal is at least [`REPLAN_SPEEDUP_GOAL`].
     pub us_per_replan: Option<f64>,
-    /// The same without the durable status writes.
+    /// Whether `us_per_replan` meets [`REPLAN_SPEEDUP_GOAL`].
+    pub replan_goal_met: Option<bool>,
+    /// Median time per replanning event until its write is durable, global / spade.
+    pub durable_us_per_replan: Option<f64>,
+    /// `us_per_replan` without the status write's commit.
     pub us_per_replan_without_write: Option<f64>,
     /// Median time of the plans alone per replanning event (no detour search, no write).
     pub plan_us_per_replan: Option<f64>,
     /// Median planning time per mission, global / spade.
     pub planning_ms_per_mission: Option<f64>,
+    /// Per seed: each strategy's total planning time and the ratio.
+    pub missions: Vec<MissionRatio>,
+    /// Whether every seed's mission meets [`MISSION_PLANNING_GOAL`].
+    pub mission_goal_met: Option<bool>,
 }
 
 /// The suite's JSON document.
@@ -234,7 +286,22 @@ pub fn run(quick: bool, work: &Path) -> Result<ReplanningReport> {
             by_strategy.push(strategy_row(targets, name, &own, all));
         }
         if let [spade, global] = by_strategy.as_slice() {
-            report.ratios.push(ratio_row(targets, spade, global));
+            let ratios = ratio_row(targets, spade, global, &rows);
+            eprintln!(
+                "replanning {targets} targets, global / spade: {:?} per replan until the route \
+                 (goal {REPLAN_SPEEDUP_GOAL}x: {:?}), {:?} until durable; planning per mission \
+                 {:?} (goal {MISSION_PLANNING_GOAL}x: {:?})",
+                ratios.us_per_replan,
+                ratios.replan_goal_met,
+                ratios.durable_us_per_replan,
+                ratios
+                    .missions
+                    .iter()
+                    .map(|mission| mission.ratio)
+                    .collect::<Vec<_>>(),
+                ratios.mission_goal_met
+            );
+            report.ratios.push(ratios);
         }
         report.strategies.extend(by_strategy);
         report.missions.extend(rows);
@@ -308,8 +375,18 @@ fn mission_row(targets: usize, seed: u64, mission: &MissionReport, mission_s: f6
         obstructions: mission.obstructions.len(),
         counts: summary.counts,
         planning_ms: summary.planning_micros as f64 / 1e3,
+        plans: summary.plans,
+        plans_searched: summary.plans_searched,
         median_edges_exposed_per_replan: summary.median_edges_exposed_per_replan,
         median_us_per_replan: summary.median_micros_per_replan,
+        median_durable_us_per_replan: median(
+            &mission
+                .events
+                .iter()
+                .filter(|event| is_replan(&event.kind))
+                .filter_map(|event| event.durable_micros)
+                .collect::<Vec<u64>>(),
+        ),
         collisions: mission.collisions,
         blocked_traversals: mission.blocked_traversals,
         mission_s,
@@ -326,6 +403,12 @@ fn event_stats<'a>(events: impl Iterator<Item = &'a MissionEvent>) -> EventStats
         events: events.len(),
         median_edges_exposed: of(|event| event.edges_exposed),
         median_us: of(|event| event.micros),
+        median_durable_us: median(
+            &events
+                .iter()
+                .filter_map(|event| event.durable_micros)
+                .collect::<Vec<u64>>(),
+        ),
         median_us_without_write: of(|event| event.micros.saturating_sub(event.timing.write_micros)),
         median_detour_us: of(|event| event.timing.detour_micros),
         median_write_us: of(|event| event.timing.write_micros),
@@ -355,6 +438,8 @@ fn strategy_row(
         reached: missions.iter().map(|mission| mission.reached).sum(),
         counts,
         median_planning_ms_per_mission: median(&planning_ms).unwrap_or(0.0),
+        plans: missions.iter().map(|mission| mission.plans).sum(),
+        plans_searched: missions.iter().map(|mission| mission.plans_searched).sum(),
         replans: event_stats(events.iter().filter(|event| is_replan(&event.kind))),
         local_replans: event_stats(events.iter().filter(kind_is("local-replan"))),
         global_replans: event_stats(events.iter().filter(kind_is("global-replan"))),
@@ -369,14 +454,59 @@ fn ratio(global: Option<u64>, spade: Option<u64>) -> Option<f64> {
     }
 }
 
-fn ratio_row(targets: usize, spade: &StrategyRow, global: &StrategyRow) -> RatioRow {
+/// Each seed's pair of missions of `missions` (one size), by seed.
+fn mission_ratios(missions: &[MissionRow]) -> Vec<MissionRatio> {
+    let mut seeds: Vec<u64> = missions.iter().map(|mission| mission.seed).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    let planning = |seed: u64, strategy: Strategy| {
+        missions
+            .iter()
+            .find(|mission| mission.seed == seed && mission.strategy == strategy.as_str())
+            .map(|mission| mission.planning_ms)
+    };
+    seeds
+        .into_iter()
+        .filter_map(|seed| {
+            let spade = planning(seed, Strategy::Spade)?;
+            let global = planning(seed, Strategy::Global)?;
+            Some(MissionRatio {
+                seed,
+                spade_planning_ms: spade,
+                global_planning_ms: global,
+                ratio: (spade > 0.0).then(|| global / spade),
+            })
+        })
+        .collect()
+}
+
+fn ratio_row(
+    targets: usize,
+    spade: &StrategyRow,
+    global: &StrategyRow,
+    missions: &[MissionRow],
+) -> RatioRow {
+    let us_per_replan = ratio(global.replans.median_us, spade.replans.median_us);
+    let missions = mission_ratios(missions);
+    let mission_goal_met = (!missions.is_empty()).then(|| {
+        missions.iter().all(|mission| {
+            mission
+                .ratio
+                .is_some_and(|ratio| ratio >= MISSION_PLANNING_GOAL)
+        })
+    });
     RatioRow {
         targets,
         edges_exposed_per_replan: ratio(
             global.replans.median_edges_exposed,
             spade.replans.median_edges_exposed,
         ),
-        us_per_replan: ratio(global.replans.median_us, spade.replans.median_us),
+        us_per_replan,
+        replan_goal_met: us_per_replan.map(|ratio| ratio >= REPLAN_SPEEDUP_GOAL),
+        durable_us_per_replan: ratio(
+            global.replans.median_durable_us,
+            spade.replans.median_durable_us,
+        ),
         us_per_replan_without_write: ratio(
             global.replans.median_us_without_write,
             spade.replans.median_us_without_write,
@@ -384,6 +514,8 @@ fn ratio_row(targets: usize, spade: &StrategyRow, global: &StrategyRow) -> Ratio
         plan_us_per_replan: ratio(global.replans.median_plan_us, spade.replans.median_plan_us),
         planning_ms_per_mission: (spade.median_planning_ms_per_mission > 0.0)
             .then(|| global.median_planning_ms_per_mission / spade.median_planning_ms_per_mission),
+        missions,
+        mission_goal_met,
     }
 }
 
@@ -422,11 +554,22 @@ mod tests {
         );
         assert!(spade_row.replans.events > 0, "{:?}", spade_row.counts);
         assert!(global_row.replans.events > 0, "{:?}", global_row.counts);
-        let ratios = ratio_row(30, &spade_row, &global_row);
+        assert!(spade_row.replans.median_durable_us.is_some());
+        assert!(global_row.replans.median_durable_us.is_some());
+        assert!(
+            spade.plans_searched < spade.plans,
+            "spade reuses its route between writes: {spade:?}"
+        );
+        assert_eq!(global.plans_searched, global.plans);
+        let ratios = ratio_row(30, &spade_row, &global_row, &rows);
         let edges = ratios.edges_exposed_per_replan.expect("a ratio");
         assert!(
             edges > 1.0,
             "the flat graph is larger than a segment's: {edges}"
         );
+        assert_eq!(ratios.missions.len(), 1);
+        assert_eq!(ratios.missions[0].seed, 2);
+        assert!(ratios.replan_goal_met.is_some());
+        assert!(ratios.mission_goal_met.is_some());
     }
 }
