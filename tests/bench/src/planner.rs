@@ -266,6 +266,7 @@ pub fn bench_city(
         }
     }
     let mut rows = Vec::new();
+    let mut spade_overlay = None;
     for planner_kind in [
         PlannerKind::Flat,
         PlannerKind::FlatSubsampled,
@@ -279,16 +280,48 @@ pub fn bench_city(
         for (query, best) in kept.iter().zip(&optimum) {
             run.query(&mut planner, &scene, query, *best, repetitions, &options)?;
         }
+        if planner_kind == PlannerKind::Spade {
+            spade_overlay = planner.overlay().cloned();
+        }
         rows.push(run.row(
             targets,
             extra_edges,
             city_edges,
             kind,
-            planner_kind,
+            planner_kind.as_str(),
             kept.len(),
             build_s,
         ));
     }
+    // The same exact plans, each by a new planner over the same index and overlay: what a
+    // server's idle planners (their search state kept between plans) save.
+    let mut fresh_run = KindRun::default();
+    for (query, best) in kept.iter().zip(&optimum) {
+        for _ in 0..repetitions.max(1) {
+            let started = Instant::now();
+            let mut fresh = Planner::with_parts(
+                &scene,
+                index.clone(),
+                spade_overlay.clone(),
+                PlannerKind::Spade,
+            )?;
+            let route = fresh.plan(&scene, query.start, &query.goal, &options)?;
+            fresh_run.times.push(started.elapsed());
+            fresh_run
+                .ratios
+                .push(route.cost_m / best.max(f64::MIN_POSITIVE));
+        }
+        fresh_run.answered += 1;
+    }
+    rows.push(fresh_run.row(
+        targets,
+        extra_edges,
+        city_edges,
+        kind,
+        "spade, a new planner per plan",
+        kept.len(),
+        0.0,
+    ));
     let customised = customise(&mut scene, kind, targets, extra_edges, &status_edges)?;
     Ok((rows, customised))
 }
@@ -357,7 +390,7 @@ impl KindRun {
         extra_edges: u32,
         city_edges: usize,
         city: CityKind,
-        kind: PlannerKind,
+        planner: &'static str,
         queries: usize,
         build_s: f64,
     ) -> PlannerRow {
@@ -368,7 +401,7 @@ impl KindRun {
             targets,
             extra_edges,
             city_edges,
-            planner: kind.as_str(),
+            planner,
             queries,
             answered: self.answered,
             median_us: us(times.median().unwrap_or_default()),
@@ -460,12 +493,14 @@ mod tests {
         assert_eq!(queries.len(), 3);
         assert!(queries.iter().all(|query| query.goal.starts_with("GoTo ")));
         let (rows, customised) = bench_city(CityKind::Regular, city, 2, 1).expect("bench");
-        assert_eq!(rows.len(), 4);
+        assert_eq!(rows.len(), 5);
         for row in &rows {
             assert!(row.median_cost_ratio >= 1.0 - 1e-9, "{row:?}");
-            assert!(row.median_edges_exposed > 0);
         }
-        let [flat, subsampled, spade, _paper] = &rows[..] else {
+        for row in &rows[..4] {
+            assert!(row.median_edges_exposed > 0, "{row:?}");
+        }
+        let [flat, subsampled, spade, _paper, _fresh] = &rows[..] else {
             panic!("{rows:?}")
         };
         assert!((flat.median_cost_ratio - 1.0).abs() < 1e-9);
