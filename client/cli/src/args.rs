@@ -45,6 +45,10 @@ pub enum Command {
         /// Non-traversable edges per traversable edge.
         #[arg(long, default_value_t = 2)]
         extra_edges: u32,
+        /// An irregular city (random streets: Level-0s in pieces, dead ends, bridges and
+        /// underground passages, targets without poses) instead of the street grid.
+        #[arg(long)]
+        irregular: bool,
         /// Records (nodes and edges) per write batch; each batch is one revision and one flush.
         #[arg(long, default_value_t = ingest::DEFAULT_BATCH_RECORDS)]
         batch_records: usize,

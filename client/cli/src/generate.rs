@@ -4,17 +4,24 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use spade_sim::{City, CityConfig};
+use spade_sim::{City, CityConfig, IrregularConfig};
 
 use crate::{ingest, inspect};
 
-/// Generates the city of `config` into the empty store at `db` in batches of `batch_records`,
-/// prints the store's statistics, and closes the store.
+/// Generates the city of `config` (a street grid, or `irregular` streets) into the empty store
+/// at `db` in batches of `batch_records`, prints the store's statistics and the map's warnings,
+/// and closes the store.
 ///
 /// # Errors
 /// A zero batch size, a path that is not a folder, a store that already holds a map, or a
 /// store that cannot be written or closed.
-pub fn run(db: &Path, config: CityConfig, batch_records: usize, json: bool) -> Result<()> {
+pub fn run(
+    db: &Path,
+    config: CityConfig,
+    irregular: bool,
+    batch_records: usize,
+    json: bool,
+) -> Result<()> {
     if batch_records == 0 {
         bail!("--batch-records must be at least 1");
     }
@@ -31,7 +38,15 @@ pub fn run(db: &Path, config: CityConfig, batch_records: usize, json: bool) -> R
         );
     }
     let started = Instant::now();
-    let city = City::generate(&config);
+    let city = if irregular {
+        City::irregular(&IrregularConfig {
+            targets: config.targets,
+            seed: config.seed,
+            extra_edges: config.extra_edges,
+        })
+    } else {
+        City::generate(&config)
+    };
     let generated_s = started.elapsed().as_secs_f64();
     if !json {
         eprintln!(
@@ -56,6 +71,11 @@ pub fn run(db: &Path, config: CityConfig, batch_records: usize, json: bool) -> R
         );
     }
     inspect::print_stats(&store.stats()?, json)?;
+    if !json {
+        let warnings =
+            spade_planner::map_warnings(&store).context("working out the map's warnings")?;
+        inspect::print_warning_counts(&warnings);
+    }
     // The first open after a bulk load replays sled's log; closing does it now, once, so the
     // next start of whoever opens the map is fast.
     let closing = Instant::now();

@@ -273,3 +273,30 @@ pub fn check(store: &Store, json: bool) -> Result<()> {
     }
     Ok(())
 }
+
+/// One line per kind of map warning with how many there are (`spade check` lists them).
+pub fn print_warning_counts(warnings: &[spade_planner::MapWarning]) {
+    use spade_planner::MapWarning as W;
+    let count = |kind: fn(&W) -> bool| warnings.iter().filter(|warning| kind(warning)).count();
+    let counts = [
+        (
+            "levels whose pose graph is in pieces",
+            count(|w| matches!(w, W::LevelInPieces { .. })),
+        ),
+        (
+            "levels without poses",
+            count(|w| matches!(w, W::LevelWithoutPoses { .. })),
+        ),
+        (
+            "targets without poses",
+            count(|w| matches!(w, W::TargetWithoutPoses { .. })),
+        ),
+        (
+            "target pairs joined by crossings without a Target-Target edge",
+            count(|w| matches!(w, W::CrossingWithoutTargetEdge { .. })),
+        ),
+    ];
+    for (what, how_many) in counts.into_iter().filter(|(_, how_many)| *how_many > 0) {
+        eprintln!("warning: {how_many} {what} (spade check lists them)");
+    }
+}

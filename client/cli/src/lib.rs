@@ -58,6 +58,7 @@ fn run_store(command: Command) -> Result<()> {
             targets,
             seed,
             extra_edges,
+            irregular,
             batch_records,
             json,
         } => generate::run(
@@ -67,6 +68,7 @@ fn run_store(command: Command) -> Result<()> {
                 seed,
                 extra_edges,
             },
+            irregular,
             batch_records,
             json,
         ),

@@ -1,22 +1,34 @@
 //! The SPADE planner: localisation, semantic goals, and hierarchical routes over a 3DLSG.
 //!
 //! The planner is pure: it works over [`SceneRead`](spade_model::read::SceneRead) (the store
-//! implements it; [`MemoryScene`] does in memory) and never does I/O itself. A plan goes as in
-//! the paper:
+//! implements it; [`MemoryScene`] does in memory) and never does I/O itself. A plan:
 //!
 //! 1. [`PoseIndex::localize`]: the nearest pose to the robot (k-d tree), its level and target.
-//! 2. [`resolve`]: the goal's terminal Target, Level and Pose ([`Goal`], [`parse_goal`]).
-//! 3. The global route: Dijkstra on the target graph (`Scope::Global`, path finding; Blocked
-//!    edges never used), with k loopless alternatives (Yen) on request.
-//! 4. Per segment, the local route through only the local graphs on the way (rules below).
-//! 5. At the terminal target, down to the terminal level and pose.
+//! 2. [`resolve`]: the goal's terminal Target, Level and Pose ([`Goal`], [`parse_goal`]); the
+//!    poses a route may end at are [`terminal_poses`], the same for every kind.
+//! 3. The route, by the planner's kind ([`PlannerKind`]):
+//!    * [`PlannerKind::Spade`], exact and hierarchical: the start and goal targets' pose
+//!      graphs and the [`Overlay`] between them (every target a cell, its boundary poses joined
+//!      by its clique and by the crossing edges; goal-directed by landmarks), the route then
+//!      unpacked through only the targets on the way. Its routes are shortest routes of the
+//!      traversable pose graph without Blocked edges; it finds none exactly when there is none,
+//!      and says why ([`NoPathReason`]). The overlay follows the scene's changes
+//!      ([`SceneRead::changes_since`](spade_model::read::SceneRead::changes_since)),
+//!      customising only the cells a change touched.
+//!    * [`PlannerKind::Paper`], the paper's walk: the global route on the target graph
+//!      (`Scope::Global`, Dijkstra, Yen alternatives on request), then per segment the local
+//!      route through the local graphs on the way, by the rules below, then down to the terminal
+//!      level and pose. Heuristic: kept to reproduce the paper's figures.
+//!    * [`PlannerKind::Flat`] and [`PlannerKind::FlatSubsampled`]: one Dijkstra over the pose
+//!      layer (of the multi-domain graph, or its traversable edges), the baselines.
 //!
-//! Two baselines answer through the same [`Planner`]: [`PlannerKind::Flat`] and
-//! [`PlannerKind::FlatSubsampled`]. Every [`Route`] reports per step what it touched
-//! ([`Touched`]): graphs loaded, nodes settled, edges relaxed, edges exposed (the edges of the
-//! projected local graphs loaded, each graph counted once per plan), microseconds.
+//! Every [`Route`] reports per step what it touched ([`Touched`]): graphs loaded, nodes
+//! settled, edges relaxed, edges exposed, microseconds.
 //!
-//! # The rules of the local walk
+//! [`map_warnings`] and [`change_warnings`] say what about a map a planner user should know:
+//! levels in pieces, levels and targets without poses, crossings without a Target-Target edge.
+//!
+//! # The rules of the paper's walk
 //!
 //! * **Transition level** of a target: its designated one (`LayerFields::Target`), else its
 //!   level of index 0, else its lowest level.
@@ -50,7 +62,7 @@
 //! * **Costs**: a route costs the sum of its pose edges, crossings included, so a level change
 //!   costs its pose crossing. Target-Target and Level-Level costs only choose the sequences.
 //!   The walk follows the paper's rules rather than the pose-optimal path, so its cost is at
-//!   least the flat optimum (7% above it on one corner-to-corner query of a 10,000-target city).
+//!   least the optimum (the planner suite reports by how much, BENCHMARKS.md).
 //!
 //! ```
 //! use spade_model::{Edge, EdgeId, LayerFields, InspectionStatus, Node, NodeId, Relation};
@@ -123,8 +135,8 @@ pub use index::{
 };
 pub use memory::{MemoryChange, MemoryScene, MemorySceneError, StatusChange};
 pub use overlay::{
-    Cell, CrossArc, Customised, LANDMARKS, Landmarks, NodeGraph, OVERLAY_PARTS_VERSION, Overlay,
-    OverlayParts,
+    Cell, CrossArc, Customised, LANDMARKS, Landmarks, NO_NODE, NodeGraph, OVERLAY_PARTS_VERSION,
+    Overlay, OverlayParts,
 };
 pub use planner::{MAX_ALTERNATIVES, PlanOptions, Planner, PlannerKind, UnknownPlanner};
 pub use resolve::{NameKind, Terminal, resolve, terminal_poses};

@@ -10,8 +10,8 @@ use spade_model::{AttrValue, LayerFields, Node, NodeId};
 use super::{DEFAULT_TRANSITION_POSE_NAME, TRANSITION_POSE_ATTRIBUTE};
 use crate::{Result, scene_error};
 
-/// What [`PoseIndex`] needs of the map's nodes, as plain data: read from a scene by
-/// [`PoseIndexParts::from_scene`] and turned into the index by [`PoseIndex::from_parts`].
+/// What [`PoseIndex`](crate::PoseIndex) needs of the map's nodes, as plain data: read from a scene by
+/// [`PoseIndexParts::from_scene`] and turned into the index by [`PoseIndex::from_parts`](crate::PoseIndex::from_parts).
 /// Reading it is what costs at 1M nodes (every node decoded); it archives with rkyv, so a store
 /// can keep a copy stamped with the revision it reflects and a process can skip the read.
 ///
@@ -105,7 +105,7 @@ impl PoseIndexParts {
     /// Reads every node of `scene` once and keeps what the index needs.
     ///
     /// # Errors
-    /// [`PlanError::Scene`] if the scene cannot be read.
+    /// [`PlanError::Scene`](crate::PlanError::Scene) if the scene cannot be read.
     pub fn from_scene<S: SceneRead>(scene: &S) -> Result<PoseIndexParts> {
         let mut parts = PoseIndexParts::default();
         let mut features: BTreeMap<String, Vec<FeaturePart>> = BTreeMap::new();
