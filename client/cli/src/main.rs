@@ -3,8 +3,9 @@
 
 use std::process::ExitCode;
 
-/// sled allocates and frees a node copy on most writes; glibc's allocator made that a third
-/// of ingest time. mimalloc ingests 1.66x faster (BENCHMARKS.md).
+/// sled allocates and frees a node copy on most writes, which glibc's allocator makes a good
+/// part of ingest time; mimalloc ingests faster (the storage suite's history,
+/// results/2026-12-15-storage/README.md).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
