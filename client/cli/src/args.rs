@@ -45,6 +45,10 @@ pub enum Command {
         /// Non-traversable edges per traversable edge.
         #[arg(long, default_value_t = 2)]
         extra_edges: u32,
+        /// An irregular city (random streets: Level-0s in pieces, dead ends, bridges and
+        /// underground passages, targets without poses) instead of the street grid.
+        #[arg(long)]
+        irregular: bool,
         /// Records (nodes and edges) per write batch; each batch is one revision and one flush.
         #[arg(long, default_value_t = ingest::DEFAULT_BATCH_RECORDS)]
         batch_records: usize,
@@ -98,11 +102,11 @@ pub enum Command {
         from: [f64; 4],
         /// The goal.
         goal: String,
-        /// spade (hierarchical), flat (the whole original pose graph) or flat-subsampled (its
-        /// traversable edges only).
+        /// spade (exact and hierarchical), paper (the paper's walk: heuristic), flat (the whole
+        /// original pose graph) or flat-subsampled (its traversable edges only).
         #[arg(long, default_value = "spade")]
         planner: spade_planner::PlannerKind,
-        /// Also report this many next-best global routes (spade only).
+        /// Also report this many next-best global routes (spade and paper only).
         #[arg(long, default_value_t = 0)]
         alternatives: usize,
         /// The farthest the robot may be from every pose, metres.

@@ -235,6 +235,12 @@ pub fn nodes(
 pub fn check(store: &Store, json: bool) -> Result<()> {
     let started = Instant::now();
     let report = store.check_consistency()?;
+    // Warnings are read only from a consistent store: an inconsistent one may not read.
+    let warnings = if report.is_consistent() {
+        spade_planner::map_warnings(store).context("working out the map's warnings")?
+    } else {
+        Vec::new()
+    };
     let seconds = started.elapsed().as_secs_f64();
     if json {
         let view = serde_json::json!({
@@ -243,6 +249,7 @@ pub fn check(store: &Store, json: bool) -> Result<()> {
             "edges": report.edges,
             "mismatches_per_index": report.mismatches_per_index,
             "problems": report.problems,
+            "warnings": warnings.iter().map(ToString::to_string).collect::<Vec<_>>(),
             "seconds": seconds,
         });
         println!("{}", serde_json::to_string_pretty(&view)?);
@@ -257,9 +264,39 @@ pub fn check(store: &Store, json: bool) -> Result<()> {
         for problem in &report.problems {
             println!("  problem: {problem}");
         }
+        for warning in &warnings {
+            println!("  warning: {warning}");
+        }
     }
     if !report.is_consistent() {
         bail!("store {} is inconsistent", store.path().display());
     }
     Ok(())
+}
+
+/// One line per kind of map warning with how many there are (`spade check` lists them).
+pub fn print_warning_counts(warnings: &[spade_planner::MapWarning]) {
+    use spade_planner::MapWarning as W;
+    let count = |kind: fn(&W) -> bool| warnings.iter().filter(|warning| kind(warning)).count();
+    let counts = [
+        (
+            "levels whose pose graph is in pieces",
+            count(|w| matches!(w, W::LevelInPieces { .. })),
+        ),
+        (
+            "levels without poses",
+            count(|w| matches!(w, W::LevelWithoutPoses { .. })),
+        ),
+        (
+            "targets without poses",
+            count(|w| matches!(w, W::TargetWithoutPoses { .. })),
+        ),
+        (
+            "target pairs joined by crossings without a Target-Target edge",
+            count(|w| matches!(w, W::CrossingWithoutTargetEdge { .. })),
+        ),
+    ];
+    for (what, how_many) in counts.into_iter().filter(|(_, how_many)| *how_many > 0) {
+        eprintln!("warning: {how_many} {what} (spade check lists them)");
+    }
 }

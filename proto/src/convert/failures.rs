@@ -28,8 +28,13 @@ pub fn plan_failure(error: &p::PlanError) -> v1::PlanFailure {
             failure.distance_m = *distance_m;
             R::StartNotLocalizable
         }
-        p::PlanError::Parse(_) | p::PlanError::NotPlannable { .. } => {
+        p::PlanError::Parse(_) => {
             failure.field = "goal".to_owned();
+            R::GoalInvalid
+        }
+        p::PlanError::NotPlannable { node_id, .. } => {
+            failure.field = "goal".to_owned();
+            failure.node_id = node_id.0;
             R::GoalInvalid
         }
         p::PlanError::UnknownName { candidates, .. } => {
@@ -46,11 +51,28 @@ pub fn plan_failure(error: &p::PlanError) -> v1::PlanFailure {
             failure.candidates = candidates.clone();
             R::GoalAmbiguous
         }
-        p::PlanError::NoPath { .. } => R::NoValidPath,
+        p::PlanError::NoPath { from, reason, .. } => {
+            failure.node_id = from.0;
+            failure.no_path_reason = no_path_reason_to_wire(reason).into();
+            if let p::NoPathReason::Blocked { edges } = reason {
+                failure.blocked_edge_ids = edges.iter().map(|edge| edge.0).collect();
+            }
+            R::NoValidPath
+        }
         p::PlanError::Inconsistent { .. } | p::PlanError::Scene { .. } => R::Internal,
     };
     failure.reason = reason.into();
     failure
+}
+
+/// The wire reason of a missing route.
+fn no_path_reason_to_wire(reason: &p::NoPathReason) -> v1::NoPathReason {
+    match reason {
+        p::NoPathReason::Disconnected => v1::NoPathReason::Disconnected,
+        p::NoPathReason::Blocked { .. } => v1::NoPathReason::Blocked,
+        p::NoPathReason::WalkGaveUp { .. } => v1::NoPathReason::WalkGaveUp,
+        p::NoPathReason::NoSegment { .. } => v1::NoPathReason::NoSegment,
+    }
 }
 
 /// The wire name of the planner's start field (`x` is `position.x`, `yaw` is `yaw_rad`).
@@ -58,5 +80,36 @@ fn wire_start_field(field: &str) -> String {
     match field {
         "yaw" => "yaw_rad".to_owned(),
         axis => format!("position.{axis}"),
+    }
+}
+
+/// A wire map warning.
+pub fn map_warning_to_wire(warning: &p::MapWarning) -> v1::MapWarning {
+    use v1::MapWarningKind as K;
+    let (kind, node_id, other_id, pieces) = match warning {
+        p::MapWarning::LevelInPieces {
+            level,
+            target,
+            pieces,
+        } => (
+            K::LevelInPieces,
+            level.0,
+            target.0,
+            u32::try_from(*pieces).unwrap_or(u32::MAX),
+        ),
+        p::MapWarning::LevelWithoutPoses { level, target } => {
+            (K::LevelWithoutPoses, level.0, target.0, 0)
+        }
+        p::MapWarning::TargetWithoutPoses { target } => (K::TargetWithoutPoses, target.0, 0, 0),
+        p::MapWarning::CrossingWithoutTargetEdge { a, b } => {
+            (K::CrossingWithoutTargetEdge, a.0, b.0, 0)
+        }
+    };
+    v1::MapWarning {
+        kind: kind.into(),
+        node_id,
+        other_id,
+        pieces,
+        message: warning.to_string(),
     }
 }

@@ -2,10 +2,13 @@
 
 mod grammar;
 mod localize;
+mod overlay;
 mod parts;
 mod props;
+mod reasons;
 mod regressions;
 mod replanning;
 mod support;
 mod walk;
+mod warnings;
 mod yen;

@@ -182,7 +182,8 @@ impl Search {
         self.heap.clear();
     }
 
-    fn distance(&self, node: usize) -> f64 {
+    /// The distance the last search found to `node` (infinite if it did not reach it).
+    pub(crate) fn distance(&self, node: usize) -> f64 {
         match self.state.get(node) {
             Some(state) if state.stamp == self.epoch => state.dist,
             _ => f64::INFINITY,
@@ -199,7 +200,11 @@ impl Search {
         bans: Option<&Bans>,
         counters: &mut Counters,
     ) -> Option<Path> {
-        self.run(graph, None, source, goals, bans, counters)
+        if goals.is_empty() {
+            return None;
+        }
+        let goal = self.run(graph, None, &[(source, 0.0)], goals, bans, counters)?;
+        self.path_to(graph, goal)
     }
 
     /// [`Search::shortest`] with each arc's weight read from `passable` ([`passable_weights`]
@@ -216,25 +221,52 @@ impl Search {
         bans: Option<&Bans>,
         counters: &mut Counters,
     ) -> Option<Path> {
-        if passable.len() != graph.arc_count() {
+        if passable.len() != graph.arc_count() || goals.is_empty() {
             return None;
         }
-        self.run(graph, Some(passable), source, goals, bans, counters)
+        let goal = self.run(
+            graph,
+            Some(passable),
+            &[(source, 0.0)],
+            goals,
+            bans,
+            counters,
+        )?;
+        self.path_to(graph, goal)
     }
 
+    /// Settles every node reachable from `sources` (each a node and the distance it starts
+    /// at) over the arcs whose `passable` weight is finite, not using anything in `bans`; then
+    /// [`Search::distance`] and [`Search::path_to`] read the result until the next search.
+    /// Returns false (and settles nothing) for a `passable` of the wrong length.
+    pub(crate) fn settle(
+        &mut self,
+        graph: &CsrGraph,
+        passable: &[f64],
+        sources: &[(u32, f64)],
+        bans: Option<&Bans>,
+        counters: &mut Counters,
+    ) -> bool {
+        if passable.len() != graph.arc_count() {
+            self.begin(graph.node_count());
+            return false;
+        }
+        self.run(graph, Some(passable), sources, &[], bans, counters);
+        true
+    }
+
+    /// The search itself: from `sources`, to the cheapest of `goals` (its node), or over
+    /// everything reachable when there are no goals (then `None`).
     fn run(
         &mut self,
         graph: &CsrGraph,
         passable: Option<&[f64]>,
-        source: u32,
+        sources: &[(u32, f64)],
         goals: &[Goal],
         bans: Option<&Bans>,
         counters: &mut Counters,
-    ) -> Option<Path> {
+    ) -> Option<u32> {
         let nodes = graph.node_count();
-        if source as usize >= nodes || goals.is_empty() {
-            return None;
-        }
         self.begin(nodes);
         let epoch = self.epoch;
         for goal in goals {
@@ -253,14 +285,24 @@ impl Search {
             *stamp = epoch;
         }
         let bans = bans.filter(|bans| !bans.is_empty());
-        if bans.is_some_and(|bans| bans.nodes.contains(&source)) {
-            return None;
+        for &(source, start) in sources {
+            if (source as usize) >= nodes
+                || !(start >= 0.0 && start.is_finite())
+                || bans.is_some_and(|bans| bans.nodes.contains(&source))
+            {
+                continue;
+            }
+            let Some(state) = self.state.get_mut(source as usize) else {
+                continue;
+            };
+            if state.stamp == epoch && state.dist <= start {
+                continue;
+            }
+            state.dist = start;
+            state.prev_arc = NONE;
+            state.stamp = epoch;
+            self.heap.push(Entry::new(start, source));
         }
-        let source_state = self.state.get_mut(source as usize)?;
-        source_state.dist = 0.0;
-        source_state.prev_arc = NONE;
-        source_state.stamp = epoch;
-        self.heap.push(Entry::new(0.0, source));
         let mut best: Option<(u32, f64)> = None;
         while let Some(entry) = self.heap.pop() {
             let (cost, node) = (entry.cost(), entry.node);
@@ -281,70 +323,83 @@ impl Search {
                     best = Some((node, total));
                 }
             }
-            let arcs = graph.arcs(slot);
-            let first_arc = arcs.start;
-            let Some(heads) = graph.targets.get(arcs.clone()) else {
-                continue;
-            };
-            counters.relaxed += heads.len() as u64;
-            let mut relax = |offset: usize, head: u32, weight: f64| {
-                let arc = first_arc + offset;
-                if let Some(bans) = bans {
-                    let edge = graph.edge_ids.get(arc).copied().unwrap_or_default();
-                    if bans.edges.contains(&edge) || bans.nodes.contains(&head) {
-                        return;
-                    }
+            self.relax_from(graph, passable, slot, cost, bans, counters);
+        }
+        best.map(|(goal, _)| goal)
+    }
+
+    /// Relaxes the arcs of the settled node at `slot`, reached at `cost`.
+    fn relax_from(
+        &mut self,
+        graph: &CsrGraph,
+        passable: Option<&[f64]>,
+        slot: usize,
+        cost: f64,
+        bans: Option<&Bans>,
+        counters: &mut Counters,
+    ) {
+        let epoch = self.epoch;
+        let arcs = graph.arcs(slot);
+        let first_arc = arcs.start;
+        let Some(heads) = graph.targets.get(arcs.clone()) else {
+            return;
+        };
+        counters.relaxed += heads.len() as u64;
+        let mut relax = |offset: usize, head: u32, weight: f64| {
+            let arc = first_arc + offset;
+            if let Some(bans) = bans {
+                let edge = graph.edge_ids.get(arc).copied().unwrap_or_default();
+                if bans.edges.contains(&edge) || bans.nodes.contains(&head) {
+                    return;
                 }
-                let Some(head_state) = self.state.get_mut(head as usize) else {
+            }
+            let Some(head_state) = self.state.get_mut(head as usize) else {
+                return;
+            };
+            let next = cost + weight;
+            let known = if head_state.stamp == epoch {
+                head_state.dist
+            } else {
+                f64::INFINITY
+            };
+            if next < known {
+                head_state.dist = next;
+                head_state.prev_arc = u32::try_from(arc).unwrap_or(NONE);
+                head_state.stamp = epoch;
+                self.heap.push(Entry::new(next, head));
+            }
+        };
+        match passable {
+            Some(passable) => {
+                let Some(weights) = passable.get(arcs) else {
                     return;
                 };
-                let next = cost + weight;
-                let known = if head_state.stamp == epoch {
-                    head_state.dist
-                } else {
-                    f64::INFINITY
-                };
-                if next < known {
-                    head_state.dist = next;
-                    head_state.prev_arc = u32::try_from(arc).unwrap_or(NONE);
-                    head_state.stamp = epoch;
-                    self.heap.push(Entry::new(next, head));
-                }
-            };
-            match passable {
-                Some(passable) => {
-                    let Some(weights) = passable.get(arcs) else {
-                        continue;
-                    };
-                    for (offset, (&head, &weight)) in heads.iter().zip(weights).enumerate() {
-                        // An unusable arc's entry is infinite: skipped without its status.
-                        if weight.is_finite() {
-                            relax(offset, head, weight);
-                        }
+                for (offset, (&head, &weight)) in heads.iter().zip(weights).enumerate() {
+                    // An unusable arc's entry is infinite: skipped without its status.
+                    if weight.is_finite() {
+                        relax(offset, head, weight);
                     }
                 }
-                None => {
-                    let (Some(weights), Some(statuses)) =
-                        (graph.weights.get(arcs.clone()), graph.status.get(arcs))
-                    else {
-                        continue;
-                    };
-                    for (offset, ((&head, &weight), &status)) in
-                        heads.iter().zip(weights).zip(statuses).enumerate()
-                    {
-                        if usable(status, weight) {
-                            relax(offset, head, weight);
-                        }
+            }
+            None => {
+                let (Some(weights), Some(statuses)) =
+                    (graph.weights.get(arcs.clone()), graph.status.get(arcs))
+                else {
+                    return;
+                };
+                for (offset, ((&head, &weight), &status)) in
+                    heads.iter().zip(weights).zip(statuses).enumerate()
+                {
+                    if usable(status, weight) {
+                        relax(offset, head, weight);
                     }
                 }
             }
         }
-        let (goal, _) = best?;
-        self.path_to(graph, goal)
     }
 
     /// The path the last search found to `node`, walking the predecessors back to the source.
-    fn path_to(&self, graph: &CsrGraph, node: u32) -> Option<Path> {
+    pub(crate) fn path_to(&self, graph: &CsrGraph, node: u32) -> Option<Path> {
         let slot = node as usize;
         let cost = self.distance(slot);
         if !cost.is_finite() {
@@ -464,202 +519,4 @@ pub(crate) fn ban_between(graph: &CsrGraph, from: u32, to: u32, bans: &mut Bans)
 }
 
 #[cfg(test)]
-mod tests {
-    use proptest::prelude::*;
-    use spade_model::{Edge, EdgeId, NodeId, Relation, TaskMode, TraversalStatus};
-
-    use super::*;
-
-    fn graph(edges: &[(u64, u64, f64)]) -> CsrGraph {
-        let edges: Vec<Edge> = edges
-            .iter()
-            .enumerate()
-            .map(|(i, &(a, b, w))| {
-                Edge::new(
-                    EdgeId(i as u64 + 1),
-                    NodeId(a),
-                    NodeId(b),
-                    Relation::traversable(w),
-                )
-            })
-            .collect();
-        CsrGraph::from_edges(1, TaskMode::PathFinding, &edges)
-    }
-
-    fn goal(node: u32) -> [Goal; 1] {
-        [Goal {
-            node,
-            finish_cost: 0.0,
-        }]
-    }
-
-    #[test]
-    fn finds_the_cheaper_of_two_ways() {
-        // 1-2-3 costs 2, 1-3 costs 5
-        let g = graph(&[(1, 2, 1.0), (2, 3, 1.0), (1, 3, 5.0)]);
-        let mut search = Search::default();
-        let mut counters = Counters::default();
-        let path = search.shortest(&g, 0, &goal(2), None, &mut counters);
-        let path = path.expect("reachable");
-        assert_eq!(path.nodes, [0, 1, 2]);
-        assert_eq!(path.cost, 2.0);
-        assert!(counters.settled >= 3);
-    }
-
-    #[test]
-    fn finish_costs_pick_the_goal_cheapest_overall() {
-        let g = graph(&[(1, 2, 1.0), (1, 3, 2.0)]);
-        let mut search = Search::default();
-        let goals = [
-            Goal {
-                node: 1,
-                finish_cost: 5.0,
-            },
-            Goal {
-                node: 2,
-                finish_cost: 0.5,
-            },
-        ];
-        let path = search
-            .shortest(&g, 0, &goals, None, &mut Counters::default())
-            .expect("reachable");
-        assert_eq!(path.nodes, [0, 2]);
-    }
-
-    #[test]
-    fn blocked_arcs_are_never_used() {
-        let edges = [
-            Edge::new(
-                EdgeId(1),
-                NodeId(1),
-                NodeId(2),
-                Relation::Traversable {
-                    cost: 1.0,
-                    status: TraversalStatus::Blocked,
-                },
-            ),
-            Edge::new(EdgeId(2), NodeId(1), NodeId(3), Relation::traversable(1.0)),
-        ];
-        let g = CsrGraph::from_edges(1, TaskMode::PathFinding, &edges);
-        let mut search = Search::default();
-        assert!(
-            search
-                .shortest(&g, 0, &goal(1), None, &mut Counters::default())
-                .is_none()
-        );
-    }
-
-    #[test]
-    fn yen_lists_loopless_paths_cheapest_first() {
-        // a square 1-2-4, 1-3-4 and a diagonal 1-4
-        let g = graph(&[
-            (1, 2, 1.0),
-            (2, 4, 1.0),
-            (1, 3, 1.5),
-            (3, 4, 1.5),
-            (1, 4, 4.0),
-        ]);
-        let mut search = Search::default();
-        let paths = search.k_shortest(&g, 0, 3, 5, &Bans::default(), &mut Counters::default());
-        let costs: Vec<f64> = paths.iter().map(|path| path.cost).collect();
-        assert_eq!(costs, [2.0, 3.0, 4.0]);
-    }
-
-    /// A random multigraph of `nodes` nodes: `(a, b, weight in tenths, blocked)` per edge.
-    /// Weights are small multiples of 0.1 including 0, so that equal-cost paths (ties) and
-    /// zero-weight arcs are common.
-    fn random_graph() -> impl Strategy<Value = (u64, Vec<(u64, u64, u8, bool)>)> {
-        (2u64..40).prop_flat_map(|nodes| {
-            let edge = (1..=nodes, 1..=nodes, 0u8..6, proptest::bool::weighted(0.1));
-            (Just(nodes), proptest::collection::vec(edge, 1..120))
-        })
-    }
-
-    fn csr_of(edges: &[(u64, u64, u8, bool)]) -> CsrGraph {
-        let edges: Vec<Edge> = edges
-            .iter()
-            .filter(|(a, b, _, _)| a != b)
-            .enumerate()
-            .map(|(i, &(a, b, tenths, blocked))| {
-                let status = if blocked {
-                    TraversalStatus::Blocked
-                } else {
-                    TraversalStatus::Traversable
-                };
-                let cost = f64::from(tenths) * 0.1;
-                Edge::new(
-                    EdgeId(i as u64 + 1),
-                    NodeId(a),
-                    NodeId(b),
-                    Relation::Traversable { cost, status },
-                )
-            })
-            .collect();
-        CsrGraph::from_edges(1, TaskMode::PathFinding, &edges)
-    }
-
-    proptest! {
-        /// The search against petgraph's dijkstra on the same passable arcs: the same cost to
-        /// every node (or none), a path that is a chain of passable arcs summing to that cost,
-        /// and the same path when the query is asked again or with passable weights.
-        #[test]
-        fn search_agrees_with_petgraph_dijkstra((_, edges) in random_graph(), source_pick in 0usize..64) {
-            let csr = csr_of(&edges);
-            prop_assume!(csr.node_count() > 0);
-            let mut oracle: petgraph::graph::DiGraph<(), f64> = petgraph::graph::DiGraph::new();
-            let nodes: Vec<_> = (0..csr.node_count()).map(|_| oracle.add_node(())).collect();
-            for tail in 0..csr.node_count() {
-                for arc in csr.arcs(tail) {
-                    if arc_usable(&csr, arc) {
-                        oracle.add_edge(nodes[tail], nodes[csr.targets[arc] as usize], csr.weights[arc]);
-                    }
-                }
-            }
-            let source = source_pick % csr.node_count();
-            let expected = petgraph::algo::dijkstra(&oracle, nodes[source], None, |edge| *edge.weight());
-            let mut search = Search::default();
-            for (target, target_node) in nodes.iter().enumerate() {
-                let found = search.shortest(&csr, source as u32, &goal(target as u32), None, &mut Counters::default());
-                let want = expected.get(target_node).copied();
-                match (&found, want) {
-                    (None, None) => {}
-                    (Some(path), Some(want)) => {
-                        prop_assert!((path.cost - want).abs() <= 1e-9 * want.max(1.0), "to {target}: {} vs {want}", path.cost);
-                        prop_assert_eq!(path.nodes.first().copied(), Some(source as u32));
-                        prop_assert_eq!(path.nodes.last().copied(), Some(target as u32));
-                        prop_assert_eq!(path.arcs.len() + 1, path.nodes.len());
-                        let mut sum = 0.0;
-                        for (step, &arc) in path.arcs.iter().enumerate() {
-                            let arc = arc as usize;
-                            prop_assert!(arc_usable(&csr, arc));
-                            prop_assert!(csr.arcs(path.nodes[step] as usize).contains(&arc));
-                            prop_assert_eq!(csr.targets[arc], path.nodes[step + 1]);
-                            sum += csr.weights[arc];
-                        }
-                        prop_assert!((sum - path.cost).abs() <= 1e-9 * want.max(1.0));
-                    }
-                    (found, want) => prop_assert!(false, "to {target}: {found:?} vs {want:?}"),
-                }
-                let again = search.shortest(&csr, source as u32, &goal(target as u32), None, &mut Counters::default());
-                prop_assert_eq!(&again, &found, "the same query gave another answer");
-                let passable = search.shortest_passable(&csr, &passable_weights(&csr), source as u32, &goal(target as u32), None, &mut Counters::default());
-                prop_assert_eq!(&passable, &found, "the passable-weights search differs");
-            }
-        }
-    }
-
-    #[test]
-    fn state_is_reused_across_graphs_of_different_sizes() {
-        let big = graph(&[(1, 2, 1.0), (2, 3, 1.0), (3, 4, 1.0)]);
-        let small = graph(&[(1, 2, 7.0)]);
-        let mut search = Search::default();
-        let mut counters = Counters::default();
-        assert!(
-            search
-                .shortest(&big, 0, &goal(3), None, &mut counters)
-                .is_some()
-        );
-        let path = search.shortest(&small, 0, &goal(1), None, &mut counters);
-        assert_eq!(path.map(|path| path.cost), Some(7.0));
-    }
-}
+mod tests;
