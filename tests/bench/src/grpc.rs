@@ -1,4 +1,6 @@
-//! The service benchmark (issue 5): `Plan` over gRPC on loopback vs. the same plan in-process.
+//! The service benchmark (issues 5 and 14): `Plan` over gRPC on loopback vs. the same plan
+//! in-process, and the time a Plan adds over gRPC as a ratio to a bare tonic unary call of as
+//! many bytes (issue 14's goal: at most [`ADDED_OVER_BARE_GOAL`]).
 //!
 //! Per city size (K = 2 extra edges) the city is generated and loaded into a store in the work
 //! folder with the ingest helpers, then, in one process:
@@ -7,29 +9,45 @@
 //!    per client (thread) planning the queries back to back over the [`Store`];
 //! 2. **gRPC**: the store closed (the server holds sled's lock) and served by
 //!    [`spade_server::serve`] on `127.0.0.1:0` in its own runtime; each client is its own
-//!    [`Client`] connection (real TCP over loopback) in a second runtime, planning back to back;
+//!    [`spade_client::Client`] connection (real TCP over loopback) in a second runtime,
+//!    planning back to back. With one client, each Plan request is followed by a **bare call**
+//!    (`bare`): a unary call to a tiny service of this crate, served in the server's runtime
+//!    with the server's settings, whose request is as long as the median encoded `PlanRequest`
+//!    and whose prepared reply is as long as the median encoded `PlanResponse`; alternating,
+//!    both see the same machine state. Then the same requests with every plan sent to the
+//!    blocking pool (without bare calls);
 //! 3. **in-process, after**: the store reopened and step 1 again, so that drift of the shared
 //!    machine between the steps shows (the in-process figures pool both runs);
 //! 4. **in-process, paced** (1 client): step 1 again, but the thread sleeps between two plans as
 //!    long as the server's worker waited between two gRPC plans (the 1-client gRPC median minus
-//!    the server's plan median). The plan on the server's worker has cost 1.2-2 times the
-//!    back-to-back plan on this VM, whose idle vCPUs halt; this run shows how much of that the
+//!    the server's plan median). The plan on the server's worker has cost more than the
+//!    back-to-back plan on a VM whose idle vCPUs halt; this run shows how much of that the
 //!    idling costs by itself, without any gRPC. The goal is read against the back-to-back
-//!    figures.
+//!    in-process figures.
 //!
-//! Queries are the planner suite's cross-city `GoTo <target>` queries, request `i` of client `c`
-//! asking query `(c + i) mod n`. Every client first plans every query once (warm-up: caches,
-//! connections, allocator), then issues a fixed number of requests; the time of a request is the
-//! wall clock around the call (`Client::plan`; `Planner::plan`). Throughput is the requests of
-//! all clients over the wall time from the first request to the last answer.
+//! **Every timed plan is a search.** The exact planner answers a plan from a pose of its last
+//! route to the same goal with the rest of that route, without searching; repeating a query
+//! would time that reuse. So the queries are `queries::STARTS` x `queries::GOALS` distinct
+//! cross-city `GoTo <target>` queries (south-west corner to north-east corner), none starting on
+//! another's route to the same goal, and request `i` of client `c` of `n` asks query
+//! `(i n + c) mod queries` (`queries::asked`): a query comes back only after all the others,
+//! so a server planner's last route is practically never the next request's. The in-process
+//! plans follow the same sequence, each after `Planner::forget_last_route`. An answer that
+//! settled fewer nodes than its query's search is counted as a reuse (`*_plans_reused`, 0 when
+//! every plan searched).
+//!
+//! Every client first plans every query once (warm-up: caches, connections, allocator), then
+//! issues a fixed number of requests; the time of a request is the wall clock around the call
+//! (`Client::plan`; `Planner::plan`). Throughput is the requests of all clients over the wall
+//! time from the first request to the last answer.
 //!
 //! The gRPC time includes what the server does per request beyond the plan (the revision read,
 //! the planner built over the current index, the route's conversion), the hand-off to the
 //! blocking pool when the plan goes there, the HTTP/2 framing and protobuf coding on both sides,
 //! and loopback TCP. A near-empty call (a health check, no hand-off) shows the transport's own
-//! share.
+//! share; the bare call, the transport's cost for a Plan's bytes, with the fixed floor of a
+//! halting VM (thread wake-ups) in it as in the Plan's added time.
 
-use std::net::SocketAddr;
 use std::path::Path;
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
@@ -37,15 +55,22 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, ensure};
 use serde::Serialize;
 use spade_cli::ingest::{DEFAULT_BATCH_RECORDS, load_city};
-use spade_cli::remote::{robot_pose, runtime};
-use spade_client::Client;
 use spade_planner::{PlanOptions, Planner, PlannerKind, PoseIndex};
 use spade_sim::{City, CityConfig};
 use spade_storage::Store;
 
 use crate::meta::Meta;
-use crate::planner::{Query, cross_city_queries};
+use crate::planner::Query;
 use crate::stats::{Sorted, median, us};
+
+mod bare;
+mod queries;
+mod served;
+#[cfg(test)]
+mod tests;
+
+use queries::asked;
+use served::{Served, serve_and_measure};
 
 /// Extra non-traversable edges per traversable edge in every city of this suite.
 const EXTRA_EDGES: u32 = 2;
@@ -56,10 +81,13 @@ const CLIENTS: [usize; 2] = [1, 16];
 /// Two plans of the same query must cost the same, whichever path they took (metres).
 const COST_TOLERANCE_M: f64 = 1e-6;
 
+/// Issue 14's goal: the time a Plan adds over loopback at most this many times a bare call of
+/// as many bytes.
+pub const ADDED_OVER_BARE_GOAL: f64 = 1.3;
+
 /// Sizes of the run.
 struct Sizes {
     targets: Vec<usize>,
-    queries: usize,
     /// Requests measured with one client.
     requests_one_client: usize,
     /// Requests measured per client when several run at once.
@@ -71,17 +99,24 @@ impl Sizes {
         if quick {
             Sizes {
                 targets: vec![100],
-                queries: 5,
                 requests_one_client: 200,
                 requests_per_client: 20,
             }
         } else {
             Sizes {
                 targets: vec![1_000, 10_000],
-                queries: 15,
                 requests_one_client: 2_000,
                 requests_per_client: 200,
             }
+        }
+    }
+
+    /// Requests measured per client with `clients` at once.
+    fn requests(&self, clients: usize) -> usize {
+        if clients == 1 {
+            self.requests_one_client
+        } else {
+            self.requests_per_client
         }
     }
 }
@@ -97,11 +132,13 @@ pub struct GrpcRow {
     pub clients: usize,
     /// Requests measured per path (gRPC; in-process before; in-process after).
     pub requests: usize,
+    /// Distinct queries the requests cycle through (the module docs say why).
+    pub queries: usize,
     /// gRPC: median request time, microseconds.
     pub grpc_p50_us: f64,
     /// gRPC: 99th percentile request time, microseconds.
     pub grpc_p99_us: f64,
-    /// gRPC: plans answered per second over all clients.
+    /// gRPC: plans answered per second over all clients (the bare calls' time left out).
     pub grpc_plans_per_s: f64,
     /// In-process, both runs pooled: median plan time, microseconds.
     pub in_process_p50_us: f64,
@@ -135,6 +172,29 @@ pub struct GrpcRow {
     pub blocking_pool_p50_us: f64,
     /// With every plan on the blocking pool: plans per second over all clients.
     pub blocking_pool_plans_per_s: f64,
+    /// Timed gRPC plans (on both servers) that settled fewer nodes than their query's search:
+    /// answered from the rest of a server planner's last route. 0 when every one searched.
+    pub grpc_plans_reused: usize,
+    /// The same for the timed in-process plans (before, after, and paced for 1 client).
+    pub in_process_plans_reused: usize,
+    /// The time a Plan adds over loopback, issue 14's name for `overhead_p50_us`: the gRPC
+    /// median minus the in-process median, microseconds.
+    pub added_p50_us: f64,
+    /// 1 client only: median of the bare unary call (`bench.bare.v1.Bare/Echo`, a request of
+    /// `request_bytes_p50`, a reply of `bare_reply_bytes`), each after a Plan request,
+    /// microseconds.
+    pub bare_call_p50_us: Option<f64>,
+    /// `added_p50_us / bare_call_p50_us`.
+    pub added_over_bare: Option<f64>,
+    /// Whether `added_over_bare` is at most [`ADDED_OVER_BARE_GOAL`].
+    pub goal_met: Option<bool>,
+    /// Median size of the encoded `PlanRequest`s of the queries, bytes.
+    pub request_bytes_p50: usize,
+    /// Median size of the encoded `PlanResponse`s of the queries, bytes.
+    pub response_bytes_p50: usize,
+    /// Size of the bare call's encoded reply, bytes: `response_bytes_p50`, but one byte less
+    /// where no payload encodes to it exactly.
+    pub bare_reply_bytes: usize,
 }
 
 /// The suite's JSON document (`grpc.json`).
@@ -147,23 +207,41 @@ pub struct GrpcReport {
     pub seed: u64,
     /// `grpc`.
     pub suite: &'static str,
+    /// The most `added_over_bare` that meets issue 14's goal.
+    pub added_over_bare_goal: f64,
     /// One row per city size and number of clients.
     pub grpc: Vec<GrpcRow>,
 }
 
 /// The request times of one measurement and its wall time.
+#[derive(Default)]
 struct Samples {
     times: Vec<Duration>,
     wall: Duration,
     /// gRPC plans: the plan's own time as the server's planner measured it (the route's
     /// `stats.micros`), one per request; empty for the other measurements.
     server_plan: Vec<Duration>,
+    /// 1-client gRPC plans: the bare call after each Plan request; empty otherwise.
+    bare: Vec<Duration>,
+    /// Plans answered without a search (fewer nodes settled than their query's search).
+    reused: usize,
 }
 
 impl Samples {
+    /// Requests per second of the wall time, less that of the bare calls (made by one client,
+    /// between its plans).
     fn plans_per_s(&self) -> f64 {
-        self.times.len() as f64 / self.wall.as_secs_f64().max(f64::MIN_POSITIVE)
+        let planning = self.wall.saturating_sub(self.bare.iter().sum());
+        self.times.len() as f64 / planning.as_secs_f64().max(f64::MIN_POSITIVE)
     }
+}
+
+/// A query of the suite with what its search gives in-process: every answer must cost the
+/// same, and one that settled fewer nodes did not search.
+struct Reference {
+    query: Query,
+    cost_m: f64,
+    nodes_settled: u64,
 }
 
 /// Runs the suite with its stores in `work` and returns its report.
@@ -186,6 +264,7 @@ pub fn run(quick: bool, seed: u64, work: &Path) -> Result<GrpcReport> {
         meta,
         seed,
         suite: "grpc",
+        added_over_bare_goal: ADDED_OVER_BARE_GOAL,
         grpc: rows,
     })
 }
@@ -200,17 +279,16 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
     let started = Instant::now();
     let queries = {
         let city = City::generate(config);
-        let queries = cross_city_queries(&city, sizes.queries)?;
+        let queries = queries::distinct_queries(&city)?;
         let store = spade_migrations::open(&dir)?;
         load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
         queries
     };
-    ensure!(!queries.is_empty(), "no queries");
     eprintln!(
         "grpc {targets} targets: store generated in {:.1} s",
         started.elapsed().as_secs_f64()
     );
-    let measured = measure(&dir, &queries, sizes)?;
+    let measured = measure(&dir, queries, sizes)?;
     std::fs::remove_dir_all(&dir).ok();
     let rows = measured.rows(config);
     for row in &rows {
@@ -221,9 +299,12 @@ fn bench_city(config: &CityConfig, sizes: &Sizes, work: &Path) -> Result<Vec<Grp
 
 /// Every measurement of one city, in the order taken.
 struct Measured {
+    /// The distinct queries cycled through.
+    queries: usize,
     /// In-process before serving, per number of clients.
     before: Vec<Samples>,
-    /// Over gRPC, plans on the server's async workers where its limit allows.
+    /// Over gRPC, plans on the server's async workers where its limit allows (with the bare
+    /// calls).
     served: Served,
     /// Over gRPC, every plan on the blocking pool.
     pooled_plans: Served,
@@ -233,33 +314,21 @@ struct Measured {
     paced: Samples,
 }
 
-/// Measures the store at `dir`: in-process, served twice, in-process again, then paced.
-fn measure(dir: &Path, queries: &[Query], sizes: &Sizes) -> Result<Measured> {
-    let requests = |clients: usize| {
-        if clients == 1 {
-            sizes.requests_one_client
-        } else {
-            sizes.requests_per_client
-        }
-    };
-    let (before, costs) = {
+/// Measures the store at `dir` with `queries` (those that start on another's route to the same
+/// goal dropped): in-process, served twice, in-process again, then paced.
+fn measure(dir: &Path, queries: Vec<Query>, sizes: &Sizes) -> Result<Measured> {
+    let (before, references) = {
         let store = spade_migrations::open(dir)?;
         let index = Arc::new(PoseIndex::build(&store)?);
-        let costs = reference_costs(&store, &index, queries)?;
-        let before = CLIENTS
-            .iter()
-            .map(|&clients| in_process(&store, &index, queries, clients, requests(clients), None))
-            .collect::<Result<Vec<_>>>()?;
-        (before, costs)
+        let references = references(&store, &index, queries)?;
+        let before = every_client(&store, &index, &references, sizes)?;
+        (before, references)
     };
-    let served = serve_and_measure(dir, queries, &costs, &requests, None)?;
-    let pooled_plans = serve_and_measure(dir, queries, &costs, &requests, Some(0))?;
+    let served = serve_and_measure(dir, &references, sizes, None, true)?;
+    let pooled_plans = serve_and_measure(dir, &references, sizes, Some(0), false)?;
     let store = spade_migrations::open(dir)?;
     let index = Arc::new(PoseIndex::build(&store)?);
-    let after = CLIENTS
-        .iter()
-        .map(|&clients| in_process(&store, &index, queries, clients, requests(clients), None))
-        .collect::<Result<Vec<_>>>()?;
+    let after = every_client(&store, &index, &references, sizes)?;
     let one_client = CLIENTS
         .iter()
         .position(|&clients| clients == 1)
@@ -269,14 +338,44 @@ fn measure(dir: &Path, queries: &[Query], sizes: &Sizes) -> Result<Measured> {
     let idle = median(&one_client.times)
         .unwrap_or_default()
         .saturating_sub(median(&one_client.server_plan).unwrap_or_default());
-    let paced = in_process(&store, &index, queries, 1, requests(1), Some(idle))?;
+    let paced = in_process(
+        &store,
+        &index,
+        &references,
+        1,
+        sizes.requests(1),
+        Some(idle),
+    )?;
     Ok(Measured {
+        queries: references.len(),
         before,
         served,
         pooled_plans,
         after,
         paced,
     })
+}
+
+/// [`in_process`] back to back with every number of clients.
+fn every_client(
+    store: &Store,
+    index: &Arc<PoseIndex>,
+    references: &[Reference],
+    sizes: &Sizes,
+) -> Result<Vec<Samples>> {
+    CLIENTS
+        .iter()
+        .map(|&clients| {
+            in_process(
+                store,
+                index,
+                references,
+                clients,
+                sizes.requests(clients),
+                None,
+            )
+        })
+        .collect()
 }
 
 /// The median of `samples` in microseconds (0 without samples).
@@ -287,7 +386,7 @@ fn p50_us(samples: &[Duration]) -> f64 {
 impl Measured {
     /// One row per number of clients.
     fn rows(self, config: &CityConfig) -> Vec<GrpcRow> {
-        let route_bytes_p50 = self.served.route_bytes_p50;
+        let bytes = self.served.bytes;
         let paced = &self.paced;
         let mut rows = Vec::new();
         for ((((clients, (grpc, empty)), (pool, _)), before), after) in CLIENTS
@@ -303,12 +402,19 @@ impl Measured {
             let at = |sorted: &Sorted<Duration>, percent| {
                 us(sorted.percentile(percent).unwrap_or_default())
             };
-            let paced_p50_us = (*clients == 1).then(|| p50_us(&paced.times));
+            let paced = (*clients == 1).then_some(paced);
+            let paced_p50_us = paced.map(|paced| p50_us(&paced.times));
+            let added_p50_us = at(&grpc_times, 50) - at(&pooled, 50);
+            let bare_call_p50_us = (!grpc.bare.is_empty()).then(|| p50_us(&grpc.bare));
+            let added_over_bare = bare_call_p50_us
+                .filter(|bare| *bare > 0.0)
+                .map(|bare| added_p50_us / bare);
             rows.push(GrpcRow {
                 targets: config.targets,
                 extra_edges: config.extra_edges,
                 clients: *clients,
                 requests: grpc.times.len(),
+                queries: self.queries,
                 grpc_p50_us: at(&grpc_times, 50),
                 grpc_p99_us: at(&grpc_times, 99),
                 grpc_plans_per_s: grpc.plans_per_s(),
@@ -317,14 +423,25 @@ impl Measured {
                 in_process_plans_per_s: (before.plans_per_s() + after.plans_per_s()) / 2.0,
                 in_process_before_p50_us: p50_us(&before.times),
                 in_process_after_p50_us: p50_us(&after.times),
-                overhead_p50_us: at(&grpc_times, 50) - at(&pooled, 50),
+                overhead_p50_us: added_p50_us,
                 in_process_paced_p50_us: paced_p50_us,
                 overhead_vs_paced_p50_us: paced_p50_us.map(|paced| at(&grpc_times, 50) - paced),
                 server_plan_p50_us: p50_us(&grpc.server_plan),
                 empty_call_p50_us: p50_us(&empty.times),
-                route_bytes_p50,
+                route_bytes_p50: bytes.route_p50,
                 blocking_pool_p50_us: p50_us(&pool.times),
                 blocking_pool_plans_per_s: pool.plans_per_s(),
+                grpc_plans_reused: grpc.reused + pool.reused,
+                in_process_plans_reused: before.reused
+                    + after.reused
+                    + paced.map_or(0, |paced| paced.reused),
+                added_p50_us,
+                bare_call_p50_us,
+                added_over_bare,
+                goal_met: added_over_bare.map(|ratio| ratio <= ADDED_OVER_BARE_GOAL),
+                request_bytes_p50: bytes.request_p50,
+                response_bytes_p50: bytes.response_p50,
+                bare_reply_bytes: bytes.bare_reply,
             });
         }
         rows
@@ -332,48 +449,74 @@ impl Measured {
 }
 
 fn print_row(row: &GrpcRow) {
+    let or_dash = |value: Option<f64>, unit: &str| {
+        value.map_or("-".to_owned(), |value| format!("{value:.2}{unit}"))
+    };
     eprintln!(
-        "grpc {} targets, {} clients: p50 {:.0} us (in-process {:.0}), \
-         overhead {:.0} us (over the paced in-process plan: {}), plan on the server {:.0} us, \
-         {:.0} plans/s; empty call {:.0} us; route {} bytes; plans on the blocking pool: \
-         p50 {:.0} us, {:.0} plans/s",
+        "grpc {} targets, {} clients, {} queries: p50 {:.0} us (in-process {:.0}), \
+         added {:.0} us (over the paced in-process plan: {}), plan on the server {:.0} us, \
+         {:.0} plans/s; bare call of the same bytes {} (added / bare: {}, goal met: {}); \
+         empty call {:.0} us; route {} bytes, response {} bytes; plans on the blocking pool: \
+         p50 {:.0} us, {:.0} plans/s; plans reused: gRPC {}, in-process {}",
         row.targets,
         row.clients,
+        row.queries,
         row.grpc_p50_us,
         row.in_process_p50_us,
-        row.overhead_p50_us,
-        row.overhead_vs_paced_p50_us
-            .map_or("-".to_owned(), |overhead| format!("{overhead:.0} us")),
+        row.added_p50_us,
+        or_dash(row.overhead_vs_paced_p50_us, " us"),
         row.server_plan_p50_us,
         row.grpc_plans_per_s,
+        or_dash(row.bare_call_p50_us, " us"),
+        or_dash(row.added_over_bare, ""),
+        row.goal_met.map_or("-".to_owned(), |met| met.to_string()),
         row.empty_call_p50_us,
         row.route_bytes_p50,
+        row.response_bytes_p50,
         row.blocking_pool_p50_us,
-        row.blocking_pool_plans_per_s
+        row.blocking_pool_plans_per_s,
+        row.grpc_plans_reused,
+        row.in_process_plans_reused
     );
 }
 
-/// The cost of each query's route, planned in-process: the gRPC answers must match.
-fn reference_costs(store: &Store, index: &Arc<PoseIndex>, queries: &[Query]) -> Result<Vec<f64>> {
-    let mut planner = Planner::with_index(store, index.clone(), PlannerKind::Spade)?;
+/// Plans each of `queries` in-process with a new spade planner (so a search) and keeps those
+/// that start on no other's route to the same goal, with their cost and nodes settled: the
+/// gRPC answers must match.
+fn references(
+    store: &Store,
+    index: &Arc<PoseIndex>,
+    queries: Vec<Query>,
+) -> Result<Vec<Reference>> {
     let options = PlanOptions::default();
-    queries
+    let routes = queries
         .iter()
         .map(|query| {
-            let route = planner
+            let mut planner = Planner::with_index(store, index.clone(), PlannerKind::Spade)?;
+            planner
                 .plan(store, query.start, &query.goal, &options)
-                .with_context(|| format!("in-process plan of {:?}", query.goal))?;
-            Ok(route.cost_m)
+                .with_context(|| format!("in-process plan of {:?}", query.goal))
         })
-        .collect()
+        .collect::<Result<Vec<_>>>()?;
+    let references: Vec<Reference> = queries::off_each_others_routes(queries, routes)
+        .into_iter()
+        .map(|(query, route)| Reference {
+            query,
+            cost_m: route.cost_m,
+            nodes_settled: route.touched().nodes_settled,
+        })
+        .collect();
+    ensure!(!references.is_empty(), "no queries");
+    Ok(references)
 }
 
 /// `clients` threads, each with its own spade planner over `store`, each planning every query
-/// once and then `requests` of them: back to back, or each after sleeping `idle_between`.
+/// once and then `requests` of them ([`asked`]), each after forgetting its last route: back to
+/// back, or each after sleeping `idle_between`.
 fn in_process(
     store: &Store,
     index: &Arc<PoseIndex>,
-    queries: &[Query],
+    references: &[Reference],
     clients: usize,
     requests: usize,
     idle_between: Option<Duration>,
@@ -385,22 +528,27 @@ fn in_process(
             .map(|client| {
                 let start_line = &start_line;
                 let options = &options;
-                scope.spawn(move || -> Result<Vec<Duration>> {
-                    let warmed = warm_planner(store, index, queries, options);
+                scope.spawn(move || -> Result<(Vec<Duration>, usize)> {
+                    let warmed = warm_planner(store, index, references, options);
                     // Reach the start line even after a failure, or the others wait forever.
                     start_line.wait();
                     let mut planner = warmed?;
                     let mut times = Vec::with_capacity(requests);
+                    let mut reused = 0;
                     for i in 0..requests {
-                        let query = &queries[(client + i) % queries.len()];
+                        let reference = &references[asked(client, i, clients, references.len())];
+                        let query = &reference.query;
                         if let Some(idle) = idle_between {
                             std::thread::sleep(idle);
                         }
+                        planner.forget_last_route();
                         let started = Instant::now();
-                        planner.plan(store, query.start, &query.goal, options)?;
+                        let route = planner.plan(store, query.start, &query.goal, options)?;
                         times.push(started.elapsed());
+                        reused +=
+                            usize::from(route.touched().nodes_settled < reference.nodes_settled);
                     }
-                    Ok(times)
+                    Ok((times, reused))
                 })
             })
             .collect();
@@ -416,197 +564,30 @@ fn in_process(
             .collect();
         (per_thread, started.elapsed())
     });
-    let mut times = Vec::with_capacity(clients * requests);
-    for thread_times in per_thread {
-        times.extend(thread_times?);
-    }
-    Ok(Samples {
-        times,
+    let mut samples = Samples {
+        times: Vec::with_capacity(clients * requests),
         wall,
-        server_plan: Vec::new(),
-    })
+        ..Samples::default()
+    };
+    for thread in per_thread {
+        let (times, reused) = thread?;
+        samples.times.extend(times);
+        samples.reused += reused;
+    }
+    Ok(samples)
 }
 
 /// A spade planner over `store` that has planned every query once.
 fn warm_planner(
     store: &Store,
     index: &Arc<PoseIndex>,
-    queries: &[Query],
+    references: &[Reference],
     options: &PlanOptions,
 ) -> Result<Planner> {
     let mut planner = Planner::with_index(store, index.clone(), PlannerKind::Spade)?;
-    for query in queries {
+    for reference in references {
+        let query = &reference.query;
         planner.plan(store, query.start, &query.goal, options)?;
     }
     Ok(planner)
-}
-
-/// What was measured against the server.
-struct Served {
-    /// Per number of clients: the plans, and the near-empty calls.
-    samples: Vec<(Samples, Samples)>,
-    route_bytes_p50: usize,
-}
-
-/// Serves the store at `dir` on `127.0.0.1:0` (with `plans_on_workers` as its limit) and
-/// measures every number of clients against it; then shuts the server down (it flushes and
-/// releases the store).
-fn serve_and_measure(
-    dir: &Path,
-    queries: &[Query],
-    costs: &[f64],
-    requests: &impl Fn(usize) -> usize,
-    plans_on_workers: Option<usize>,
-) -> Result<Served> {
-    // The server in a runtime of its own, as `spade serve` runs it; the clients in another.
-    let server_runtime = runtime()?;
-    let client_runtime = runtime()?;
-    let listener = server_runtime
-        .block_on(tokio::net::TcpListener::bind(SocketAddr::from((
-            [127, 0, 0, 1],
-            0,
-        ))))
-        .context("cannot listen on 127.0.0.1")?;
-    let addr = listener.local_addr()?;
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let mut config = spade_server::Config::new(dir);
-    config.limits.plans_on_workers = plans_on_workers;
-    let server = server_runtime.spawn(spade_server::serve(config, listener, async {
-        let _ = stopped.await;
-    }));
-
-    let measured = client_runtime.block_on(async {
-        let most = CLIENTS.iter().copied().max().unwrap_or(1);
-        let mut clients = Vec::with_capacity(most);
-        for _ in 0..most {
-            clients.push(
-                Client::connect(&format!("http://{addr}"))
-                    .await
-                    .context("cannot connect to the benchmark server")?,
-            );
-        }
-        // Warm-up, and the check that the service plans what the planner plans.
-        let mut route_bytes = Vec::new();
-        for client in &mut clients {
-            for (query, cost_m) in queries.iter().zip(costs) {
-                let route = client
-                    .plan(robot_pose(query.start), &query.goal)
-                    .await
-                    .with_context(|| format!("gRPC plan of {:?}", query.goal))?;
-                ensure!(
-                    (route.cost_m - cost_m).abs() <= COST_TOLERANCE_M,
-                    "gRPC plan of {:?} costs {} m, in-process {} m",
-                    query.goal,
-                    route.cost_m,
-                    cost_m
-                );
-                route_bytes.push(prost::Message::encoded_len(&route));
-            }
-        }
-        let mut samples = Vec::new();
-        for &count in &CLIENTS {
-            let plans = over_grpc(&clients[..count], queries, requests(count)).await?;
-            let empty = empty_calls(addr, count, requests(count)).await?;
-            samples.push((plans, empty));
-        }
-        anyhow::Ok(Served {
-            samples,
-            route_bytes_p50: median(&route_bytes).unwrap_or(0),
-        })
-    });
-    let _ = stop.send(());
-    let served = server_runtime.block_on(server);
-    let measured = measured?;
-    served
-        .context("the benchmark server panicked")?
-        .context("the benchmark server failed")?;
-    Ok(measured)
-}
-
-/// Every client (its own connection) issuing `requests` plans back to back, all at once.
-async fn over_grpc(clients: &[Client], queries: &[Query], requests: usize) -> Result<Samples> {
-    let queries: Arc<Vec<(spade_client::v1::RobotPose, String)>> = Arc::new(
-        queries
-            .iter()
-            .map(|query| (robot_pose(query.start), query.goal.clone()))
-            .collect(),
-    );
-    let start_line = Arc::new(tokio::sync::Barrier::new(clients.len() + 1));
-    let mut tasks = Vec::with_capacity(clients.len());
-    for (index, client) in clients.iter().enumerate() {
-        let mut client = client.clone();
-        let queries = queries.clone();
-        let start_line = start_line.clone();
-        tasks.push(tokio::spawn(async move {
-            start_line.wait().await;
-            let mut times = Vec::with_capacity(requests);
-            let mut server_plan = Vec::with_capacity(requests);
-            for i in 0..requests {
-                let (start, goal) = &queries[(index + i) % queries.len()];
-                let started = Instant::now();
-                let route = client.plan(*start, goal).await?;
-                times.push(started.elapsed());
-                server_plan.push(Duration::from_micros(
-                    route.stats.map_or(0, |stats| stats.micros),
-                ));
-            }
-            anyhow::Ok((times, server_plan))
-        }));
-    }
-    gather(&start_line, tasks).await
-}
-
-/// `clients` connections each issuing `requests` health checks back to back, all at once: what
-/// the transport and the runtimes cost without a plan or a hand-off to the blocking pool.
-async fn empty_calls(addr: SocketAddr, clients: usize, requests: usize) -> Result<Samples> {
-    let start_line = Arc::new(tokio::sync::Barrier::new(clients + 1));
-    let mut tasks = Vec::with_capacity(clients);
-    for _ in 0..clients {
-        let channel = tonic::transport::Endpoint::from_shared(format!("http://{addr}"))?
-            .connect()
-            .await
-            .context("cannot connect to the benchmark server")?;
-        let mut client = tonic_health::pb::health_client::HealthClient::new(channel);
-        let start_line = start_line.clone();
-        tasks.push(tokio::spawn(async move {
-            start_line.wait().await;
-            let mut times = Vec::with_capacity(requests);
-            for _ in 0..requests {
-                let started = Instant::now();
-                client
-                    .check(tonic_health::pb::HealthCheckRequest::default())
-                    .await?;
-                times.push(started.elapsed());
-            }
-            anyhow::Ok((times, Vec::new()))
-        }));
-    }
-    gather(&start_line, tasks).await
-}
-
-/// What one client task measured: its request times, and the server's plan times where the
-/// answers carry them.
-type ClientTimes = (Vec<Duration>, Vec<Duration>);
-
-/// Lets the client tasks (each waiting at `start_line` first) go at once and collects their
-/// request times (and the server's plan times, where the task has them), with the wall time
-/// from the start to the last answer.
-async fn gather(
-    start_line: &tokio::sync::Barrier,
-    tasks: Vec<tokio::task::JoinHandle<Result<ClientTimes>>>,
-) -> Result<Samples> {
-    start_line.wait().await;
-    let started = Instant::now();
-    let mut times = Vec::new();
-    let mut server_plan = Vec::new();
-    for task in tasks {
-        let (task_times, task_plans) = task.await.context("a client task panicked")??;
-        times.extend(task_times);
-        server_plan.extend(task_plans);
-    }
-    Ok(Samples {
-        times,
-        wall: started.elapsed(),
-        server_plan,
-    })
 }
