@@ -99,26 +99,30 @@ impl Fixture {
 
     /// The position of pose-0 of the transition level of `target`: where a robot starts.
     pub fn start_at(&self, target: &Node) -> v1::RobotPose {
-        let LayerFields::Target {
-            transition_level: Some(level),
-            ..
-        } = target.fields
-        else {
-            panic!("{} has no transition level", target.name);
-        };
-        let pose = self
-            .city
-            .nodes
-            .iter()
-            .find(|node| node.parent == Some(level) && node.name == "pose-0")
-            .expect("pose-0 of the transition level");
-        pose_at(pose.position)
+        start_of(&self.city, target)
     }
 
     /// A node id that names nothing.
     pub fn free_id(&self) -> u64 {
         (self.city.nodes.len() + self.city.edges.len()) as u64 + 100
     }
+}
+
+/// The position of pose-0 of the transition level of `target` in `city`: where a robot starts.
+pub fn start_of(city: &City, target: &Node) -> v1::RobotPose {
+    let LayerFields::Target {
+        transition_level: Some(level),
+        ..
+    } = target.fields
+    else {
+        panic!("{} has no transition level", target.name);
+    };
+    let pose = city
+        .nodes
+        .iter()
+        .find(|node| node.parent == Some(level) && node.name == "pose-0")
+        .expect("pose-0 of the transition level");
+    pose_at(pose.position)
 }
 
 /// A robot pose at `position`, yaw 0.
