@@ -26,6 +26,7 @@ mod step_0002_projection_index;
 mod step_0003_change_reasons;
 mod step_0004_nodes_revision;
 mod step_0005_cache_database;
+mod step_0006_store_lineage;
 
 /// One schema step.
 pub struct Step {
@@ -63,6 +64,11 @@ pub const STEPS: &[Step] = &[
         version: 5,
         name: step_0005_cache_database::NAME,
         apply: step_0005_cache_database::apply,
+    },
+    Step {
+        version: 6,
+        name: step_0006_store_lineage::NAME,
+        apply: step_0006_store_lineage::apply,
     },
 ];
 

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use spade_migrations::frozen::v2;
 use spade_model::{Edge, EdgeId, Node, NodeId, Relation, Scope, SymbolicKind, TaskMode};
 use spade_storage::keys::{meta, tree};
-use spade_storage::{Error, RawStore, RawTree, Store, WriteBatch};
+use spade_storage::{Digest, Error, Lineage, RawStore, RawTree, Store, WriteBatch};
 
 /// Two targets with a level and two poses each, joined at pose level: edges of every relation
 /// in several scopes.
@@ -142,10 +142,31 @@ fn move_entries(from: &RawTree, to: &RawTree) {
     from.clear().expect("clear");
 }
 
-/// Turns a current store into what schema version 4 wrote: the layer snapshots and derived
-/// data back in trees of the records database, the cache database empty, and every change
-/// record in `changes`.
+/// Turns a current store into what schema version 5 wrote: no store id, no lineage, and cache
+/// values without a lineage stamp.
+fn downgrade_to_v5(raw: &RawStore) {
+    for name in [tree::SNAPSHOTS, tree::DERIVED] {
+        let cache = raw.cache_tree(name).expect("cache tree");
+        let unstamped: Vec<_> = cache
+            .iter()
+            .map(|entry| entry.map(|(key, value)| (key, Some(value[Lineage::BYTES..].to_vec()))))
+            .collect::<Result<_, _>>()
+            .expect("entries");
+        cache.apply(unstamped).expect("unstamped");
+    }
+    raw.tree(tree::META)
+        .expect("meta")
+        .remove(meta::STORE_ID)
+        .expect("remove");
+    raw.drop_tree(tree::LINEAGE).expect("drop");
+    raw.set_schema_version(5).expect("set version");
+}
+
+/// Turns a current store into what schema version 4 wrote: as version 5, and the layer
+/// snapshots and derived data back in trees of the records database, the cache database empty,
+/// and every change record in `changes`.
 fn downgrade_to_v4(raw: &RawStore) {
+    downgrade_to_v5(raw);
     for name in [tree::SNAPSHOTS, tree::DERIVED] {
         move_entries(
             &raw.cache_tree(name).expect("cache tree"),
@@ -202,7 +223,7 @@ fn a_new_store_runs_every_step() {
     let raw = RawStore::open(dir.path()).expect("open");
     let applied =
         spade_migrations::migrate_to(&raw, spade_migrations::latest_version()).expect("migrate");
-    assert_eq!(applied, [1, 2, 3, 4, 5]);
+    assert_eq!(applied, [1, 2, 3, 4, 5, 6]);
     assert_eq!(
         raw.schema_version().expect("version"),
         Some(spade_storage::SCHEMA_VERSION)
@@ -500,6 +521,18 @@ fn a_version_4_store_gets_its_caches_moved_at_open() {
         matches!(error, Error::SchemaOutdated { found: 4, .. }),
         "{error}"
     );
+    // Step 5 moves the caches as they are; step 6 then empties them (they carry no lineage).
+    {
+        let raw = RawStore::open(dir.path()).expect("raw open");
+        let before = records_cache(&raw);
+        assert_eq!(spade_migrations::migrate_to(&raw, 5).expect("to 5"), [5]);
+        assert_eq!(cache_dump(&raw), before);
+        assert_eq!(
+            before.first().map(|(_, value)| value.as_slice()),
+            Some(snapshot.as_slice()),
+            "the snapshot, moved unchanged"
+        );
+    }
 
     let store = spade_migrations::open(dir.path()).expect("migrate at open");
     // The ingest's record is over keys::LARGE_CHANGE_BYTES: it moved, and reads back.
@@ -524,12 +557,14 @@ fn a_version_4_store_gets_its_caches_moved_at_open() {
     let names = store.raw().tree_names();
     assert!(!names.contains(&tree::SNAPSHOTS.to_owned()), "{names:?}");
     assert!(!names.contains(&tree::DERIVED.to_owned()), "{names:?}");
-    // The moved snapshot is read as it was, not rebuilt; the derived value likewise.
+    // The moved snapshot is rebuilt, the same; the derived value is gone with the cache.
     let read = store
         .snapshot(Scope::Global, TaskMode::PathFinding)
         .expect("snapshot");
-    assert!(!read.was_rebuilt());
+    assert!(read.was_rebuilt());
     assert_eq!(read.as_bytes(), snapshot.as_slice());
+    assert_eq!(store.get_derived::<Vec<u64>>("ids").expect("get"), None);
+    store.put_derived("ids", 1, &derived).expect("put");
     assert_eq!(
         store.get_derived::<Vec<u64>>("ids").expect("get"),
         Some((1, derived))
@@ -557,10 +592,111 @@ fn step_5_is_idempotent() {
     assert_eq!(once.1.len(), 1, "the one snapshot, in the cache");
 }
 
+/// The entries of the record trees version 4 kept its caches in.
+fn records_cache(raw: &RawStore) -> Vec<(Vec<u8>, Vec<u8>)> {
+    [tree::SNAPSHOTS, tree::DERIVED]
+        .into_iter()
+        .flat_map(|name| raw.tree(name).expect("record tree").iter())
+        .collect::<Result<_, _>>()
+        .expect("entries")
+}
+
 fn cache_dump(raw: &RawStore) -> Vec<(Vec<u8>, Vec<u8>)> {
     [tree::SNAPSHOTS, tree::DERIVED]
         .into_iter()
         .flat_map(|name| raw.cache_tree(name).expect("cache tree").iter())
         .collect::<Result<_, _>>()
         .expect("cache entries")
+}
+
+#[test]
+fn a_version_5_store_gets_a_store_id_and_its_lineage_at_open() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let expected = {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+        let mut batch = WriteBatch::new("edges only");
+        batch.delete_edge(EdgeId(102));
+        store.apply(&batch).expect("write");
+        store
+            .snapshot(Scope::Global, TaskMode::PathFinding)
+            .expect("snapshot");
+        store.put_derived("ids", 2, &vec![1u64]).expect("put");
+        store.flush().expect("flush");
+        projections(&store)
+    };
+    {
+        let raw = RawStore::open(dir.path()).expect("raw open");
+        downgrade_to_v5(&raw);
+        assert!(!cache_dump(&raw).is_empty(), "version 5's cache, unstamped");
+    }
+    let error = Store::open(dir.path()).err().expect("outdated");
+    assert!(
+        matches!(error, Error::SchemaOutdated { found: 5, .. }),
+        "{error}"
+    );
+
+    let store = spade_migrations::open(dir.path()).expect("migrate at open");
+    let store_id = store.store_id();
+    // The history starts at the revision the store had: no digest of an earlier one.
+    let lineage = store.lineage().expect("the lineage");
+    assert_eq!(lineage.store_id, store_id);
+    assert_eq!(lineage.revision, 2);
+    assert_eq!(lineage.digest, Digest::genesis(store_id, 2));
+    assert_eq!(store.digest_at(1).expect("read"), None);
+    // Version 5's cache values carry no lineage: gone, rebuilt on their first read.
+    assert!(
+        store
+            .snapshot(Scope::Global, TaskMode::PathFinding)
+            .expect("snapshot")
+            .was_rebuilt()
+    );
+    assert_eq!(store.get_derived::<Vec<u64>>("ids").expect("get"), None);
+    assert_eq!(projections(&store), expected);
+    assert!(store.check_consistency().expect("check").is_consistent());
+
+    // Writes extend the history from there, each its change record hashed in.
+    let mut batch = WriteBatch::new("after-migration");
+    batch.delete_edge(EdgeId(100));
+    assert_eq!(store.apply(&batch).expect("write").revision, 3);
+    let record = store
+        .raw()
+        .tree(tree::CHANGES)
+        .expect("tree")
+        .get(&spade_storage::keys::id(3))
+        .expect("get")
+        .expect("record 3");
+    let lineage = store.lineage().expect("the lineage");
+    assert_eq!(lineage.revision, 3);
+    assert_eq!(
+        lineage.digest,
+        Digest::genesis(store_id, 2).next(3, &record)
+    );
+    drop(store);
+
+    // The id and the history are the store's, across opens.
+    let store = spade_migrations::open(dir.path()).expect("reopen");
+    assert_eq!(store.store_id(), store_id);
+    assert_eq!(store.lineage().expect("the lineage"), lineage);
+}
+
+#[test]
+fn step_6_is_idempotent() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    {
+        let store = spade_migrations::open(dir.path()).expect("create");
+        store.apply(&scene()).expect("ingest");
+        store
+            .snapshot(Scope::Global, TaskMode::PathFinding)
+            .expect("snapshot");
+    }
+    let raw = RawStore::open(dir.path()).expect("open");
+    downgrade_to_v5(&raw);
+    spade_migrations::migrate_to(&raw, 6).expect("first run");
+    let once = (dump(&raw), cache_dump(&raw));
+    assert!(once.1.is_empty(), "the unstamped cache is emptied");
+    // As if the process died after the step but before it recorded its version.
+    raw.set_schema_version(5).expect("rewind");
+    spade_migrations::migrate_to(&raw, 6).expect("second run");
+    assert_eq!((dump(&raw), cache_dump(&raw)), once);
 }

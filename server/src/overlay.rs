@@ -4,7 +4,11 @@
 //!
 //! The copy is written when the overlay is built and when the server stops, so a restart after a
 //! clean stop reads it as is and one after a crash customises what changed since. A missing,
-//! damaged or unusable copy is never an error: the overlay is built as without one.
+//! damaged or unusable copy is never an error: the overlay is built as without one. A copy of
+//! another store, or of another history of this one (its records restored from a backup beside
+//! a newer cache), is never read, whatever its revision: the store answers only copies of the
+//! records' own lineage ([`Store::get_derived`]), so that the change records a copy is brought up
+//! to date from are those of the history it was built from.
 
 use spade_planner::{OVERLAY_PARTS_VERSION, Overlay, OverlayParts, PlanError};
 use spade_storage::Store;
@@ -209,5 +213,41 @@ mod tests {
         let (again, _) = load_or_build_overlay(&store).expect("rebuilt");
         assert_eq!(again.revision(), store.revision().expect("readable"));
         assert_eq!(again.to_parts(), built.to_parts());
+    }
+
+    #[test]
+    fn an_overlay_of_another_store_is_built_again_even_when_its_revision_is_lower() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let (city, store) = stored_city(dir.path());
+        let other_dir = tempfile::tempdir().expect("a temporary folder");
+        let (_, other) = stored_city(other_dir.path());
+        load_or_build_overlay(&other).expect("the other store's overlay");
+        // This store moves on to revision 2; the other's copy, of revision 1, goes beside it.
+        let edge = city
+            .edges
+            .iter()
+            .find(|edge| edge.relation.kind() == RelationKind::Traversable)
+            .expect("a traversable edge");
+        store
+            .set_edge_status(edge.id, TraversalStatus::Blocked, "test")
+            .expect("a status write");
+        let key = overlay_name().into_bytes();
+        let copy = other
+            .raw()
+            .cache_tree("derived")
+            .and_then(|tree| tree.get(&key))
+            .expect("read")
+            .expect("a stored overlay");
+        store
+            .raw()
+            .cache_tree("derived")
+            .and_then(|tree| tree.insert(&key, &copy))
+            .expect("written");
+
+        let (overlay, source) = load_or_build_overlay(&store).expect("built");
+        assert_eq!(source, OverlaySource::Built);
+        assert_eq!(overlay.to_parts(), rebuilt(&store));
+        let (_, source) = load_or_build_overlay(&store).expect("read");
+        assert_eq!(source, OverlaySource::Stored);
     }
 }

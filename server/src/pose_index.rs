@@ -5,7 +5,9 @@
 //! [`PoseIndexParts`] are one value, validated and deserialised in a fraction of that (the
 //! cold suite, BENCHMARKS.md). The planner stays pure and the store generic: this is
 //! the one place that knows both. A missing, stale or damaged copy is never an error: the index
-//! is built from the nodes as without a copy.
+//! is built from the nodes as without a copy. A copy built from another store's records, or from
+//! another history of these (records restored from a backup beside a newer cache), is never
+//! read: the store answers only copies of the records' own lineage ([`Store::get_derived`]).
 
 use spade_planner::{POSE_INDEX_PARTS_VERSION, PlanError, PoseIndex, PoseIndexParts};
 use spade_storage::Store;
@@ -205,19 +207,20 @@ mod tests {
         store.apply(&small_map()).expect("ingest");
         let built = answers(&PoseIndex::build(&store).expect("build"));
         load_or_build_index(&store).expect("first");
-        let nodes_revision = store.nodes_revision().expect("stamp");
         let derived = store.raw().cache_tree("derived").expect("tree");
         let key = parts_name().into_bytes();
         let stored = derived.get(&key).expect("get").expect("stored parts");
+        // The lineage stamp and the nodes revision, then the archive.
+        let stamps = spade_storage::Lineage::BYTES + 8;
 
-        // Current stamp, damaged archive: flipped bytes, then cut short.
+        // Current stamps, damaged archive: flipped bytes, then cut short; then the stamps cut.
         let mut flipped = stored.clone();
-        for byte in flipped.iter_mut().skip(8).step_by(3) {
+        for byte in flipped.iter_mut().skip(stamps).step_by(3) {
             *byte ^= 0xa5;
         }
         let mut cut = stored.clone();
-        cut.truncate(8 + (stored.len() - 8) / 2);
-        for damaged in [flipped, cut, nodes_revision.to_be_bytes()[..4].to_vec()] {
+        cut.truncate(stamps + (stored.len() - stamps) / 2);
+        for damaged in [flipped, cut, stored[..stamps - 4].to_vec()] {
             derived.insert(&key, &damaged).expect("damage");
             let (index, source) = load_or_build_index(&store).expect("rebuilt, not an error");
             assert_eq!(source, IndexSource::Built);
@@ -225,5 +228,47 @@ mod tests {
             let (_, source) = load_or_build_index(&store).expect("stored again");
             assert_eq!(source, IndexSource::Stored);
         }
+    }
+
+    #[test]
+    fn the_parts_of_another_store_are_never_read() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let store = open(dir.path());
+        store.apply(&small_map()).expect("ingest");
+        let other_dir = tempfile::tempdir().expect("tempdir");
+        let other = open(other_dir.path());
+        let mut moved = small_map();
+        moved.upsert_node(Node::pose(
+            NodeId(20),
+            NodeId(2),
+            "pose-2",
+            [0.0, 30.0, 1.5],
+            0.0,
+        ));
+        other.apply(&moved).expect("ingest");
+        load_or_build_index(&other).expect("the other store's parts");
+        // Its parts beside this store's records, under the same stamp (nodes revision 1).
+        let key = parts_name().into_bytes();
+        let parts = other
+            .raw()
+            .cache_tree("derived")
+            .and_then(|tree| tree.get(&key))
+            .expect("read")
+            .expect("stored parts");
+        store
+            .raw()
+            .cache_tree("derived")
+            .and_then(|tree| tree.insert(&key, &parts))
+            .expect("written");
+
+        let (index, source) = load_or_build_index(&store).expect("built");
+        assert_eq!(source, IndexSource::Built);
+        assert_eq!(
+            answers(&index),
+            answers(&PoseIndex::build(&store).expect("build"))
+        );
+        assert!(index.localize([0.0, 29.0, 1.5, 0.0], 5.0).is_err());
+        let (_, source) = load_or_build_index(&store).expect("again");
+        assert_eq!(source, IndexSource::Stored);
     }
 }

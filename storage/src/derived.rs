@@ -1,9 +1,12 @@
-//! Derived data: caches of what a reader computes from every node, kept in the store so that a
-//! fresh process can skip the computation.
+//! Derived data: caches of what a reader computes from the records (every node, every local
+//! graph), kept in the store so that a fresh process can skip the computation.
 //!
-//! Each value is stored under a name with a stamp, the [`Store::nodes_revision`] it reflects.
-//! The store does not interpret either: the caller compares the stamp with the current nodes
-//! revision and rebuilds on a mismatch. Like layer snapshots these are caches, kept in the
+//! Each value is stored under a name with a stamp, the revision it reflects (the
+//! [`Store::nodes_revision`] for a value derived from the nodes). The store does not interpret
+//! either: the caller compares the stamp with the current revision and rebuilds on a mismatch.
+//! The store stamps each value too, with the [`crate::Lineage`] of the records when it was
+//! stored, and answers it only to records of that history: the caller's stamp is never compared
+//! with a revision of another store or history. Like layer snapshots these are caches, kept in the
 //! store's cache database: written outside the batch transactions, never flushed by them (one
 //! lost in a crash is rebuilt), cleared by an index rebuild, and never compared by
 //! [`Store::check_consistency`].
@@ -39,25 +42,29 @@ impl Store {
         }
     }
 
-    /// Stores `value` as the derived data `name`, stamped with `stamp` (the nodes revision it
-    /// was computed from), replacing what was there.
+    /// Stores `value` as the derived data `name`, stamped with `stamp` (the revision it was
+    /// computed from, the nodes revision for a value of the nodes), replacing what was there.
+    /// Store it once it is computed: it is stamped with the records' lineage now, which must
+    /// not be earlier than what it was computed from.
     ///
     /// # Errors
     /// [`crate::Error::Encode`] if the value does not encode, [`crate::Error::Engine`] on an
-    /// I/O failure.
+    /// I/O failure, [`crate::Error::Corrupt`] if the store's lineage is damaged.
     pub fn put_derived<T>(&self, name: &str, stamp: u64, value: &T) -> Result<()>
     where
         T: for<'a> Serialize<HighSerializer<AlignedVec, ArenaHandle<'a>, rancor::Error>>,
     {
         let encoded = encode(value)?;
-        self.trees()
-            .derived
-            .insert(keys::derived(name), keys::derived_value(stamp, &encoded))?;
+        let lineage = self.lineage()?;
+        let value = keys::cache_value(&lineage, &keys::derived_value(stamp, &encoded));
+        self.trees().derived.insert(keys::derived(name), value)?;
         Ok(())
     }
 
-    /// The derived data `name` and its stamp; `None` if none is stored. The value is copied
-    /// into an aligned buffer and validated (bytecheck) before it is deserialised.
+    /// The derived data `name` and its stamp; `None` if none is stored, or if the one stored
+    /// was built from another store's records or another history of these (never served: the
+    /// first such cache value since the store opened is logged as a warning). The value is
+    /// copied into an aligned buffer and validated (bytecheck) before it is deserialised.
     ///
     /// # Errors
     /// [`crate::Error::Corrupt`] if the stored value is not a valid archive of `T` (the caller
@@ -72,7 +79,10 @@ impl Store {
             return Ok(None);
         };
         let what = || format!("derived value {name}");
-        let Some((stamp, value)) = keys::split_derived_value(&bytes) else {
+        let Some(bytes) = self.of_this_lineage(&bytes, &what)? else {
+            return Ok(None);
+        };
+        let Some((stamp, value)) = keys::split_derived_value(bytes) else {
             return Err(corrupt(&what(), "shorter than its stamp"));
         };
         Ok(Some((stamp, decode(value, &what)?)))

@@ -15,13 +15,16 @@
 //! | `incidence`  | node id, edge id                      | empty                      |
 //! | `projection` | scope, relation code, edge id         | rkyv `Edge` (covering)     |
 //! | `scope_rev`  | scope                                 | last revision that touched its edges |
-//! | `snapshots`  | scope, task-mode code                 | rkyv `CsrGraph`            |
+//! | `snapshots`  | scope, task-mode code                 | lineage stamp, rkyv `CsrGraph` |
 //! | `changes`    | revision                              | rkyv `ChangeRecord` (small) |
 //! | `large_changes` | revision                           | rkyv `ChangeRecord` (large) |
-//! | `derived`    | a derived value's name, UTF-8         | stamp (u64), rkyv value    |
+//! | `lineage`    | revision                              | digest of the history up to it (32 bytes) |
+//! | `derived`    | a derived value's name, UTF-8         | lineage stamp, stamp (u64), rkyv value |
 //!
 //! `snapshots` and `derived` are caches and live in the store's cache database
-//! ([`crate::RawStore`]); every other tree holds records.
+//! ([`crate::RawStore`]); every other tree holds records. A lineage stamp is the
+//! [`crate::Lineage`] of the records a cache value was built from ([`crate::Lineage::BYTES`]:
+//! store id, revision, digest), checked against the `lineage` tree before the value is served.
 //!
 //! (`changes` also holds migration progress markers under keys that are not 8 bytes long;
 //! whoever iterates it takes only 8-byte keys.)
@@ -59,8 +62,13 @@ pub mod tree {
     /// bulk batches of a mapping session. Kept apart so that the leaves a small write (a status
     /// change) adds its record to never hold megabytes (see [`crate::keys::LARGE_CHANGE_BYTES`]).
     pub const LARGE_CHANGES: &str = "large_changes";
-    /// Caches of data derived from the nodes (the planner's pose index parts), by name, each
-    /// stamped with the nodes revision it reflects. Created when first opened; may be empty.
+    /// The digest of the store's history up to each revision, by revision (added in schema
+    /// version 6, from the revision the store had then): what tells a cache value built from
+    /// this history from one of another (see [`crate::Lineage`]).
+    pub const LINEAGE: &str = "lineage";
+    /// Caches of data derived from the records (the planner's pose index parts and overlay), by
+    /// name, each stamped with the lineage it was built from and the revision it reflects.
+    /// Created when first opened; may be empty.
     pub const DERIVED: &str = "derived";
 }
 
@@ -88,6 +96,8 @@ pub mod meta {
     /// The last revision whose batch changed a node, u64 (added in schema version 4; absent
     /// until a store has one).
     pub const NODES_REVISION: &[u8] = b"nodes_revision";
+    /// The store's id, 16 random bytes made when it was created (added in schema version 6).
+    pub const STORE_ID: &[u8] = b"store_id";
 }
 
 const SCOPE_GLOBAL: u8 = 0;
@@ -199,6 +209,14 @@ pub fn projection(scope_of: Scope, relation: RelationKind, edge: EdgeId) -> Vec<
     key
 }
 
+/// A cache value: the lineage stamp of the records it was built from, then the value.
+pub fn cache_value(lineage: &crate::Lineage, value: &[u8]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(crate::Lineage::BYTES + value.len());
+    bytes.extend_from_slice(&lineage.to_bytes());
+    bytes.extend_from_slice(value);
+    bytes
+}
+
 /// `snapshots`: the snapshot of one scope in one mode.
 pub fn snapshot(scope_of: Scope, mode: TaskMode) -> Vec<u8> {
     let mut key = scope(scope_of);
@@ -206,12 +224,13 @@ pub fn snapshot(scope_of: Scope, mode: TaskMode) -> Vec<u8> {
     key
 }
 
-/// `derived`: the value cached under `name`, with its stamp in front.
+/// `derived`: the value cached under `name`.
 pub fn derived(name: &str) -> Vec<u8> {
     name.as_bytes().to_vec()
 }
 
-/// A `derived` value: the stamp, big-endian, then the value's bytes.
+/// A `derived` value after its lineage stamp: the caller's stamp, big-endian, then the value's
+/// bytes.
 pub fn derived_value(stamp: u64, value: &[u8]) -> Vec<u8> {
     let mut bytes = Vec::with_capacity(8 + value.len());
     bytes.extend_from_slice(&stamp.to_be_bytes());
@@ -219,7 +238,8 @@ pub fn derived_value(stamp: u64, value: &[u8]) -> Vec<u8> {
     bytes
 }
 
-/// Splits a `derived` value into its stamp and the value's bytes.
+/// Splits a `derived` value after its lineage stamp into the caller's stamp and the value's
+/// bytes.
 pub fn split_derived_value(bytes: &[u8]) -> Option<(u64, &[u8])> {
     Some((read_u64(bytes)?, bytes.get(8..)?))
 }

@@ -13,8 +13,14 @@
 //!   Snapshots and derived data live in the store's cache database, apart from the records, so
 //!   that what a read stores never rides on a write batch's flush ([`RawStore`]).
 //! * **Derived data** ([`Store::put_derived`], [`Store::get_derived`]): caches of what a reader
-//!   computes from every node (the planner's pose index parts), stamped with the
-//!   [`Store::nodes_revision`] they reflect, which every batch that changes a node moves.
+//!   computes from the records (the planner's pose index parts, stamped with the
+//!   [`Store::nodes_revision`] they reflect, which every batch that changes a node moves; the
+//!   exact planner's overlay, stamped with its revision).
+//! * **Lineage** ([`Lineage`]): a store id made at creation, and a digest of the history that
+//!   each batch extends in its own transaction. Every cache value is stamped with the lineage
+//!   of the records it was built from, and is served only to records of that history: a cache
+//!   folder of another store, or one left beside records restored from a backup, is rebuilt
+//!   from the records, never answered from.
 //!
 //! Stores are opened through `spade_migrations::open`, which brings an older schema up to
 //! date first; [`Store::open`] refuses any store whose schema is not [`SCHEMA_VERSION`].
@@ -66,6 +72,7 @@ mod derived;
 mod error;
 mod flusher;
 pub mod keys;
+mod lineage;
 pub mod raw;
 mod read;
 mod scene;
@@ -77,6 +84,7 @@ pub use changes::MAX_CHANGES_READ;
 pub use check::{ConsistencyReport, IndexMismatch};
 pub use counts::Counts;
 pub use error::{Entity, Error, Result};
+pub use lineage::{Digest, Lineage, StoreId};
 pub use raw::{RawStore, RawTree};
 pub use read::Projection;
 pub use scene::STATUS_SESSION;
@@ -87,7 +95,7 @@ pub use write::Commit;
 use crate::keys::{meta, tree};
 
 /// The schema version this build reads and writes.
-pub const SCHEMA_VERSION: u32 = 5;
+pub const SCHEMA_VERSION: u32 = 6;
 
 /// What `spade stats` prints.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -117,6 +125,7 @@ pub(crate) struct Trees {
     pub snapshots: sled::Tree,
     pub changes: sled::Tree,
     pub large_changes: sled::Tree,
+    pub lineage: sled::Tree,
     pub derived: sled::Tree,
 }
 
@@ -136,6 +145,7 @@ impl Trees {
             snapshots: cache.open_tree(tree::SNAPSHOTS)?,
             changes: db.open_tree(tree::CHANGES)?,
             large_changes: db.open_tree(tree::LARGE_CHANGES)?,
+            lineage: db.open_tree(tree::LINEAGE)?,
             derived: cache.open_tree(tree::DERIVED)?,
         })
     }
@@ -154,6 +164,7 @@ impl Trees {
             tree::SCOPE_REV => &self.scope_rev,
             tree::CHANGES => &self.changes,
             tree::LARGE_CHANGES => &self.large_changes,
+            tree::LINEAGE => &self.lineage,
             _ => return None,
         })
     }
@@ -168,6 +179,11 @@ impl Trees {
 pub struct Store {
     raw: RawStore,
     trees: Trees,
+    /// The store's id, read at open.
+    id: StoreId,
+    /// Set by the first cache value found of another store or history, which alone is logged
+    /// as a warning: one per open, not one per value.
+    foreign_warned: std::sync::atomic::AtomicBool,
     writer: Mutex<()>,
     /// Taken shared by projections and snapshots, exclusively by an index rebuild, which
     /// empties and refills the trees they read.
@@ -200,7 +216,8 @@ impl Store {
     ///
     /// # Errors
     /// [`Error::SchemaOutdated`] / [`Error::SchemaTooNew`] for another schema version,
-    /// [`Error::FormatMismatch`] for another value format, [`Error::Engine`] if sled fails.
+    /// [`Error::FormatMismatch`] for another value format, [`Error::Corrupt`] without a store
+    /// id, [`Error::Engine`] if sled fails.
     pub fn open(path: &Path) -> Result<Store> {
         Store::from_raw(RawStore::open(path)?)
     }
@@ -231,9 +248,12 @@ impl Store {
         }
         raw.check_format()?;
         let trees = Trees::open(raw.db(), raw.cache())?;
+        let id = lineage::recorded_store_id(&trees.meta)?;
         let store = Store {
             raw,
             trees,
+            id,
+            foreign_warned: std::sync::atomic::AtomicBool::new(false),
             writer: Mutex::new(()),
             maintenance: std::sync::RwLock::new(()),
             graphs: GraphCache::default(),

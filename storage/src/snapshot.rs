@@ -101,8 +101,9 @@ impl Store {
         }
     }
 
-    /// The CSR snapshot of `scope` projected for `mode`: the stored one if no write has touched
-    /// the scope since it was built, else rebuilt from the projection index and stored.
+    /// The CSR snapshot of `scope` projected for `mode`: the stored one if it was built from
+    /// these records' history ([`crate::Lineage`]) and no write has touched the scope since,
+    /// else rebuilt from the projection index and stored.
     ///
     /// Snapshots are a cache, kept in the store's cache database: storing one never makes a
     /// write batch's flush longer, and one lost in a crash is rebuilt on the next read.
@@ -118,24 +119,51 @@ impl Store {
     fn snapshot_shared(&self, scope: Scope, mode: TaskMode) -> Result<LayerSnapshot> {
         let key = keys::snapshot(scope, mode);
         let touched = self.scope_revision(scope)?;
-        if let Some(bytes) = self.trees().snapshots.get(&key)? {
-            match LayerSnapshot::from_bytes(&bytes) {
-                // Equal, not at least: a snapshot stamped past its scope's revision was built
-                // from records this store no longer has (a records folder restored without its
-                // cache), so it is rebuilt too.
-                Ok(stored) if stored.revision()? == touched => return Ok(stored),
-                Ok(_) => {}
-                Err(error) => {
-                    tracing::warn!(%scope, %mode, %error, "stored snapshot is damaged; rebuilding it");
-                }
-            }
+        if let Some(bytes) = self.trees().snapshots.get(&key)?
+            && let Some(stored) = self.stored_snapshot(scope, mode, &bytes)?
+            // Equal, not at least: a snapshot stamped past its scope's revision was built from
+            // records this store no longer has, so it is rebuilt too.
+            && stored.revision()? == touched
+        {
+            return Ok(stored);
         }
         let (projection, touched) =
             self.scan_consistent(scope, || self.project_scan(scope, mode))?;
         let graph = CsrGraph::from_edges(touched, mode, &projection.edges);
         let bytes = encode(&graph)?;
-        self.trees().snapshots.insert(key, bytes.as_slice())?;
+        // Read after the scan: the records it read are of this point of the history or of an
+        // earlier one, which every later point of the same history holds too.
+        let lineage = self.lineage()?;
+        self.trees()
+            .snapshots
+            .insert(key, keys::cache_value(&lineage, &bytes))?;
         LayerSnapshot::from_aligned(bytes, true)
+    }
+
+    /// The stored snapshot `bytes` of `scope` for `mode`, if it was built from these records'
+    /// history and is a valid CSR; `None` (logged) for one of another store or history, or a
+    /// damaged one.
+    fn stored_snapshot(
+        &self,
+        scope: Scope,
+        mode: TaskMode,
+        bytes: &[u8],
+    ) -> Result<Option<LayerSnapshot>> {
+        let what = || format!("snapshot of {scope} for {mode}");
+        if bytes.len() < crate::Lineage::BYTES {
+            tracing::warn!(%scope, %mode, "stored snapshot is shorter than its stamp; rebuilding it");
+            return Ok(None);
+        }
+        let Some(archive) = self.of_this_lineage(bytes, &what)? else {
+            return Ok(None);
+        };
+        match LayerSnapshot::from_bytes(archive) {
+            Ok(stored) => Ok(Some(stored)),
+            Err(error) => {
+                tracing::warn!(%scope, %mode, %error, "stored snapshot is damaged; rebuilding it");
+                Ok(None)
+            }
+        }
     }
 }
 

@@ -10,7 +10,7 @@ use super::WriteBatch;
 use super::stage::Stage;
 use crate::codec::encode;
 use crate::keys::{self, meta, tree};
-use crate::{Counts, Result};
+use crate::{Counts, Digest, Result};
 
 /// How one node changed in one revision.
 #[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
@@ -139,7 +139,12 @@ impl Stage<'_> {
         if record.nodes.is_empty() && record.edges.is_empty() {
             return Ok(None);
         }
-        revision_writes(&mut writes, &record, &counts)?;
+        let current = revision.saturating_sub(1);
+        let previous = self
+            .store
+            .digest_at(current)?
+            .ok_or_else(|| crate::corrupt(&format!("lineage of revision {current}"), "missing"))?;
+        revision_writes(&mut writes, &record, &counts, &previous)?;
         if !only_statuses {
             status_only.clear();
         }
@@ -230,8 +235,14 @@ fn node_change(
 }
 
 /// The writes of the revision itself: the revision, the counters, the nodes revision when a
-/// node changed, and the change record.
-fn revision_writes(writes: &mut Writes, record: &ChangeRecord, counts: &Counts) -> Result<()> {
+/// node changed, the change record, and the lineage's digest of the revision (the record
+/// hashed into the `previous` revision's digest).
+fn revision_writes(
+    writes: &mut Writes,
+    record: &ChangeRecord,
+    counts: &Counts,
+    previous: &Digest,
+) -> Result<()> {
     let revision = record.revision;
     writes.insert(
         tree::META,
@@ -249,6 +260,11 @@ fn revision_writes(writes: &mut Writes, record: &ChangeRecord, counts: &Counts) 
         );
     }
     let encoded = encode(record)?.to_vec();
+    writes.insert(
+        tree::LINEAGE,
+        keys::id(revision).to_vec(),
+        previous.next(revision, &encoded).as_bytes().to_vec(),
+    );
     let changes = if encoded.len() >= keys::LARGE_CHANGE_BYTES {
         tree::LARGE_CHANGES
     } else {

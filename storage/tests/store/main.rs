@@ -4,6 +4,7 @@ mod atomicity;
 mod concurrency;
 mod derived;
 mod fixtures;
+mod lineage;
 mod model_based;
 mod projection;
 mod snapshots;
