@@ -2,7 +2,9 @@
 //!
 //! [`serve`] opens the store (migrating it if it is of an older schema), gets the planner's
 //! index (from its stored parts when they are current: [`pose_index::load_or_build_index`]),
-//! and answers the `spade.v1` services on a bound listener until `shutdown` resolves:
+//! and answers the `spade.v1` services on a bound listener until `shutdown` resolves
+//! ([`Server::open`] then [`Server::serve`], for a caller that announces the server once its
+//! store is open):
 //!
 //! * `SceneGraph`: batch upserts and deletes (the store's validation), node and edge reads,
 //!   children, find by name, class or layer, nodes within a radius.
@@ -144,95 +146,140 @@ impl Services {
 }
 
 /// Serves the store of `config` on `listener` until `shutdown` resolves; then finishes the calls
-/// and writes in flight, ends navigation streams, and flushes the store.
+/// and writes in flight, ends navigation streams, and flushes the store. [`Server::open`] then
+/// [`Server::serve`], for a caller with nothing to do between the two.
 ///
 /// # Errors
-/// [`ServerError::Store`] if the store cannot be opened (another process holds it, a newer
-/// schema, a corrupt file) or flushed; [`ServerError::Index`] if the map is inconsistent;
-/// [`ServerError::Transport`] if serving fails.
+/// As [`Server::open`] and [`Server::serve`].
 pub async fn serve(
     config: Config,
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<()> {
-    config.limits.validate()?;
-    let (stop, stopping) = watch::channel(false);
-    let db = config.db.clone();
-    let limits = config.limits.clone();
-    let inline_plans = inline_plans(&config.limits);
-    let state = tokio::task::spawn_blocking(move || -> Result<state::State> {
-        let store = spade_migrations::open(&db)?;
-        Ok(state::State::new(store, limits, stopping, inline_plans)?)
-    })
-    .await??;
-    let state = Arc::new(state);
-    let local = listener.local_addr().ok();
-    tracing::info!(db = %config.db.display(), addr = ?local, "serving");
+    Server::open(config).await?.serve(listener, shutdown).await
+}
 
-    let (health, health_service) = tonic_health::server::health_reporter();
-    health
-        .set_serving::<SceneGraphServer<scene_graph::SceneGraphService>>()
-        .await;
-    health
-        .set_serving::<PlannerServer<planning::PlannerService>>()
-        .await;
-    health
-        .set_serving::<ObstructionsServer<obstructions::ObstructionsService>>()
-        .await;
-    health
-        .set_serving::<TasksServer<tasks::TasksService>>()
-        .await;
-    health
-        .set_serving::<StoreServer<store_service::StoreService>>()
-        .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(spade_proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()?;
+/// A server whose store is open and whose planner's index is ready, not yet answering calls. A
+/// caller that announces the server (`spade serve`'s serving line) does so between
+/// [`Server::open`] and [`Server::serve`], so that the announcement means the store opened.
+pub struct Server {
+    config: Config,
+    state: Arc<state::State>,
+    stop: watch::Sender<bool>,
+}
 
-    let bytes = config.limits.max_message_bytes;
-    macro_rules! sized {
-        ($server:expr) => {
-            $server
-                .max_decoding_message_size(bytes)
-                .max_encoding_message_size(bytes)
+impl Server {
+    /// Opens the store of `config` (migrating it if it is of an older schema) and gets the
+    /// planner's index.
+    ///
+    /// # Errors
+    /// [`ServerError::Config`] for unusable limits; [`ServerError::Store`] if the store cannot
+    /// be opened (another process holds it, a newer schema, a corrupt file);
+    /// [`ServerError::Index`] if the map is inconsistent.
+    pub async fn open(config: Config) -> Result<Server> {
+        config.limits.validate()?;
+        let (stop, stopping) = watch::channel(false);
+        let db = config.db.clone();
+        let limits = config.limits.clone();
+        let inline_plans = inline_plans(&config.limits);
+        let state = tokio::task::spawn_blocking(move || -> Result<state::State> {
+            let store = spade_migrations::open(&db)?;
+            Ok(state::State::new(store, limits, stopping, inline_plans)?)
+        })
+        .await??;
+        Ok(Server {
+            config,
+            state: Arc::new(state),
+            stop,
+        })
+    }
+
+    /// Answers calls on `listener` until `shutdown` resolves; then finishes the calls and writes
+    /// in flight, ends navigation streams, and flushes the store.
+    ///
+    /// # Errors
+    /// [`ServerError::Transport`] if serving fails; [`ServerError::Store`] if the final flush
+    /// fails.
+    pub async fn serve(
+        self,
+        listener: TcpListener,
+        shutdown: impl Future<Output = ()> + Send + 'static,
+    ) -> Result<()> {
+        let Server {
+            config,
+            state,
+            stop,
+        } = self;
+        let local = listener.local_addr().ok();
+        tracing::info!(db = %config.db.display(), addr = ?local, "serving");
+
+        let (health, health_service) = tonic_health::server::health_reporter();
+        health
+            .set_serving::<SceneGraphServer<scene_graph::SceneGraphService>>()
+            .await;
+        health
+            .set_serving::<PlannerServer<planning::PlannerService>>()
+            .await;
+        health
+            .set_serving::<ObstructionsServer<obstructions::ObstructionsService>>()
+            .await;
+        health
+            .set_serving::<TasksServer<tasks::TasksService>>()
+            .await;
+        health
+            .set_serving::<StoreServer<store_service::StoreService>>()
+            .await;
+        let reflection = tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(spade_proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+            .build_v1()?;
+
+        let bytes = config.limits.max_message_bytes;
+        macro_rules! sized {
+            ($server:expr) => {
+                $server
+                    .max_decoding_message_size(bytes)
+                    .max_encoding_message_size(bytes)
+            };
+        }
+        let Services {
+            scene_graph,
+            planner,
+            obstructions,
+            tasks,
+            store,
+            stop,
+        } = Services::over(&state, stop);
+        let signal = async move {
+            shutdown.await;
+            tracing::info!("shutting down: finishing calls in flight");
+            let _ = stop.send(true);
         };
-    }
-    let Services {
-        scene_graph,
-        planner,
-        obstructions,
-        tasks,
-        store,
-        stop,
-    } = Services::over(&state, stop);
-    let signal = async move {
-        shutdown.await;
-        tracing::info!("shutting down: finishing calls in flight");
-        let _ = stop.send(true);
-    };
-    tonic::transport::Server::builder()
-        // A span per call: every event a handler logs carries the method.
-        .trace_fn(|request| tracing::debug_span!("rpc", method = %request.uri().path()))
-        .max_concurrent_streams(Some(config.limits.max_concurrent_streams))
-        .add_service(health_service)
-        .add_service(reflection)
-        .add_service(sized!(SceneGraphServer::new(scene_graph)))
-        .add_service(sized!(PlannerServer::new(planner)))
-        .add_service(sized!(ObstructionsServer::new(obstructions)))
-        .add_service(sized!(TasksServer::new(tasks)))
-        .add_service(sized!(StoreServer::new(store)))
-        .serve_with_incoming_shutdown(incoming(listener), signal)
-        .await?;
+        tonic::transport::Server::builder()
+            // A span per call: every event a handler logs carries the method.
+            .trace_fn(|request| tracing::debug_span!("rpc", method = %request.uri().path()))
+            .max_concurrent_streams(Some(config.limits.max_concurrent_streams))
+            .add_service(health_service)
+            .add_service(reflection)
+            .add_service(sized!(SceneGraphServer::new(scene_graph)))
+            .add_service(sized!(PlannerServer::new(planner)))
+            .add_service(sized!(ObstructionsServer::new(obstructions)))
+            .add_service(sized!(TasksServer::new(tasks)))
+            .add_service(sized!(StoreServer::new(store)))
+            .serve_with_incoming_shutdown(incoming(listener), signal)
+            .await?;
 
-    if tokio::time::timeout(WRITE_DRAIN, state.writes_finished())
-        .await
-        .is_err()
-    {
-        tracing::warn!("writes still in flight after {WRITE_DRAIN:?}; flushing what is committed");
+        if tokio::time::timeout(WRITE_DRAIN, state.writes_finished())
+            .await
+            .is_err()
+        {
+            tracing::warn!(
+                "writes still in flight after {WRITE_DRAIN:?}; flushing what is committed"
+            );
+        }
+        let flushing = state.clone();
+        tokio::task::spawn_blocking(move || flushing.store.flush()).await??;
+        tracing::info!("stopped; the store is flushed");
+        Ok(())
     }
-    let flushing = state.clone();
-    tokio::task::spawn_blocking(move || flushing.store.flush()).await??;
-    tracing::info!("stopped; the store is flushed");
-    Ok(())
 }

@@ -77,11 +77,17 @@ pub fn serve(db: Option<&Path>, addr: Option<&str>, config_file: Option<&PathBuf
             .await
             .with_context(|| format!("cannot listen on {}", config.addr))?;
         let local = listener.local_addr()?;
+        let db = config.db.clone();
+        let server = spade_server::Server::open(config)
+            .await
+            .context("the server failed")?;
+        // Only now: a client (or a supervisor) that waits for this line finds the store open.
         eprintln!(
             "spade: serving {} on {local} (SIGINT or SIGTERM stops it)",
-            config.db.display()
+            db.display()
         );
-        spade_server::serve(config, listener, shutdown_signal())
+        server
+            .serve(listener, shutdown_signal())
             .await
             .context("the server failed")?;
         eprintln!("spade: stopped; the store is flushed");
