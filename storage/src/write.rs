@@ -88,7 +88,7 @@ impl Store {
         if flush == Flush::Background && self.flusher()?.request(revision) {
             return Ok(());
         }
-        // SCRATCH (crash harness experiment): the flush before the acknowledgement skipped.
+        self.raw.flush()?;
         if let Some(flusher) = self.flusher.get() {
             flusher.flushed(revision);
         }
