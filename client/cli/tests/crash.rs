@@ -15,7 +15,7 @@ fn run_harness(default_cycles: u32) {
     let config = spade_crash::CrashConfig::from_env(spade(), default_cycles).expect("config");
     let report = spade_crash::run(&config).expect("the harness ran");
     eprintln!("{report}");
-    assert!(report.is_clean(), "{report}");
+    assert!(report.is_clean(), "broken promises: see the report above");
     assert_eq!(report.cycles, config.cycles);
 }
 

@@ -222,12 +222,12 @@ impl<'a> Run<'a> {
     /// One restart, read-back, write and kill.
     async fn cycle(&mut self, cycle: u32) -> Result<(), HarnessError> {
         let kill = self.draw_kill();
-        self.last_kill = Some((cycle, kill));
         let mut server = Server::start(&self.config.spade, &self.db)?;
         if let KillDuring::Open(after) = kill {
             self.report.kills_during_open += 1;
             tokio::time::sleep(after).await;
             server.kill()?;
+            self.last_kill = Some((cycle, kill));
             return self.check(cycle, false);
         }
         let client = self.serving(&mut server).await?;
@@ -277,6 +277,7 @@ impl<'a> Run<'a> {
             }
         }
         server.kill()?;
+        self.last_kill = Some((cycle, kill));
         for writer in running {
             self.writers.push(writer.await.map_err(writer_failed)?);
         }
@@ -337,6 +338,7 @@ impl<'a> Run<'a> {
             match writer.last_bulk.take() {
                 Some(took) => {
                     self.bulk_estimate = Some(took);
+                    self.report.bulk_took = Some(took);
                     self.report.bulk_batches += 1;
                 }
                 // Killed before its answer: it may take longer than thought, and the kills

@@ -18,8 +18,9 @@ pub struct Report {
     pub kills_during_bulk: u32,
     /// Every writer's calls.
     pub writes: WriteCounts,
-    /// Bulk batches acknowledged.
+    /// Bulk batches acknowledged, and the last one's time to its acknowledgement.
     pub bulk_batches: u64,
+    pub bulk_took: Option<Duration>,
     /// Writes in doubt at a kill found committed whole, and found not committed at all.
     pub in_doubt_committed: u64,
     pub in_doubt_absent: u64,
@@ -77,6 +78,9 @@ impl fmt::Display for Report {
             writes.acknowledged_records,
             writes.refused
         )?;
+        if let Some(took) = self.bulk_took {
+            writeln!(f, "  a bulk batch took {:.0} ms", took.as_secs_f64() * 1e3)?;
+        }
         writeln!(
             f,
             "  unacknowledged {}: found committed whole {}, not at all {}",
