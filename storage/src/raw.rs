@@ -50,6 +50,33 @@ pub type Entry = (Vec<u8>, Vec<u8>);
 /// Every entry of every tree, by tree name.
 pub type Dump = std::collections::BTreeMap<String, Vec<Entry>>;
 
+/// Removes the snapshot files an interrupted snapshot write left in `path`; whether it found
+/// any. sled 0.34.7 writes a snapshot to `snap.<lsn>.generating`, syncs it and renames it, but
+/// at open reads the highest `snap.*` file, that one included (spacejam/sled#1527): a kill,
+/// power cut or full disk between its creation and its rename leaves a store that every open
+/// refuses as corrupt. The older snapshot is removed only after the rename, so recovery starts
+/// from it and replays the log (the fault tests, tests/crash).
+///
+/// # Errors
+/// [`Error::Engine`] if the folder cannot be read or the file removed.
+fn remove_interrupted_snapshots(path: &Path) -> Result<bool> {
+    let mut removed = false;
+    for entry in std::fs::read_dir(path).map_err(sled::Error::from)? {
+        let entry = entry.map_err(sled::Error::from)?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with("snap.") && name.ends_with(".generating") {
+            tracing::warn!(
+                file = %entry.path().display(),
+                "removing an interrupted snapshot write, which sled would read as the latest snapshot"
+            );
+            std::fs::remove_file(entry.path()).map_err(sled::Error::from)?;
+            removed = true;
+        }
+    }
+    Ok(removed)
+}
+
 /// Opens the sled database at `path` with its background flusher off, waiting up to
 /// [`LOCK_WAIT`] for another holder of its lock to let go.
 ///
@@ -61,6 +88,7 @@ fn open_sled(path: &Path) -> Result<sled::Db> {
     // go of it: a store closed and reopened by one process must wait that out.
     let started = std::time::Instant::now();
     let deadline = started + LOCK_WAIT;
+    let mut snapshots_removed = false;
     loop {
         match config.open() {
             Ok(db) => {
@@ -78,6 +106,13 @@ fn open_sled(path: &Path) -> Result<sled::Db> {
                     });
                 }
                 std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            // sled took the lock before it read the snapshot: no other process is writing one.
+            Err(error @ sled::Error::Corruption { .. }) => {
+                if snapshots_removed || !remove_interrupted_snapshots(path)? {
+                    return Err(error.into());
+                }
+                snapshots_removed = true;
             }
             Err(error) => return Err(error.into()),
         }
