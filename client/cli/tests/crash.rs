@@ -6,6 +6,12 @@
 
 use std::path::Path;
 use std::process::Command;
+use std::time::Duration;
+
+use spade_client::Client;
+use spade_crash::process::Server;
+use spade_crash::workload::Batch;
+use tonic::Code;
 
 fn spade() -> &'static Path {
     Path::new(env!("CARGO_BIN_EXE_spade"))
@@ -51,4 +57,227 @@ fn serve_announces_only_a_store_it_has_opened() {
         stderr.contains("cannot") || stderr.contains("error"),
         "{stderr}"
     );
+}
+
+/// A tmpfs mounted on a temporary folder, unmounted on drop.
+struct Tmpfs {
+    folder: tempfile::TempDir,
+}
+
+impl Tmpfs {
+    /// A tmpfs of `size` (`4m`), if this process may mount one (it needs root).
+    fn mount(size: &str) -> Option<Tmpfs> {
+        let folder = tempfile::tempdir().ok()?;
+        let mounted = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(folder.path())
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|status| status.success());
+        mounted.then_some(Tmpfs { folder })
+    }
+
+    fn path(&self) -> &Path {
+        self.folder.path()
+    }
+
+    /// Gives the file system `size`: the operator frees room.
+    fn resize(&self, size: &str) {
+        let status = Command::new("mount")
+            .args(["-o", &format!("remount,size={size}")])
+            .arg(self.path())
+            .status()
+            .expect("run mount");
+        assert!(status.success(), "remount with size={size}");
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg("-l").arg(self.path()).status();
+    }
+}
+
+/// How long a write on the full disk may take before it counts as unanswered.
+const FULL_DISK_CALL: Duration = Duration::from_secs(5);
+
+/// What a full disk did.
+struct FullDisk {
+    acknowledged: Vec<Batch>,
+    /// The batch that met the full disk, and what its writer saw.
+    failed: Batch,
+    answer: String,
+    /// `spade serve` started again on the full disk.
+    reopened_full: String,
+    /// What the store held of each batch once it reopened with room.
+    stored: std::collections::BTreeMap<
+        spade_crash::workload::BatchKey,
+        spade_crash::workload::Snapshot,
+    >,
+    check: spade_crash::process::CheckOutcome,
+}
+
+impl FullDisk {
+    fn whole(&self, batch: &Batch) -> bool {
+        self.stored.get(&batch.key) == Some(&batch.content)
+    }
+
+    fn absent(&self, batch: &Batch) -> bool {
+        self.stored
+            .get(&batch.key)
+            .is_none_or(|found| found.is_absent())
+    }
+
+    fn print(&self) {
+        let failed = if self.whole(&self.failed) {
+            "whole"
+        } else if self.absent(&self.failed) {
+            "absent"
+        } else {
+            "IN PART"
+        };
+        eprintln!(
+            "fault \"full disk\": {} batches acknowledged, then the write saw {}; spade serve on the full disk {}; with room it serves: acknowledged all whole {}, the failed batch {failed}; spade check clean {}",
+            self.acknowledged.len(),
+            self.answer,
+            self.reopened_full,
+            self.acknowledged.iter().all(|batch| self.whole(batch)),
+            self.check.clean,
+        );
+    }
+}
+
+/// `spade serve` on a 4 MiB tmpfs, written until the file system refuses (ENOSPC), killed,
+/// started again on the full disk, and once more after the disk is made larger; `None` where
+/// `mount` is refused (it needs root).
+fn fill_the_disk() -> Option<FullDisk> {
+    let disk = Tmpfs::mount("4m")?;
+    let db = disk.path().join("store");
+    let runtime = tokio::runtime::Runtime::new().expect("runtime");
+    let full_disk = runtime.block_on(async {
+        let mut server = Server::start(spade(), &db).expect("start spade serve");
+        let (addr, _) = server.wait_serving().await.expect("a fresh store opens");
+        let client = Client::connect(&format!("http://{addr}"))
+            .await
+            .expect("connect");
+        let (acknowledged, failed, answer) = write_until_refused(&client).await;
+        server.kill().expect("kill");
+
+        let mut on_full_disk = Server::start(spade(), &db).expect("start spade serve");
+        let reopened_full = match on_full_disk.wait_serving().await {
+            Ok(_) => "serves".to_owned(),
+            Err(error) => format!("does not open ({})", last_line(&error.to_string())),
+        };
+        on_full_disk.kill().expect("kill");
+
+        disk.resize("64m");
+        let mut server = Server::start(spade(), &db).expect("start spade serve");
+        let (addr, _) = server
+            .wait_serving()
+            .await
+            .expect("the store reopens once there is room");
+        let client = Client::connect(&format!("http://{addr}"))
+            .await
+            .expect("connect");
+        let universes: Vec<_> = acknowledged
+            .iter()
+            .chain([&failed])
+            .map(|batch| (batch.key, batch.universe.clone()))
+            .collect();
+        let stored = spade_crash::verify::read(&client, &universes)
+            .await
+            .expect("read back");
+        server.kill().expect("kill");
+        let check = spade_crash::process::check_copy(spade(), &db).expect("spade check");
+        FullDisk {
+            acknowledged,
+            failed,
+            answer,
+            reopened_full,
+            stored,
+            check,
+        }
+    });
+    full_disk.print();
+    Some(full_disk)
+}
+
+/// Writes batches until one is refused or left without an answer: the batches acknowledged,
+/// the one that failed, and what its writer saw.
+async fn write_until_refused(client: &Client) -> (Vec<Batch>, Batch, String) {
+    let mut acknowledged = Vec::new();
+    for sequence in 1..=2_000 {
+        let batch = Batch::numbered(sequence, 80);
+        let mut writer = client.clone();
+        let answer = tokio::time::timeout(
+            FULL_DISK_CALL,
+            writer.scene_graph.apply_batch(batch.request()),
+        )
+        .await;
+        match answer {
+            Ok(Ok(_)) => acknowledged.push(batch),
+            Ok(Err(status)) => {
+                assert!(
+                    matches!(status.code(), Code::Unavailable | Code::DataLoss),
+                    "{status}"
+                );
+                return (acknowledged, batch, format!("{:?}", status.code()));
+            }
+            Err(_elapsed) => {
+                return (
+                    acknowledged,
+                    batch,
+                    format!("no answer in {FULL_DISK_CALL:?}"),
+                );
+            }
+        }
+    }
+    panic!("2,000 batches fit on a 4 MiB disk");
+}
+
+/// A full disk: the write that meets it is answered UNAVAILABLE, or (sled 0.34.7 fails the log
+/// write on a pool thread that does not wake the flush waiting for it) never answered, which a
+/// kill ends; it is never acknowledged. Every acknowledged batch survives, and the store reopens
+/// once there is room (a store started on the full disk does not open: sled writes a snapshot
+/// at open, and the one it leaves half written is removed at the next open).
+#[test]
+fn a_full_disk_loses_no_acknowledged_write_and_the_store_reopens_once_there_is_room() {
+    let Some(full_disk) = fill_the_disk() else {
+        eprintln!(
+            "fault \"full disk\": skipped, this process cannot mount a tmpfs (it needs root)"
+        );
+        return;
+    };
+    assert!(
+        full_disk
+            .acknowledged
+            .iter()
+            .all(|batch| full_disk.whole(batch)),
+        "an acknowledged batch was lost"
+    );
+}
+
+/// What a full disk should also hold and does not yet: the batch it cut is found whole or not at
+/// all, and `spade check` is clean. sled 0.34.7 recovers a multi-tree transaction whose log
+/// write met ENOSPC in part (its nodes missing, some of its edges and index entries present)
+/// in about half the runs.
+#[test]
+#[ignore = "fails in about half the runs: sled 0.34.7 recovers a transaction cut by ENOSPC in part (issue 15)"]
+fn a_full_disk_leaves_no_batch_in_part() {
+    let Some(full_disk) = fill_the_disk() else {
+        eprintln!(
+            "fault \"full disk\": skipped, this process cannot mount a tmpfs (it needs root)"
+        );
+        return;
+    };
+    let failed = &full_disk.failed;
+    assert!(
+        full_disk.whole(failed) || full_disk.absent(failed),
+        "the batch the full disk cut is stored in part"
+    );
+    assert!(full_disk.check.clean, "{}", full_disk.check.output);
+}
+
+fn last_line(text: &str) -> &str {
+    text.trim_end().lines().last().unwrap_or(text)
 }

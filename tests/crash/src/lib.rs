@@ -37,10 +37,10 @@ use spade_client::Client;
 use tokio::sync::oneshot;
 
 mod model;
-mod process;
+pub mod process;
 mod report;
-mod verify;
-mod workload;
+pub mod verify;
+pub mod workload;
 mod writer;
 
 pub use model::{Violation, ViolationKind};
@@ -51,6 +51,9 @@ pub use writer::WriteCounts;
 use model::Outcome;
 use process::Server;
 use writer::{Role, Writer};
+
+/// A long run says how far it is every this many cycles.
+const PROGRESS_EVERY: u32 = 100;
 
 /// Steady writers of a run, besides its bulk writer.
 const STEADY_WRITERS: usize = 3;
@@ -210,6 +213,20 @@ impl<'a> Run<'a> {
         for cycle in 0..self.config.cycles {
             self.cycle(cycle).await?;
             self.report.cycles = cycle + 1;
+            if self.config.cycles > PROGRESS_EVERY
+                && self.report.cycles.is_multiple_of(PROGRESS_EVERY)
+            {
+                let (p50, max) = self.report.restart_p50_max();
+                eprintln!(
+                    "crash harness: {} cycles, {} batches and {} status writes acknowledged, {} violations, restart p50 {} ms max {} ms",
+                    self.report.cycles,
+                    self.report.writes.acknowledged_batches,
+                    self.report.writes.acknowledged_status_writes,
+                    self.report.violations.len(),
+                    p50.as_millis(),
+                    max.as_millis()
+                );
+            }
         }
         // The last kill's store, read back once more.
         let mut server = Server::start(&self.config.spade, &self.db)?;

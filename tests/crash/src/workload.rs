@@ -267,6 +267,33 @@ fn traversable(cost: f64, status: v1::TraversalStatus) -> v1::edge::Relation {
     })
 }
 
+/// One batch: its key, the ids it may write, and its content.
+#[derive(Clone, Debug)]
+pub struct Batch {
+    pub key: BatchKey,
+    pub universe: Universe,
+    pub content: Snapshot,
+}
+
+impl Batch {
+    /// Batch `sequence` of writer 0, of `poses` poses, its values drawn from `sequence`.
+    pub fn numbered(sequence: u64, poses: u64) -> Batch {
+        use rand::SeedableRng;
+        let key = BatchKey::new(0, sequence);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(sequence);
+        Batch {
+            key,
+            universe: Universe::of(key, poses),
+            content: Snapshot::generate(key, poses, &mut rng),
+        }
+    }
+
+    /// The request that inserts it.
+    pub fn request(&self) -> v1::ApplyBatchRequest {
+        batch_request(self.content.upserts(), "insert")
+    }
+}
+
 /// A batch request of `ops`.
 pub fn batch_request(ops: Vec<v1::BatchOp>, reason: &str) -> v1::ApplyBatchRequest {
     v1::ApplyBatchRequest {

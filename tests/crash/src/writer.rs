@@ -155,7 +155,23 @@ impl Writer {
                 Err(status) if status.code() == Code::InvalidArgument => {
                     self.on_refused(key, kind, cycle, &status);
                 }
-                Err(_) => {
+                Err(status) => {
+                    // The kill: the connection breaks, or the call never ends. Any other answer
+                    // to a write the store should take is wrong; the write stays in doubt.
+                    let killed = matches!(
+                        status.code(),
+                        Code::Unavailable
+                            | Code::Unknown
+                            | Code::Cancelled
+                            | Code::DeadlineExceeded
+                    );
+                    if !killed {
+                        self.violations.push(Violation {
+                            cycle,
+                            kind: ViolationKind::WrongAnswer,
+                            detail: format!("{key}: {kind:?} answered {status}"),
+                        });
+                    }
                     self.counts.unacknowledged += 1;
                     return self;
                 }
