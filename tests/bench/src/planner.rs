@@ -132,7 +132,11 @@ pub enum CityKind {
 }
 
 impl CityKind {
-    fn as_str(self) -> &'static str {
+    /// Both kinds.
+    pub const ALL: [CityKind; 2] = [CityKind::Regular, CityKind::Irregular];
+
+    /// Its name in the JSON and tables.
+    pub fn as_str(self) -> &'static str {
         match self {
             CityKind::Regular => "regular",
             CityKind::Irregular => "irregular",
@@ -140,15 +144,20 @@ impl CityKind {
     }
 
     fn city(self, targets: usize, extra_edges: u32) -> City {
+        self.city_of_seed(targets, SEED, extra_edges)
+    }
+
+    /// The city of this kind of `targets`, `seed` and K.
+    pub fn city_of_seed(self, targets: usize, seed: u64, extra_edges: u32) -> City {
         match self {
             CityKind::Regular => City::generate(&CityConfig {
                 targets,
-                seed: SEED,
+                seed,
                 extra_edges,
             }),
             CityKind::Irregular => City::irregular(&IrregularConfig {
                 targets,
-                seed: SEED,
+                seed,
                 extra_edges,
             }),
         }
@@ -172,7 +181,7 @@ fn extra_edges_of(kind: CityKind) -> &'static [u32] {
 pub fn run(sizes: &Sizes) -> Result<(Vec<PlannerRow>, Vec<CustomiseRow>)> {
     let mut rows = Vec::new();
     let mut customise = Vec::new();
-    for kind in [CityKind::Regular, CityKind::Irregular] {
+    for kind in CityKind::ALL {
         for &targets in &sizes.planner_targets {
             for &extra_edges in extra_edges_of(kind) {
                 let city = kind.city(targets, extra_edges);

@@ -1,6 +1,7 @@
 //! The replanning benchmark (`spade-bench --suite replanning`): spade's local-first cascade vs.
 //! the global strategy (block the edge, replan the whole route over the flat pose graph) on
-//! missions with hidden obstructions, per city size and mission seed, in one run.
+//! missions with hidden obstructions, on regular and irregular cities, per city size and mission
+//! seed, in one run.
 //!
 //! Each city is generated once and loaded into a store (durable batches, as `spade
 //! generate`). Every (seed, strategy) mission then runs on its own fresh copy of that store,
@@ -33,11 +34,12 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 use spade_cli::ingest::{DEFAULT_BATCH_RECORDS, load_city};
 use spade_navigation::EventKind;
-use spade_sim::{City, CityConfig, MissionConfig, MissionEvent, MissionReport, Strategy};
+use spade_sim::{MissionConfig, MissionEvent, MissionReport, Strategy};
 use spade_storage::Store;
 
 use crate::files::copy_dir;
 use crate::meta::Meta;
+use crate::planner::CityKind;
 use crate::stats::median;
 
 /// The city seed (the README's `spade generate` default) and its extra edges per traversable
@@ -82,6 +84,8 @@ impl Plan {
 /// One mission.
 #[derive(Debug, Serialize)]
 pub struct MissionRow {
+    /// Regular or irregular.
+    pub city: &'static str,
     /// Targets in the city.
     pub targets: usize,
     /// The mission's seed (start, goals, obstructions).
@@ -145,6 +149,8 @@ pub struct EventStats {
 /// One strategy over every seed of a size.
 #[derive(Debug, Serialize)]
 pub struct StrategyRow {
+    /// Regular or irregular.
+    pub city: &'static str,
     /// Targets in the city.
     pub targets: usize,
     /// spade or global.
@@ -189,6 +195,8 @@ pub struct MissionRatio {
 /// global / spade of one size, from the same run.
 #[derive(Debug, Serialize)]
 pub struct RatioRow {
+    /// Regular or irregular.
+    pub city: &'static str,
     /// Targets in the city.
     pub targets: usize,
     /// Median edges exposed per replanning event, global / spade.
@@ -221,8 +229,8 @@ pub struct ReplanningReport {
     pub city_seed: u64,
     /// Extra non-traversable edges per traversable edge.
     pub extra_edges: u32,
-    /// Seconds to generate and load each city into its store.
-    pub load_s: BTreeMap<usize, f64>,
+    /// Seconds to generate and load each city (`<kind>-<targets>`) into its store.
+    pub load_s: BTreeMap<String, f64>,
     /// Every mission.
     pub missions: Vec<MissionRow>,
     /// Per size and strategy, over the seeds.
@@ -246,24 +254,28 @@ pub fn run(quick: bool, work: &Path) -> Result<ReplanningReport> {
         strategies: Vec::new(),
         ratios: Vec::new(),
     };
-    for &targets in &plan.targets {
-        let base = work.join(format!("replanning-{targets}"));
+    for (kind, targets) in CityKind::ALL
+        .into_iter()
+        .flat_map(|kind| plan.targets.iter().map(move |&targets| (kind, targets)))
+    {
+        let city = kind.as_str();
+        let base = work.join(format!("replanning-{city}-{targets}"));
         let started = Instant::now();
-        load(&base, targets)?;
+        load(&base, kind, targets)?;
         let load_s = started.elapsed().as_secs_f64();
-        eprintln!("replanning: {targets}-target store loaded in {load_s:.1} s");
-        report.load_s.insert(targets, load_s);
+        eprintln!("replanning: {city} {targets}-target store loaded in {load_s:.1} s");
+        report.load_s.insert(format!("{city}-{targets}"), load_s);
         let obstructions = (targets as f64 * plan.obstructions_per_target).round() as usize;
         let mut events: BTreeMap<&'static str, Vec<MissionEvent>> = BTreeMap::new();
         let mut rows: Vec<MissionRow> = Vec::new();
         for &seed in &plan.seeds {
             for strategy in [Strategy::Spade, Strategy::Global] {
-                let copy = work.join(format!("replanning-{targets}-{strategy}-{seed}"));
+                let copy = work.join(format!("replanning-{city}-{targets}-{strategy}-{seed}"));
                 let (mission, mission_s) =
                     mission_on_copy(&base, &copy, plan.goals, obstructions, seed, strategy)?;
-                let row = mission_row(targets, seed, &mission, mission_s);
+                let row = mission_row(city, targets, seed, &mission, mission_s);
                 eprintln!(
-                    "replanning {targets} targets seed {seed} {strategy}: {}/{} reached, {:?}, \
+                    "replanning {city} {targets} targets seed {seed} {strategy}: {}/{} reached, {:?}, \
                      median {:?} edges / {:?} us per replan, mission {mission_s:.1} s",
                     row.reached,
                     row.goals,
@@ -283,12 +295,12 @@ pub fn run(quick: bool, work: &Path) -> Result<ReplanningReport> {
             let name = strategy.as_str();
             let own: Vec<&MissionRow> = rows.iter().filter(|row| row.strategy == name).collect();
             let all = events.get(name).map(Vec::as_slice).unwrap_or(&[]);
-            by_strategy.push(strategy_row(targets, name, &own, all));
+            by_strategy.push(strategy_row(city, targets, name, &own, all));
         }
         if let [spade, global] = by_strategy.as_slice() {
-            let ratios = ratio_row(targets, spade, global, &rows);
+            let ratios = ratio_row(city, targets, spade, global, &rows);
             eprintln!(
-                "replanning {targets} targets, global / spade: {:?} per replan until the route \
+                "replanning {city} {targets} targets, global / spade: {:?} per replan until the route \
                  (goal {REPLAN_SPEEDUP_GOAL}x: {:?}), {:?} until durable; planning per mission \
                  {:?} (goal {MISSION_PLANNING_GOAL}x: {:?})",
                 ratios.us_per_replan,
@@ -312,15 +324,11 @@ pub fn run(quick: bool, work: &Path) -> Result<ReplanningReport> {
 }
 
 /// Generates the city and loads it into a new store at `dir`.
-fn load(dir: &Path, targets: usize) -> Result<()> {
+fn load(dir: &Path, kind: CityKind, targets: usize) -> Result<()> {
     if dir.exists() {
         std::fs::remove_dir_all(dir).with_context(|| format!("cannot remove {}", dir.display()))?;
     }
-    let city = City::generate(&CityConfig {
-        targets,
-        seed: CITY_SEED,
-        extra_edges: EXTRA_EDGES,
-    });
+    let city = kind.city_of_seed(targets, CITY_SEED, EXTRA_EDGES);
     let store: Store =
         spade_migrations::open(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
@@ -363,9 +371,16 @@ fn is_replan(kind: &EventKind) -> bool {
     )
 }
 
-fn mission_row(targets: usize, seed: u64, mission: &MissionReport, mission_s: f64) -> MissionRow {
+fn mission_row(
+    city: &'static str,
+    targets: usize,
+    seed: u64,
+    mission: &MissionReport,
+    mission_s: f64,
+) -> MissionRow {
     let summary = mission.summary();
     MissionRow {
+        city,
         targets,
         seed,
         strategy: mission.strategy.as_str(),
@@ -417,6 +432,7 @@ fn event_stats<'a>(events: impl Iterator<Item = &'a MissionEvent>) -> EventStats
 }
 
 fn strategy_row(
+    city: &'static str,
     targets: usize,
     strategy: &'static str,
     missions: &[&MissionRow],
@@ -431,6 +447,7 @@ fn strategy_row(
     let planning_ms: Vec<f64> = missions.iter().map(|mission| mission.planning_ms).collect();
     let kind_is = |name: &'static str| move |event: &&MissionEvent| event.kind.name() == name;
     StrategyRow {
+        city,
         targets,
         strategy,
         missions: missions.len(),
@@ -481,6 +498,7 @@ fn mission_ratios(missions: &[MissionRow]) -> Vec<MissionRatio> {
 }
 
 fn ratio_row(
+    city: &'static str,
     targets: usize,
     spade: &StrategyRow,
     global: &StrategyRow,
@@ -496,6 +514,7 @@ fn ratio_row(
         })
     });
     RatioRow {
+        city,
         targets,
         edges_exposed_per_replan: ratio(
             global.replans.median_edges_exposed,
@@ -527,7 +546,7 @@ mod tests {
     fn a_quick_run_compares_both_strategies_on_the_same_missions() {
         let work = tempfile::tempdir().expect("a temporary folder");
         let base = work.path().join("base");
-        load(&base, 30).expect("loaded");
+        load(&base, CityKind::Regular, 30).expect("loaded");
         let mut rows = Vec::new();
         let mut events = Vec::new();
         for strategy in [Strategy::Spade, Strategy::Global] {
@@ -536,7 +555,7 @@ mod tests {
                 mission_on_copy(&base, &copy, 3, 20, 2, strategy).expect("the mission runs");
             assert!(!copy.exists(), "the copy is removed");
             events.push(mission.events.clone());
-            rows.push(mission_row(30, 2, &mission, seconds));
+            rows.push(mission_row("regular", 30, 2, &mission, seconds));
         }
         let [spade, global] = rows.as_slice() else {
             panic!("two rows");
@@ -546,8 +565,8 @@ mod tests {
         assert_eq!(spade.blocked_traversals + global.blocked_traversals, 0);
         assert_eq!(global.counts["local-replan"], 0);
         assert_eq!(global.counts["geometric-detour"], 0);
-        let spade_row = strategy_row(30, "spade", &[spade], &events[0]);
-        let global_row = strategy_row(30, "global", &[global], &events[1]);
+        let spade_row = strategy_row("regular", 30, "spade", &[spade], &events[0]);
+        let global_row = strategy_row("regular", 30, "global", &[global], &events[1]);
         assert_eq!(
             spade_row.replans.events,
             spade_row.local_replans.events + spade_row.global_replans.events
@@ -561,7 +580,7 @@ mod tests {
             "spade reuses its route between writes: {spade:?}"
         );
         assert_eq!(global.plans_searched, global.plans);
-        let ratios = ratio_row(30, &spade_row, &global_row, &rows);
+        let ratios = ratio_row("regular", 30, &spade_row, &global_row, &rows);
         let edges = ratios.edges_exposed_per_replan.expect("a ratio");
         assert!(
             edges > 1.0,
@@ -571,5 +590,20 @@ mod tests {
         assert_eq!(ratios.missions[0].seed, 2);
         assert!(ratios.replan_goal_met.is_some());
         assert!(ratios.mission_goal_met.is_some());
+    }
+
+    #[test]
+    fn missions_run_on_an_irregular_city_too() {
+        let work = tempfile::tempdir().expect("a temporary folder");
+        let base = work.path().join("base");
+        load(&base, CityKind::Irregular, 60).expect("loaded");
+        for strategy in [Strategy::Spade, Strategy::Global] {
+            let copy = work.path().join(strategy.as_str());
+            let (mission, seconds) =
+                mission_on_copy(&base, &copy, 3, 12, 4, strategy).expect("the mission runs");
+            let row = mission_row("irregular", 60, 4, &mission, seconds);
+            assert_eq!(row.collisions + row.blocked_traversals, 0, "{row:?}");
+            assert_eq!(row.reached + row.unreachable, row.goals, "{row:?}");
+        }
     }
 }
