@@ -394,11 +394,20 @@ impl MissionReport {
     }
 }
 
-/// The targets of the index, by id.
+/// The targets of the index a robot can arrive at (a transition level with a pose), by id: a
+/// map may hold others (an irregular city, a real scan), which a mission does not go to.
 fn target_ids(index: &PoseIndex) -> Vec<NodeId> {
+    let arrivable = |target: &NodeId| {
+        index
+            .target(*target)
+            .and_then(|target| target.transition_level)
+            .and_then(|level| index.level(level))
+            .is_some_and(|level| !level.poses.is_empty())
+    };
     let mut ids: Vec<NodeId> = index
         .target_names()
         .flat_map(|name| index.targets_named(name).iter().copied())
+        .filter(arrivable)
         .collect();
     ids.sort_unstable();
     ids.dedup();
