@@ -1,8 +1,9 @@
 //! Cold start and memory: a fresh process opens a generated store and answers a first plan,
-//! with the store's rkyv snapshots (the layer graphs, and the planner's pose index parts:
-//! `spade_server::pose_index::load_or_build_index`) vs. without them (every node read to build
-//! the pose index, each local graph built by deserialising its edge records: the projection
-//! index scan, then a CSR built from the edges); then the
+//! with the store's rkyv snapshots (the layer graphs, the planner's pose index parts and the
+//! exact planner's overlay, as `spade serve` reads them: `load_or_build_index`,
+//! `load_or_build_overlay`) vs. without them (every node read to build the pose index, each
+//! local graph built by deserialising its edge records: the projection index scan, then a CSR
+//! built from the edges, and the overlay customised from those); then the
 //! resident memory of that process (VmRSS and VmHWM of /proc/self/status) with the planner's
 //! caches warm.
 //!
@@ -27,7 +28,8 @@ use serde::{Deserialize, Serialize};
 use spade_cli::ingest::{DEFAULT_BATCH_RECORDS, load_city};
 use spade_model::read::SceneRead;
 use spade_model::{CsrGraph, Edge, Node, NodeId, Scope, TaskMode};
-use spade_planner::{PlanOptions, Planner, PlannerKind, PoseIndex};
+use spade_planner::{Overlay, PlanOptions, Planner, PlannerKind, PoseIndex};
+use spade_server::overlay::load_or_build_overlay;
 use spade_server::pose_index::{IndexSource, load_or_build_index};
 use spade_sim::{City, CityConfig};
 use spade_storage::Store;
@@ -188,10 +190,16 @@ pub fn bench_cold(config: &CityConfig, work: &Path) -> Result<ColdReport> {
         let store = spade_migrations::open(&dir)?;
         let report = load_city(&store, &city, DEFAULT_BATCH_RECORDS, &mut |_, _| {})?;
         drop(city);
-        // The pose index parts are written as a server's first open writes them, and one plan
-        // writes the layer snapshots of every local graph on the route.
+        // The pose index parts and the overlay are written as a server's first open writes
+        // them, and one plan writes the layer snapshots of every local graph on the route.
         let (index, _) = load_or_build_index(&store)?;
-        let mut planner = Planner::with_index(&store, Arc::new(index), PlannerKind::Spade)?;
+        let (overlay, _) = load_or_build_overlay(&store)?;
+        let mut planner = Planner::with_parts(
+            &store,
+            Arc::new(index),
+            Some(Arc::new(overlay)),
+            PlannerKind::Spade,
+        )?;
         planner.plan(&store, query.start, &query.goal, &PlanOptions::default())?;
         drop(planner);
         store.flush()?;
@@ -338,14 +346,14 @@ pub fn child(dir: &Path, source: GraphSource) -> Result<()> {
             let cold = plan_cold(&store, start, &goal, &options, || {
                 let (index, from) = load_or_build_index(&store)?;
                 stored = from == IndexSource::Stored;
-                Ok(index)
+                Ok((index, Some(load_or_build_overlay(&store)?.0)))
             })?;
             (cold, stored)
         }
         GraphSource::Records => {
             let scene = RecordsScene::new(&store);
             let cold = plan_cold(&scene, start, &goal, &options, || {
-                Ok(PoseIndex::build(&scene)?)
+                Ok((PoseIndex::build(&scene)?, None))
             })?;
             (cold, false)
         }
@@ -371,18 +379,25 @@ pub fn child(dir: &Path, source: GraphSource) -> Result<()> {
     Ok(())
 }
 
-/// Gets the pose index with `index` and builds the planner, plans once cold, then 21 times warm:
-/// (planner build, first plan, wall clock at the first plan's answer in nanoseconds since the
-/// Unix epoch, graphs the first plan loaded, median warm plan).
+/// Gets the pose index and overlay with `parts` (`None`: the overlay built here) and builds the
+/// planner, plans once cold, then 21 times warm: (planner build, first plan, wall clock at the
+/// first plan's answer in nanoseconds since the Unix epoch, graphs the first plan loaded, median
+/// warm plan).
 fn plan_cold<S: SceneRead>(
     scene: &S,
     start: [f64; 4],
     goal: &str,
     options: &PlanOptions,
-    index: impl FnOnce() -> Result<PoseIndex>,
+    parts: impl FnOnce() -> Result<(PoseIndex, Option<Overlay>)>,
 ) -> Result<(Duration, Duration, u128, u64, Duration)> {
     let started = Instant::now();
-    let mut planner = Planner::with_index(scene, Arc::new(index()?), PlannerKind::Spade)?;
+    let (index, overlay) = parts()?;
+    let mut planner = Planner::with_parts(
+        scene,
+        Arc::new(index),
+        overlay.map(Arc::new),
+        PlannerKind::Spade,
+    )?;
     let build = started.elapsed();
     let started = Instant::now();
     let route = planner.plan(scene, start, goal, options)?;
