@@ -3,7 +3,8 @@
 //! service, and typed errors: a failed plan's [`PlanFailure`] is decoded from the status details.
 //!
 //! It depends on proto and tonic only, so that an autonomy stack can use it without sled or the
-//! planner.
+//! planner. [`Client::connect_with`] takes [`ConnectOptions`]: TLS (rustls; a CA to trust, a
+//! client certificate for mutual TLS) and the bearer token sent with every call.
 //!
 //! ```no_run
 //! # async fn run() -> Result<(), spade_client::ClientError> {
@@ -28,8 +29,12 @@
 use prost::Message;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::transport::{Channel, Endpoint};
+use tonic::transport::Channel;
 use tonic::{Code, Status, Streaming};
+
+mod connect;
+
+pub use connect::{ConnectOptions, Credentials, Transport};
 
 pub use spade_proto::v1;
 pub use v1::PlanFailure;
@@ -59,9 +64,18 @@ pub enum ClientError {
         /// The typed failure.
         failure: PlanFailure,
     },
-    /// Any other error status, with its message (INVALID_ARGUMENT names the field).
+    /// Any other error status, with its message (INVALID_ARGUMENT names the field;
+    /// UNAUTHENTICATED: no token or one the server does not take; PERMISSION_DENIED: the
+    /// token's role may not call the rpc).
     #[error("{}: {}", .0.code(), .0.message())]
     Rpc(Status),
+    /// The connection options do not fit together (an https address without a CA, a token
+    /// that cannot travel in a header).
+    #[error("{reason}")]
+    Config {
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 impl From<Status> for ClientError {
@@ -81,6 +95,7 @@ impl ClientError {
     pub fn code(&self) -> Code {
         match self {
             ClientError::Connect { .. } => Code::Unavailable,
+            ClientError::Config { .. } => Code::InvalidArgument,
             ClientError::Plan { code, .. } => *code,
             ClientError::Rpc(status) => status.code(),
         }
@@ -106,54 +121,60 @@ pub fn plan_failure(status: &Status) -> Option<PlanFailure> {
 #[derive(Clone, Debug)]
 pub struct Client {
     /// `spade.v1.SceneGraph`.
-    pub scene_graph: SceneGraphClient<Channel>,
+    pub scene_graph: SceneGraphClient<Transport>,
     /// `spade.v1.Planner`.
-    pub planner: PlannerClient<Channel>,
+    pub planner: PlannerClient<Transport>,
     /// `spade.v1.Obstructions`.
-    pub obstructions: ObstructionsClient<Channel>,
+    pub obstructions: ObstructionsClient<Transport>,
     /// `spade.v1.Tasks`.
-    pub tasks: TasksClient<Channel>,
+    pub tasks: TasksClient<Transport>,
     /// `spade.v1.Store`.
-    pub store: StoreClient<Channel>,
+    pub store: StoreClient<Transport>,
 }
 
 /// The largest message the client takes, bytes (the server's default limit).
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
 impl Client {
-    /// Connects to `addr` (`http://127.0.0.1:50051`; a bare `host:port` is taken as http).
+    /// Connects to `addr` (`http://127.0.0.1:50051`; a bare `host:port` is taken as http) in
+    /// plaintext, without a token.
     ///
     /// # Errors
     /// [`ClientError::Connect`] for an address that does not parse or a server that cannot be
     /// reached.
     pub async fn connect(addr: &str) -> Result<Client> {
-        let uri = if addr.contains("://") {
-            addr.to_owned()
-        } else {
-            format!("http://{addr}")
-        };
-        let connect_error = |source| ClientError::Connect {
-            addr: addr.to_owned(),
-            source,
-        };
-        let channel = Endpoint::from_shared(uri)
-            .map_err(connect_error)?
-            .connect()
-            .await
-            .map_err(connect_error)?;
-        Ok(Client::from_channel(channel))
+        Client::connect_with(addr, &ConnectOptions::default()).await
     }
 
-    /// A client over an existing channel.
+    /// Connects to `addr` with TLS and a token as `options` say (a bare `host:port` is taken
+    /// as https when they give a CA).
+    ///
+    /// # Errors
+    /// [`ClientError::Config`] for options that do not fit together; [`ClientError::Connect`]
+    /// for an address that does not parse or a server that cannot be reached, or whose TLS
+    /// handshake fails (a certificate the CA did not sign, a server that speaks plaintext).
+    pub async fn connect_with(addr: &str, options: &ConnectOptions) -> Result<Client> {
+        let credentials = options.credentials()?;
+        let channel = options.channel(addr).await?;
+        Ok(Client::from_channel_with(channel, credentials))
+    }
+
+    /// A client over an existing channel, without a token.
     pub fn from_channel(channel: Channel) -> Client {
+        Client::from_channel_with(channel, Credentials::none())
+    }
+
+    /// A client over an existing channel whose every call carries `credentials`.
+    pub fn from_channel_with(channel: Channel, credentials: Credentials) -> Client {
+        let transport = Transport::new(channel, credentials);
         Client {
-            scene_graph: SceneGraphClient::new(channel.clone())
+            scene_graph: SceneGraphClient::new(transport.clone())
                 .max_decoding_message_size(MAX_MESSAGE_BYTES),
-            planner: PlannerClient::new(channel.clone())
+            planner: PlannerClient::new(transport.clone())
                 .max_decoding_message_size(MAX_MESSAGE_BYTES),
-            obstructions: ObstructionsClient::new(channel.clone()),
-            tasks: TasksClient::new(channel.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
-            store: StoreClient::new(channel),
+            obstructions: ObstructionsClient::new(transport.clone()),
+            tasks: TasksClient::new(transport.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
+            store: StoreClient::new(transport),
         }
     }
 

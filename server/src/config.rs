@@ -8,6 +8,11 @@
 //! [limits]
 //! max_batch_ops = 10000
 //! max_navigations = 64
+//!
+//! [security]
+//! tls_cert = "/etc/spade/server.pem"
+//! tls_key = "/etc/spade/server.key"
+//! tokens_file = "/etc/spade/tokens"
 //! ```
 
 use std::net::SocketAddr;
@@ -30,6 +35,8 @@ pub struct Config {
     pub addr: SocketAddr,
     /// Limits.
     pub limits: Limits,
+    /// TLS, bearer tokens, and whether serving other hosts without them is allowed.
+    pub security: Security,
 }
 
 /// Bounds on what one request or one client may ask of the server.
@@ -85,6 +92,7 @@ struct ConfigFile {
     db: Option<PathBuf>,
     addr: Option<String>,
     limits: Limits,
+    security: Security,
 }
 
 impl Config {
@@ -99,6 +107,7 @@ impl Config {
                 .parse()
                 .unwrap_or_else(|_| SocketAddr::from(([127, 0, 0, 1], 50051))),
             limits: Limits::default(),
+            security: Security::default(),
         }
     }
 
@@ -135,8 +144,10 @@ impl Config {
             db,
             addr,
             limits: parsed.limits,
+            security: parsed.security,
         };
         config.limits.validate()?;
+        config.security.validate()?;
         Ok(config)
     }
 }
@@ -193,6 +204,89 @@ impl Limits {
                     reason: format!("limits.{name} must be finite and > 0, got {value}"),
                 });
             }
+        }
+        Ok(())
+    }
+}
+
+// --- Security: TLS, tokens, exposure -------------------------------------------------------
+
+/// How the server is secured (`[security]` in the config file, `spade serve --tls-cert ...` on
+/// the command line). Nothing set is the zero-config default, and is only allowed on loopback:
+/// [`crate::serve`] refuses another address without TLS and client authentication unless
+/// `insecure` is set.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Security {
+    /// The server's certificate chain, PEM. With `tls_key`, the server speaks TLS only.
+    pub tls_cert: Option<PathBuf>,
+    /// The server's private key, PEM (PKCS#8, PKCS#1 or SEC1).
+    pub tls_key: Option<PathBuf>,
+    /// A CA certificate, PEM: clients must present a certificate it signed (mutual TLS).
+    pub tls_client_ca: Option<PathBuf>,
+    /// The bearer tokens, one `ROLE TOKEN` per line ([`crate::auth`]); re-read when the file
+    /// changes.
+    pub tokens_file: Option<PathBuf>,
+    /// The tokens themselves, in the file's format (the CLI takes them from `SPADE_TOKENS`);
+    /// never read from the config file, never printed.
+    #[serde(skip)]
+    pub tokens: Option<crate::auth::Secret>,
+    /// How often the tokens file is checked for a change, milliseconds.
+    pub tokens_reload_ms: u64,
+    /// Serve an address other than loopback without TLS or without client authentication.
+    pub insecure: bool,
+}
+
+impl Default for Security {
+    fn default() -> Security {
+        Security {
+            tls_cert: None,
+            tls_key: None,
+            tls_client_ca: None,
+            tokens_file: None,
+            tokens: None,
+            tokens_reload_ms: 1_000,
+            insecure: false,
+        }
+    }
+}
+
+impl Security {
+    /// Whether the server speaks TLS.
+    pub fn tls(&self) -> bool {
+        self.tls_cert.is_some()
+    }
+
+    /// Whether clients must authenticate, by a token or a client certificate.
+    pub fn authenticates(&self) -> bool {
+        self.tokens_file.is_some() || self.tokens.is_some() || self.tls_client_ca.is_some()
+    }
+
+    /// Checks that the settings fit together.
+    ///
+    /// # Errors
+    /// [`ServerError::Config`] naming the setting: a certificate without its key or a key
+    /// without its certificate, a client CA without TLS, tokens both from a file and inline, a
+    /// reload interval of 0.
+    pub fn validate(&self) -> Result<()> {
+        let refuse = |reason: &str| {
+            Err(ServerError::Config {
+                reason: reason.to_owned(),
+            })
+        };
+        match (&self.tls_cert, &self.tls_key) {
+            (Some(_), None) => return refuse("security.tls_cert is set without security.tls_key"),
+            (None, Some(_)) => return refuse("security.tls_key is set without security.tls_cert"),
+            (Some(_), Some(_)) | (None, None) => {}
+        }
+        if self.tls_client_ca.is_some() && !self.tls() {
+            return refuse("security.tls_client_ca needs security.tls_cert and security.tls_key");
+        }
+        if self.tokens_file.is_some() && self.tokens.is_some() {
+            return refuse("tokens come from security.tokens_file and SPADE_TOKENS: give one");
+        }
+        if self.tokens_reload_ms == 0 {
+            return refuse("security.tokens_reload_ms must be > 0");
         }
         Ok(())
     }

@@ -12,7 +12,7 @@ use prost::Message;
 use spade_geometry::GeometryError;
 use spade_model::{EdgeId, NodeId, Scope};
 use spade_planner::PlanError;
-use spade_proto::convert::{WireErrorKind, plan_failure};
+use spade_proto::convert::{WireErrorKind, plan_failure, shown};
 use spade_proto::{WireError, WireResult, rpc, v1};
 use spade_storage::Error as StoreError;
 use tonic::{Code, Status};
@@ -81,8 +81,8 @@ pub(crate) enum RpcError {
         /// What the geometric layer said.
         source: GeometryError,
     },
-    /// No child of the scope has the name: NOT_FOUND.
-    #[error("no node named `{name}` in {scope}")]
+    /// No child of the scope has the name: NOT_FOUND. The message shows at most a prefix of it.
+    #[error("no node named `{}` in {scope}", shown(name))]
     NameNotFound {
         /// The name asked for.
         name: String,
@@ -265,6 +265,8 @@ fn wire_code(kind: &WireErrorKind) -> Code {
         WireErrorKind::Missing
         | WireErrorKind::MissingOneOf { .. }
         | WireErrorKind::RequiredWhen { .. }
+        | WireErrorKind::AllowedOnlyWhen { .. }
+        | WireErrorKind::TooLong { .. }
         | WireErrorKind::NotFinite { .. }
         | WireErrorKind::UnknownValue { .. }
         | WireErrorKind::ZeroId

@@ -12,8 +12,13 @@
 //! * `Tasks`: `Subsample`, a scope's projection for one task mode, in chunks.
 //! * `Store`: stats, revision, change records.
 //!
-//! plus `grpc.health.v1.Health` and server reflection (v1), so that `grpcurl` and any gRPC
-//! client work without the protos at hand.
+//! plus `grpc.health.v1.Health` and server reflection (`grpc.reflection.v1` and the
+//! `v1alpha` that grpcurl 1.8 and Python's `grpcio-reflection` speak), so that `grpcurl` and
+//! any gRPC client work without the protos at hand.
+//!
+//! Who may call what is [`auth`]'s: TLS when the config gives a certificate, bearer tokens with
+//! roles checked by one layer in front of every service, and loopback only unless both are on
+//! (or `insecure` is set).
 //!
 //! Handlers read as validate -> convert (in `spade-proto`) -> call the core off the async
 //! executor ([`blocking`]) -> convert back; every error they answer is an `RpcError`, which one
@@ -44,6 +49,7 @@ use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tonic::transport::server::TcpIncoming;
 
+pub mod auth;
 pub mod config;
 mod error;
 mod navigate;
@@ -56,7 +62,7 @@ mod state;
 mod store_service;
 mod tasks;
 
-pub use config::{Config, DEFAULT_ADDR, Limits};
+pub use config::{Config, DEFAULT_ADDR, Limits, Security};
 pub use error::{Result, ServerError};
 
 use error::RpcError;
@@ -144,19 +150,67 @@ impl Services {
     }
 }
 
+/// The reflection services, v1 and v1alpha, each describing the spade, health and both
+/// reflection services.
+fn reflection() -> Result<(
+    tonic_reflection::server::v1::ServerReflectionServer<
+        impl tonic_reflection::server::v1::ServerReflection,
+    >,
+    tonic_reflection::server::v1alpha::ServerReflectionServer<
+        impl tonic_reflection::server::v1alpha::ServerReflection,
+    >,
+)> {
+    let builder = || {
+        tonic_reflection::server::Builder::configure()
+            .include_reflection_service(false)
+            .register_encoded_file_descriptor_set(spade_proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_reflection::pb::v1::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(
+                tonic_reflection::pb::v1alpha::FILE_DESCRIPTOR_SET,
+            )
+    };
+    Ok((builder().build_v1()?, builder().build_v1alpha()?))
+}
+
+/// The transport's error with its causes, on one line (a bad certificate or key).
+fn chain(error: &tonic::transport::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = std::error::Error::source(error);
+    while let Some(cause) = source {
+        text.push_str(": ");
+        text.push_str(&cause.to_string());
+        source = cause.source();
+    }
+    text
+}
+
 /// Serves the store of `config` on `listener` until `shutdown` resolves; then finishes the calls
 /// and writes in flight, ends navigation streams, and flushes the store.
 ///
 /// # Errors
-/// [`ServerError::Store`] if the store cannot be opened (another process holds it, a newer
-/// schema, a corrupt file) or flushed; [`ServerError::Index`] if the map is inconsistent;
-/// [`ServerError::Transport`] if serving fails.
+/// [`ServerError::Config`] for unusable settings: among them an address other than loopback
+/// without TLS and client authentication ([`auth::check_exposure`]), a certificate, key or
+/// tokens file that cannot be read or used; [`ServerError::Store`] if the store cannot be opened
+/// (another process holds it, a newer schema, a corrupt file) or flushed;
+/// [`ServerError::Index`] if the map is inconsistent; [`ServerError::Transport`] if serving
+/// fails.
 pub async fn serve(
     config: Config,
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<()> {
     config.limits.validate()?;
+    config.security.validate()?;
+    let bound = listener.local_addr().map_err(ServerError::Bind)?;
+    auth::check_exposure(bound, &config.security)?;
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = auth::tls_config(&config.security)? {
+        builder = builder.tls_config(tls).map_err(|error| ServerError::Config {
+            reason: format!("security.tls_cert / tls_key: {}", chain(&error)),
+        })?;
+    }
+    let guard = auth::Guard::start(&config.security)?;
     let (stop, stopping) = watch::channel(false);
     let db = config.db.clone();
     let limits = config.limits.clone();
@@ -167,8 +221,13 @@ pub async fn serve(
     })
     .await??;
     let state = Arc::new(state);
-    let local = listener.local_addr().ok();
-    tracing::info!(db = %config.db.display(), addr = ?local, "serving");
+    tracing::info!(
+        db = %config.db.display(),
+        addr = %bound,
+        tls = config.security.tls(),
+        tokens = guard.gate.is_some(),
+        "serving"
+    );
 
     let (health, health_service) = tonic_health::server::health_reporter();
     health
@@ -186,10 +245,7 @@ pub async fn serve(
     health
         .set_serving::<StoreServer<store_service::StoreService>>()
         .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(spade_proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()?;
+    let (reflection, reflection_v1alpha) = reflection()?;
 
     let bytes = config.limits.max_message_bytes;
     macro_rules! sized {
@@ -212,12 +268,15 @@ pub async fn serve(
         tracing::info!("shutting down: finishing calls in flight");
         let _ = stop.send(true);
     };
-    tonic::transport::Server::builder()
+    builder
         // A span per call: every event a handler logs carries the method.
         .trace_fn(|request| tracing::debug_span!("rpc", method = %request.uri().path()))
         .max_concurrent_streams(Some(config.limits.max_concurrent_streams))
+        // The one check of every call: token and role (none without tokens).
+        .layer(auth::CheckLayer::new(guard.gate.clone()))
         .add_service(health_service)
         .add_service(reflection)
+        .add_service(reflection_v1alpha)
         .add_service(sized!(SceneGraphServer::new(scene_graph)))
         .add_service(sized!(PlannerServer::new(planner)))
         .add_service(sized!(ObstructionsServer::new(obstructions)))
@@ -225,6 +284,7 @@ pub async fn serve(
         .add_service(sized!(StoreServer::new(store)))
         .serve_with_incoming_shutdown(incoming(listener), signal)
         .await?;
+    drop(guard);
 
     if tokio::time::timeout(WRITE_DRAIN, state.writes_finished())
         .await

@@ -20,7 +20,7 @@ use spade_planner::{PlannerKind, RoutePose};
 use spade_proto::WireError;
 use spade_proto::convert::{
     aabb_from_wire, event_to_wire, global_route_to_wire, obstruction_from_wire, plan_failure,
-    point_to_wire, robot_pose_from_wire, route_pose_to_wire,
+    point_to_wire, robot_pose_from_wire, route_pose_to_wire, shown,
 };
 use spade_proto::v1::{self, navigate_request::Request as In, navigate_response::Response as Out};
 use tokio::sync::mpsc;
@@ -107,6 +107,20 @@ fn take_pending(goal: &mut Goal) -> Vec<Pending> {
         .collect()
 }
 
+/// The status a navigation ends with when its next message cannot be read: INVALID_ARGUMENT for
+/// a message that does not decode, tonic's own code for one over the size limit.
+fn malformed(status: &Status) -> Status {
+    match status.code() {
+        tonic::Code::OutOfRange | tonic::Code::ResourceExhausted => status.clone(),
+        _ => RpcError::invalid(
+            "NavigateRequest",
+            "request",
+            format!("the message does not decode: {}", shown(status.message())),
+        )
+        .into(),
+    }
+}
+
 async fn run(
     state: Arc<State>,
     slot: NavigationSlot,
@@ -129,8 +143,14 @@ async fn run(
         };
         let request = match message {
             Ok(Some(request)) => request,
-            // The client closed its side (Ok(None)) or the stream broke: the session ends.
-            Ok(None) | Err(_) => break,
+            // The client closed its side: the session ends.
+            Ok(None) => break,
+            // A message that does not decode (or a stream that broke, whose client reads no
+            // more): the session ends with the client's error.
+            Err(status) => {
+                let _ = outbox.send(Err(malformed(&status))).await;
+                break;
+            }
         };
         let Some(request) = request.request else {
             let rejected = rejected(

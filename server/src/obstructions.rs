@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use spade_geometry::{MapConfig, OccupancyMap, Robot};
 use spade_model::{EdgeId, Layer, Relation, TraversalStatus};
-use spade_proto::convert::{aabb_from_wire, points_from_wire, status_from_wire};
+use spade_proto::convert::{aabb_from_wire, points_from_wire, reason_from_wire, status_from_wire};
 use spade_proto::v1::{
     self, obstructions_server::Obstructions, report_obstacle_request::Obstacle as ReportedObstacle,
 };
@@ -242,9 +242,10 @@ impl Obstructions for ObstructionsService {
         &self,
         request: Request<v1::SetEdgeStatusRequest>,
     ) -> Result<Response<v1::StatusChange>, Status> {
+        const MESSAGE: &str = "SetEdgeStatusRequest";
         let request = request.into_inner();
-        let status_to =
-            status_from_wire(request.status, "status", None).in_request("SetEdgeStatusRequest")?;
+        let status_to = status_from_wire(request.status, "status", None).in_request(MESSAGE)?;
+        reason_from_wire(&request.reason, "reason").in_request(MESSAGE)?;
         let edge_id = EdgeId(request.edge_id);
         let state = self.state.clone();
         let guard = state.write_guard();
@@ -273,11 +274,10 @@ impl Obstructions for ObstructionsService {
         let obstacle = obstacle_from_wire(&request.obstacle, limits.max_points_per_report)?
             .within(limits.max_obstacle_extent_m)?;
         let robot = robot(request.robot_radius_m, obstacle.message)?;
-        let reason = if request.reason.is_empty() {
-            "obstacle reported".to_owned()
-        } else {
-            request.reason
-        };
+        let reason = reason_from_wire(&request.reason, "reason")
+            .in_request(obstacle.message)?
+            .unwrap_or("obstacle reported")
+            .to_owned();
         let state = self.state.clone();
         let guard = state.write_guard();
         let change = blocking(move || {
@@ -305,11 +305,10 @@ impl Obstructions for ObstructionsService {
         }
         .within(self.state.limits.max_obstacle_extent_m)?;
         let robot = robot(request.robot_radius_m, MESSAGE)?;
-        let reason = if request.reason.is_empty() {
-            "region reported free".to_owned()
-        } else {
-            request.reason
-        };
+        let reason = reason_from_wire(&request.reason, "reason")
+            .in_request(MESSAGE)?
+            .unwrap_or("region reported free")
+            .to_owned();
         let state = self.state.clone();
         let guard = state.write_guard();
         let change = blocking(move || {

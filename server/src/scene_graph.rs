@@ -7,7 +7,8 @@ use spade_model::{EdgeId, Layer, NodeId, Scope};
 use spade_planner::{MapWarning, PlanError, change_warnings};
 use spade_proto::convert::{
     edge_from_wire, edge_to_wire, layer_from_wire, map_warning_to_wire, node_from_wire,
-    node_to_wire, optional_id, required_point, scope_from_wire,
+    node_to_wire, optional_id, reason_from_wire, required_point, scope_from_wire,
+    session_from_wire,
 };
 use spade_proto::v1::{self, batch_op::Op, scene_graph_server::SceneGraph};
 use spade_proto::{WireError, WireErrorKind};
@@ -58,9 +59,10 @@ fn batch_from_wire(
             limit: max_ops,
         });
     }
+    session_from_wire(&request.session, "session").in_request(MESSAGE)?;
     let mut batch = WriteBatch::new(&request.session);
-    if !request.reason.is_empty() {
-        batch = batch.with_reason(&request.reason);
+    if let Some(reason) = reason_from_wire(&request.reason, "reason").in_request(MESSAGE)? {
+        batch = batch.with_reason(reason);
     }
     for (index, op) in request.ops.iter().enumerate() {
         let path = format!("ops[{index}]");

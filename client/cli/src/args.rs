@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use spade_model::{Layer, Scope, TaskMode};
 
 use crate::{ingest, plan, remote};
@@ -64,6 +64,9 @@ pub enum Command {
         /// Ask the server at this address instead (`127.0.0.1:50051`); prints JSON.
         #[arg(long)]
         addr: Option<String>,
+        /// How to reach the server (with --addr).
+        #[command(flatten)]
+        connect: Connect,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -97,6 +100,9 @@ pub enum Command {
         /// Ask the server at this address instead (`127.0.0.1:50051`).
         #[arg(long)]
         addr: Option<String>,
+        /// How to reach the server (with --addr).
+        #[command(flatten)]
+        connect: Connect,
         /// The robot's position and heading: x,y,z[,yaw] in metres and radians, map frame.
         #[arg(long, value_parser = plan::parse_start, allow_hyphen_values = true)]
         from: [f64; 4],
@@ -157,6 +163,10 @@ pub enum Command {
 #[derive(Debug, Subcommand)]
 pub enum ServiceCommand {
     /// Serve a store over gRPC (loopback by default) until SIGINT or SIGTERM.
+    ///
+    /// Another address than loopback needs TLS (--tls-cert, --tls-key) and client
+    /// authentication (--tokens, or --tls-client-ca), unless --insecure is given. Tokens may
+    /// also come inline from SPADE_TOKENS (`ROLE TOKEN` entries separated by `;`).
     Serve {
         /// Folder of the store (created empty if missing).
         #[arg(long)]
@@ -164,9 +174,12 @@ pub enum ServiceCommand {
         /// Address to listen on; the default is loopback only.
         #[arg(long)]
         addr: Option<String>,
-        /// A TOML config file (addr, db, [limits]).
+        /// A TOML config file (addr, db, [limits], [security]).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// TLS and tokens (these win over the config file's [security]).
+        #[command(flatten)]
+        security: ServeSecurity,
     },
     /// The demo: generate a city into an embedded store, serve it in-process, drive a robot's
     /// inspection mission with hidden obstructions over gRPC, print the live event log and a
@@ -196,6 +209,9 @@ pub enum ServiceCommand {
         /// The server.
         #[arg(long)]
         addr: String,
+        /// How to reach the server.
+        #[command(flatten)]
+        connect: Connect,
         /// min_x,min_y,min_z,max_x,max_y,max_z in metres, map frame.
         #[arg(long = "box", value_parser = remote::parse_box, allow_hyphen_values = true)]
         aabb: Option<spade_client::v1::Aabb>,
@@ -215,6 +231,9 @@ pub enum ServiceCommand {
         /// The server.
         #[arg(long)]
         addr: String,
+        /// How to reach the server.
+        #[command(flatten)]
+        connect: Connect,
         /// min_x,min_y,min_z,max_x,max_y,max_z in metres, map frame.
         #[arg(long = "box", value_parser = remote::parse_box, allow_hyphen_values = true)]
         aabb: Option<spade_client::v1::Aabb>,
@@ -233,6 +252,9 @@ pub enum ServiceCommand {
         /// The server.
         #[arg(long)]
         addr: String,
+        /// How to reach the server.
+        #[command(flatten)]
+        connect: Connect,
         /// `global`, `within:<id>` or `between:<id>:<id>`.
         #[arg(long, default_value = "global")]
         scope: Scope,
@@ -246,6 +268,9 @@ pub enum ServiceCommand {
         /// The server.
         #[arg(long)]
         addr: String,
+        /// How to reach the server.
+        #[command(flatten)]
+        connect: Connect,
         /// The robot's position and heading: x,y,z[,yaw].
         #[arg(long, value_parser = plan::parse_start, allow_hyphen_values = true)]
         from: [f64; 4],
@@ -255,6 +280,48 @@ pub enum ServiceCommand {
         #[arg(long, default_value_t = 100_000)]
         max_messages: usize,
     },
+}
+
+/// How a command reaches a server: TLS and a bearer token.
+#[derive(Debug, Clone, Default, Args)]
+pub struct Connect {
+    /// The bearer token sent with every call; better from SPADE_TOKEN than on the command line,
+    /// where other users of the machine can see it.
+    #[arg(long, env = "SPADE_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Speak TLS, trusting server certificates signed by this CA (PEM).
+    #[arg(long, value_name = "FILE")]
+    pub tls_ca: Option<PathBuf>,
+    /// The name the server's certificate must carry, if not the address's host.
+    #[arg(long, value_name = "NAME", requires = "tls_ca")]
+    pub tls_domain: Option<String>,
+    /// A client certificate (PEM) for a server that asks for one (mutual TLS).
+    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_client_key"])]
+    pub tls_client_cert: Option<PathBuf>,
+    /// The client certificate's key (PEM).
+    #[arg(long, value_name = "FILE", requires = "tls_client_cert")]
+    pub tls_client_key: Option<PathBuf>,
+}
+
+/// `spade serve`'s TLS and token flags.
+#[derive(Debug, Clone, Default, Args)]
+pub struct ServeSecurity {
+    /// The server's certificate chain (PEM): the server speaks TLS only.
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// The server's private key (PEM).
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Require client certificates signed by this CA (PEM): mutual TLS.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    pub tls_client_ca: Option<PathBuf>,
+    /// The bearer tokens, one `ROLE TOKEN` per line (roles: read, navigate, write, admin);
+    /// re-read when the file changes.
+    #[arg(long, value_name = "FILE")]
+    pub tokens: Option<PathBuf>,
+    /// Serve an address other than loopback without TLS or tokens (a network you trust).
+    #[arg(long)]
+    pub insecure: bool,
 }
 
 fn parse_mode(text: &str) -> Result<TaskMode, String> {

@@ -6,8 +6,8 @@
 //! JSON record per line).
 //!
 //! [`args`] holds the grammar (clap); [`run`] dispatches each command to the module of its
-//! group: [`generate`], [`inspect`] (stats, nodes, check), [`plan`], [`simulate`], [`remote`]
-//! (serve and the commands that talk to a server) and [`demo`].
+//! group: [`generate`], [`inspect`] (stats, nodes, check), [`plan`], [`simulate`], [`serve`],
+//! [`remote`] (the commands that talk to a server) and [`demo`].
 
 use std::path::Path;
 
@@ -23,6 +23,7 @@ pub mod ingest;
 pub mod inspect;
 pub mod plan;
 pub mod remote;
+pub mod serve;
 pub mod simulate;
 
 pub use args::{Cli, Command, ServiceCommand, TopCommand};
@@ -72,8 +73,13 @@ fn run_store(command: Command) -> Result<()> {
             batch_records,
             json,
         ),
-        Command::Stats { db, addr, json } => match (addr, db) {
-            (Some(addr), _) => remote::stats(&addr),
+        Command::Stats {
+            db,
+            addr,
+            connect,
+            json,
+        } => match (addr, db) {
+            (Some(addr), _) => remote::stats(&connect.remote(addr)?),
             (None, Some(db)) => inspect::print_stats(&open_existing(&db)?.stats()?, json),
             (None, None) => bail!("give --db DIR or --addr HOST:PORT"),
         },
@@ -93,6 +99,7 @@ fn run_store(command: Command) -> Result<()> {
         Command::Plan {
             db,
             addr,
+            connect,
             from,
             goal,
             planner,
@@ -102,7 +109,7 @@ fn run_store(command: Command) -> Result<()> {
         } => {
             if let Some(addr) = addr {
                 let request = plan::request(from, &goal, planner, alternatives, max_distance_m);
-                return remote::plan(&addr, request, json);
+                return remote::plan(&connect.remote(addr)?, request, json);
             }
             let Some(db) = db else {
                 bail!("give --db DIR or --addr HOST:PORT");
@@ -148,9 +155,12 @@ pub fn open_existing(db: &Path) -> Result<Store> {
 /// Anything that went wrong, with context.
 pub fn run_service(command: ServiceCommand) -> Result<()> {
     match command {
-        ServiceCommand::Serve { db, addr, config } => {
-            remote::serve(db.as_deref(), addr.as_deref(), config.as_ref())
-        }
+        ServiceCommand::Serve {
+            db,
+            addr,
+            config,
+            security,
+        } => serve::serve(db.as_deref(), addr.as_deref(), config.as_deref(), &security),
         ServiceCommand::Demo {
             out,
             targets,
@@ -168,24 +178,32 @@ pub fn run_service(command: ServiceCommand) -> Result<()> {
         }),
         ServiceCommand::Obstruct {
             addr,
+            connect,
             aabb,
             edge,
             radius_m,
             reason,
-        } => remote::obstruct(&addr, aabb, edge, radius_m, &reason),
+        } => remote::obstruct(&connect.remote(addr)?, aabb, edge, radius_m, &reason),
         ServiceCommand::Clear {
             addr,
+            connect,
             aabb,
             edge,
             radius_m,
             reason,
-        } => remote::clear(&addr, aabb, edge, radius_m, &reason),
-        ServiceCommand::Subsample { addr, scope, mode } => remote::subsample(&addr, scope, mode),
+        } => remote::clear(&connect.remote(addr)?, aabb, edge, radius_m, &reason),
+        ServiceCommand::Subsample {
+            addr,
+            connect,
+            scope,
+            mode,
+        } => remote::subsample(&connect.remote(addr)?, scope, mode),
         ServiceCommand::Navigate {
             addr,
+            connect,
             from,
             goal,
             max_messages,
-        } => remote::navigate(&addr, from, &goal, max_messages),
+        } => remote::navigate(&connect.remote(addr)?, from, &goal, max_messages),
     }
 }

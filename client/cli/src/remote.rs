@@ -1,14 +1,55 @@
-//! The subcommands that talk to a server (`--addr`), and `spade serve`.
+//! The subcommands that talk to a server (`--addr`, with TLS and a token as [`Connect`] says).
 //!
 //! Remote answers are printed as one JSON document (`navigate`: one JSON line per message), the
 //! wire messages as the protos define them.
 
 use std::future::Future;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
-use spade_client::{Client, v1};
+use spade_client::{Client, ConnectOptions, v1};
+
+use crate::args::Connect;
+
+/// A server to talk to: its address and how to reach it.
+#[derive(Debug, Clone)]
+pub struct Remote {
+    /// `host:port`, `http://...` or `https://...`.
+    pub addr: String,
+    /// TLS and the token.
+    pub options: ConnectOptions,
+}
+
+fn read_pem(what: &str, path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).with_context(|| format!("cannot read {what} {}", path.display()))
+}
+
+impl Connect {
+    /// The server at `addr`, reached as these flags say.
+    ///
+    /// # Errors
+    /// A certificate or key file that cannot be read.
+    pub fn remote(&self, addr: String) -> Result<Remote> {
+        let mut options = ConnectOptions::default();
+        if let Some(token) = &self.token {
+            options = options.with_token(token.clone());
+        }
+        if let Some(ca) = &self.tls_ca {
+            options = options.with_tls_ca(read_pem("--tls-ca", ca)?);
+        }
+        if let Some(domain) = &self.tls_domain {
+            options = options.with_tls_domain(domain.clone());
+        }
+        if let (Some(cert), Some(key)) = (&self.tls_client_cert, &self.tls_client_key) {
+            options = options.with_client_identity(
+                read_pem("--tls-client-cert", cert)?,
+                read_pem("--tls-client-key", key)?,
+            );
+        }
+        Ok(Remote { addr, options })
+    }
+}
 
 /// A runtime for one command.
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
@@ -18,7 +59,7 @@ pub fn runtime() -> Result<tokio::runtime::Runtime> {
         .context("cannot start the async runtime")
 }
 
-fn block_on<T>(work: impl Future<Output = Result<T>>) -> Result<T> {
+pub(crate) fn block_on<T>(work: impl Future<Output = Result<T>>) -> Result<T> {
     runtime()?.block_on(work)
 }
 
@@ -27,8 +68,8 @@ fn print_json<T: Serialize>(value: &T) -> Result<()> {
     Ok(())
 }
 
-async fn connect(addr: &str) -> Result<Client> {
-    Ok(Client::connect(addr).await?)
+async fn connect(remote: &Remote) -> Result<Client> {
+    Ok(Client::connect_with(&remote.addr, &remote.options).await?)
 }
 
 /// A robot pose from `[x, y, z, yaw]`.
@@ -66,58 +107,13 @@ pub fn parse_box(text: &str) -> Result<v1::Aabb, String> {
     })
 }
 
-/// `spade serve`: serves the store until SIGINT or SIGTERM, then shuts down gracefully.
-///
-/// # Errors
-/// A bad config, an address that cannot be bound, a store that cannot be opened.
-pub fn serve(db: Option<&Path>, addr: Option<&str>, config_file: Option<&PathBuf>) -> Result<()> {
-    let config = spade_server::Config::load(config_file.map(PathBuf::as_path), db, addr)?;
-    block_on(async move {
-        let listener = tokio::net::TcpListener::bind(config.addr)
-            .await
-            .with_context(|| format!("cannot listen on {}", config.addr))?;
-        let local = listener.local_addr()?;
-        eprintln!(
-            "spade: serving {} on {local} (SIGINT or SIGTERM stops it)",
-            config.db.display()
-        );
-        spade_server::serve(config, listener, shutdown_signal())
-            .await
-            .context("the server failed")?;
-        eprintln!("spade: stopped; the store is flushed");
-        Ok(())
-    })
-}
-
-/// Resolves on SIGINT (Ctrl-C) or, on Unix, SIGTERM.
-async fn shutdown_signal() {
-    let interrupt = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let terminate = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut signal) => {
-                signal.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let terminate = std::future::pending::<()>();
-    tokio::select! {
-        () = interrupt => {}
-        () = terminate => {}
-    }
-}
-
 /// `spade plan --addr`.
 ///
 /// # Errors
 /// The server's refusal, with the typed failure's reason.
-pub fn plan(addr: &str, request: v1::PlanRequest, json: bool) -> Result<()> {
+pub fn plan(remote: &Remote, request: v1::PlanRequest, json: bool) -> Result<()> {
     block_on(async move {
-        let mut client = connect(addr).await?;
+        let mut client = connect(remote).await?;
         let response = client.plan_with(request).await?;
         if json {
             return print_json(&response);
@@ -148,8 +144,8 @@ pub fn plan(addr: &str, request: v1::PlanRequest, json: bool) -> Result<()> {
 ///
 /// # Errors
 /// The server's refusal.
-pub fn stats(addr: &str) -> Result<()> {
-    block_on(async move { print_json(&connect(addr).await?.stats().await?) })
+pub fn stats(remote: &Remote) -> Result<()> {
+    block_on(async move { print_json(&connect(remote).await?.stats().await?) })
 }
 
 /// `spade obstruct --addr`: an obstacle box (the edges it meets become Blocked), or one edge
@@ -158,14 +154,14 @@ pub fn stats(addr: &str) -> Result<()> {
 /// # Errors
 /// The server's refusal.
 pub fn obstruct(
-    addr: &str,
+    remote: &Remote,
     aabb: Option<v1::Aabb>,
     edge: Option<u64>,
     radius_m: f64,
     reason: &str,
 ) -> Result<()> {
     change_status(
-        addr,
+        remote,
         aabb,
         edge,
         radius_m,
@@ -180,14 +176,14 @@ pub fn obstruct(
 /// # Errors
 /// The server's refusal.
 pub fn clear(
-    addr: &str,
+    remote: &Remote,
     aabb: Option<v1::Aabb>,
     edge: Option<u64>,
     radius_m: f64,
     reason: &str,
 ) -> Result<()> {
     change_status(
-        addr,
+        remote,
         aabb,
         edge,
         radius_m,
@@ -199,7 +195,7 @@ pub fn clear(
 /// Sets `status` on one edge, or on the edges a box meets (ReportObstacle for Blocked,
 /// ClearRegion for Traversable), and prints the change.
 fn change_status(
-    addr: &str,
+    remote: &Remote,
     aabb: Option<v1::Aabb>,
     edge: Option<u64>,
     radius_m: f64,
@@ -207,7 +203,7 @@ fn change_status(
     status: v1::TraversalStatus,
 ) -> Result<()> {
     block_on(async move {
-        let mut client = connect(addr).await?;
+        let mut client = connect(remote).await?;
         let reason = reason.to_owned();
         let change = match (aabb, edge, status) {
             (Some(aabb), None, v1::TraversalStatus::Blocked) => {
@@ -247,11 +243,15 @@ fn change_status(
 ///
 /// # Errors
 /// The server's refusal.
-pub fn subsample(addr: &str, scope: spade_model::Scope, mode: spade_model::TaskMode) -> Result<()> {
+pub fn subsample(
+    remote: &Remote,
+    scope: spade_model::Scope,
+    mode: spade_model::TaskMode,
+) -> Result<()> {
     let scope = spade_proto::convert::scope_to_wire(scope);
     let mode = spade_proto::convert::mode_to_wire(mode);
     block_on(async move {
-        let mut client = connect(addr).await?;
+        let mut client = connect(remote).await?;
         let mut stream = client
             .tasks
             .subsample(v1::SubsampleRequest {
@@ -293,11 +293,11 @@ pub fn subsample(addr: &str, scope: spade_model::Scope, mode: spade_model::TaskM
 ///
 /// # Errors
 /// The server's refusal, or a stream that breaks.
-pub fn navigate(addr: &str, start: [f64; 4], goal: &str, max_messages: usize) -> Result<()> {
+pub fn navigate(remote: &Remote, start: [f64; 4], goal: &str, max_messages: usize) -> Result<()> {
     use v1::navigate_request::Request as In;
     use v1::navigate_response::Response as Out;
     block_on(async move {
-        let mut client = connect(addr).await?;
+        let mut client = connect(remote).await?;
         let mut navigator = client.navigate().await?;
         let mut answer = navigator
             .exchange(In::Goal(v1::NavigateGoal {

@@ -3,13 +3,29 @@
 use spade_model as m;
 
 use super::enums::{status_from_wire, status_to_wire};
+use super::text::bounded;
 use super::{WireError, WireErrorKind, WireResult, enum_value, join};
 use crate::v1;
 
 fn symbolic_from_wire(symbolic: &v1::Symbolic, path: &str) -> WireResult<m::SymbolicKind> {
     let kind_path = join(path, "kind");
+    let custom_path = join(path, "custom");
+    bounded(&symbolic.custom, &custom_path)?;
     let kind = match enum_value::<v1::SymbolicKind>(symbolic.kind, &kind_path)? {
         v1::SymbolicKind::Unspecified => return Err(WireError::missing(kind_path)),
+        v1::SymbolicKind::ParentChild
+        | v1::SymbolicKind::PartOf
+        | v1::SymbolicKind::SameClass
+        | v1::SymbolicKind::Adjacent
+            if !symbolic.custom.is_empty() =>
+        {
+            return Err(WireError::new(
+                custom_path,
+                WireErrorKind::AllowedOnlyWhen {
+                    condition: "kind is SYMBOLIC_KIND_CUSTOM",
+                },
+            ));
+        }
         v1::SymbolicKind::ParentChild => m::SymbolicKind::ParentChild,
         v1::SymbolicKind::PartOf => m::SymbolicKind::PartOf,
         v1::SymbolicKind::SameClass => m::SymbolicKind::SameClass,
@@ -17,7 +33,7 @@ fn symbolic_from_wire(symbolic: &v1::Symbolic, path: &str) -> WireResult<m::Symb
         v1::SymbolicKind::Custom => {
             if symbolic.custom.is_empty() {
                 return Err(WireError::new(
-                    join(path, "custom"),
+                    custom_path,
                     WireErrorKind::RequiredWhen {
                         condition: "kind is SYMBOLIC_KIND_CUSTOM",
                     },

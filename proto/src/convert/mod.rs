@@ -2,7 +2,8 @@
 //! full path from the request (`ops[3].upsert_node.fields`); model to wire always succeeds.
 //!
 //! Only what the wire cannot express is checked here (a missing `oneof`, an enum value out of
-//! range, a field that must be set); the model's own rules (finite positions, costs >= 0,
+//! range, a field that must be set, the protos' bounds on free text: [`text`]); the model's own
+//! rules (finite positions, costs >= 0,
 //! relations allowed between layers) are the store's and the planner's to check, so that there is
 //! one place each rule lives. What gRPC code a [`WireError`] answers is the server's choice.
 //!
@@ -26,6 +27,7 @@ mod nodes;
 mod routes;
 #[cfg(feature = "model")]
 mod scope;
+pub mod text;
 
 #[cfg(feature = "model")]
 pub use edges::{edge_from_wire, edge_to_wire};
@@ -49,6 +51,7 @@ pub use nodes::{node_from_wire, node_to_wire};
 pub use routes::{global_route_to_wire, route_pose_to_wire, route_to_wire, segment_to_wire};
 #[cfg(feature = "model")]
 pub use scope::{optional_id, scope_from_wire, scope_to_wire};
+pub use text::{MAX_TEXT_BYTES, reason_from_wire, session_from_wire, shown};
 
 /// A wire message that does not convert: the field's path and what is wrong with it.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -77,6 +80,20 @@ pub enum WireErrorKind {
     RequiredWhen {
         /// When it is required.
         condition: &'static str,
+    },
+    /// A field that only the value of another allows (`custom` unless the kind is CUSTOM).
+    #[error("must be empty unless {condition}")]
+    AllowedOnlyWhen {
+        /// When it may be set.
+        condition: &'static str,
+    },
+    /// A text longer than the protos allow.
+    #[error("{len} bytes, at most {max}")]
+    TooLong {
+        /// Its length, bytes.
+        len: usize,
+        /// The most allowed, bytes.
+        max: usize,
     },
     /// A coordinate or angle that is NaN or infinite.
     #[error("not finite ({value})")]

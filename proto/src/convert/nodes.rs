@@ -7,6 +7,7 @@ use spade_model as m;
 use super::enums::{inspection_from_wire, inspection_to_wire};
 use super::geometry::{point_to_wire, position_from_wire};
 use super::scope::optional_id;
+use super::text::{bounded, shown};
 use super::{WireError, WireErrorKind, WireResult, join};
 use crate::v1;
 
@@ -36,8 +37,11 @@ fn attr_to_wire(value: &m::AttrValue) -> v1::AttrValue {
     v1::AttrValue { value: Some(value) }
 }
 
-/// A node. Its values are the store's to validate; only the wire's shape is checked.
+/// A node. Its values are the store's to validate; only the wire's shape and the protos' bounds
+/// on its name and class are checked.
 pub fn node_from_wire(node: &v1::Node, path: &str) -> WireResult<m::Node> {
+    bounded(&node.name, &join(path, "name"))?;
+    bounded(&node.semantic_class, &join(path, "semantic_class"))?;
     let Some(fields) = &node.fields else {
         return Err(WireError::new(
             join(path, "fields"),
@@ -59,7 +63,7 @@ pub fn node_from_wire(node: &v1::Node, path: &str) -> WireResult<m::Node> {
     };
     let mut attributes = BTreeMap::new();
     for (key, value) in &node.attributes {
-        let value = attr_from_wire(value, &format!("{path}.attributes[{key:?}]"))?;
+        let value = attr_from_wire(value, &format!("{path}.attributes[{:?}]", shown(key)))?;
         attributes.insert(key.clone(), value);
     }
     Ok(m::Node {

@@ -136,7 +136,7 @@ fn rpc_position(error: &RpcError) -> usize {
     }
 }
 
-const WIRE_VARIANTS: usize = 7;
+const WIRE_VARIANTS: usize = 9;
 
 fn wire_position(kind: &WireErrorKind) -> usize {
     match kind {
@@ -147,6 +147,8 @@ fn wire_position(kind: &WireErrorKind) -> usize {
         WireErrorKind::UnknownValue { .. } => 4,
         WireErrorKind::ZeroId => 5,
         WireErrorKind::InvertedBox { .. } => 6,
+        WireErrorKind::AllowedOnlyWhen { .. } => 7,
+        WireErrorKind::TooLong { .. } => 8,
     }
 }
 
@@ -275,6 +277,27 @@ fn wire_samples() -> Vec<Sample<WireError>> {
             ),
             invalid,
             "box.min.y: greater than max.y (2 > 1)",
+        ),
+        of(
+            wire(
+                "symbolic.custom",
+                WireErrorKind::AllowedOnlyWhen {
+                    condition: "kind is CUSTOM",
+                },
+            ),
+            invalid,
+            "symbolic.custom: must be empty unless kind is CUSTOM",
+        ),
+        of(
+            wire(
+                "session",
+                WireErrorKind::TooLong {
+                    len: 2000,
+                    max: 1024,
+                },
+            ),
+            invalid,
+            "session: 2000 bytes, at most 1024",
         ),
     ]
 }
