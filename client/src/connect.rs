@@ -104,11 +104,9 @@ impl ConnectOptions {
         let Some(token) = &self.token else {
             return Ok(Credentials::none());
         };
-        let mut header: AsciiMetadataValue =
-            MetadataValue::try_from(format!("Bearer {token}")).map_err(|_| {
-                ClientError::Config {
-                    reason: "the token is not valid in a header (visible ASCII only)".to_owned(),
-                }
+        let mut header: AsciiMetadataValue = MetadataValue::try_from(format!("Bearer {token}"))
+            .map_err(|_| ClientError::Config {
+                reason: "the token is not valid in a header (visible ASCII only)".to_owned(),
             })?;
         // Kept out of `Debug` output and out of HTTP/2 header compression tables.
         header.set_sensitive(true);

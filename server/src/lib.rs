@@ -206,9 +206,11 @@ pub async fn serve(
     auth::check_exposure(bound, &config.security)?;
     let mut builder = tonic::transport::Server::builder();
     if let Some(tls) = auth::tls_config(&config.security)? {
-        builder = builder.tls_config(tls).map_err(|error| ServerError::Config {
-            reason: format!("security.tls_cert / tls_key: {}", chain(&error)),
-        })?;
+        builder = builder
+            .tls_config(tls)
+            .map_err(|error| ServerError::Config {
+                reason: format!("security.tls_cert / tls_key: {}", chain(&error)),
+            })?;
     }
     let guard = auth::Guard::start(&config.security)?;
     let (stop, stopping) = watch::channel(false);

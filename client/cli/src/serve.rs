@@ -28,7 +28,9 @@ fn apply(flags: &ServeSecurity, security: &mut spade_server::Security) {
         security.tokens_file = Some(tokens.clone());
     }
     security.insecure |= flags.insecure;
-    let inline = std::env::var(TOKENS_VAR).ok().filter(|text| !text.trim().is_empty());
+    let inline = std::env::var(TOKENS_VAR)
+        .ok()
+        .filter(|text| !text.trim().is_empty());
     if let Some(inline) = inline {
         security.tokens = Some(Secret::new(inline));
     }
