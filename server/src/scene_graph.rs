@@ -6,7 +6,7 @@ use spade_model::read::SceneRead;
 use spade_model::{EdgeId, Layer, NodeId, Scope};
 use spade_planner::{MapWarning, PlanError, change_warnings};
 use spade_proto::convert::{
-    edge_from_wire, edge_to_wire, layer_from_wire, map_warning_to_wire, node_from_wire,
+    bounded, edge_from_wire, edge_to_wire, layer_from_wire, map_warning_to_wire, node_from_wire,
     node_to_wire, optional_id, reason_from_wire, required_point, scope_from_wire,
     session_from_wire,
 };
@@ -248,6 +248,8 @@ impl SceneGraph for SceneGraphService {
         request: Request<v1::FindByNameRequest>,
     ) -> Result<Response<v1::Node>, Status> {
         let request = request.into_inner();
+        // No node has a name over the bound: such a lookup is the client's mistake.
+        bounded(&request.name, "name").in_request("FindByNameRequest")?;
         let scope = optional_id(request.parent_id).map_or(Scope::Global, Scope::Within);
         let state = self.state.clone();
         let node = blocking(move || {
@@ -270,8 +272,10 @@ impl SceneGraph for SceneGraphService {
         &self,
         request: Request<v1::FindByClassRequest>,
     ) -> Result<Response<v1::NodeList>, Status> {
+        const MESSAGE: &str = "FindByClassRequest";
         let request = request.into_inner();
-        let limit = page_size(request.limit, "FindByClassRequest")?;
+        bounded(&request.semantic_class, "semantic_class").in_request(MESSAGE)?;
+        let limit = page_size(request.limit, MESSAGE)?;
         let state = self.state.clone();
         let list = blocking(move || {
             let ids: Vec<NodeId> = state

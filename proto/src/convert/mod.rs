@@ -51,7 +51,7 @@ pub use nodes::{node_from_wire, node_to_wire};
 pub use routes::{global_route_to_wire, route_pose_to_wire, route_to_wire, segment_to_wire};
 #[cfg(feature = "model")]
 pub use scope::{optional_id, scope_from_wire, scope_to_wire};
-pub use text::{MAX_TEXT_BYTES, reason_from_wire, session_from_wire, shown};
+pub use text::{MAX_TEXT_BYTES, bounded, reason_from_wire, session_from_wire, shown};
 
 /// A wire message that does not convert: the field's path and what is wrong with it.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

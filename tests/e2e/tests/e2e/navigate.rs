@@ -327,3 +327,78 @@ async fn navigations_beyond_the_limit_are_resource_exhausted() {
     assert_eq!(refused.code(), tonic::Code::ResourceExhausted);
     server.stop().await;
 }
+
+/// A message that is not a `NavigateRequest`: its field 1 (`goal`, a message there) is a
+/// varint, so the server cannot decode it.
+#[derive(Clone, PartialEq, prost::Message)]
+struct NotANavigateRequest {
+    #[prost(uint64, tag = "1")]
+    goal: u64,
+}
+
+/// How a Navigate stream that got one malformed message (and whose client keeps its side open)
+/// ends: the status the client reads, or `None` if it ended OK.
+async fn end_of_a_malformed_navigation(server: &Server) -> Option<tonic::Status> {
+    use tokio_stream::StreamExt;
+    let channel = tonic::transport::Endpoint::from_shared(server.url())
+        .expect("url")
+        .connect()
+        .await
+        .expect("connect");
+    let mut grpc = tonic::client::Grpc::new(channel);
+    grpc.ready().await.expect("ready");
+    let codec = tonic_prost::ProstCodec::<NotANavigateRequest, v1::NavigateResponse>::default();
+    let requests =
+        tokio_stream::iter([NotANavigateRequest { goal: 7 }]).chain(tokio_stream::pending());
+    let path = tonic::codegen::http::uri::PathAndQuery::from_static("/spade.v1.Planner/Navigate");
+    let mut answers = match grpc
+        .streaming(tonic::Request::new(requests), path, codec)
+        .await
+    {
+        Ok(answers) => answers.into_inner(),
+        Err(status) => return Some(status),
+    };
+    loop {
+        let next = tokio::time::timeout(Duration::from_secs(30), answers.message())
+            .await
+            .expect("the stream ends within 30 s");
+        match next {
+            Ok(Some(_)) => {}
+            Ok(None) => return None,
+            Err(status) => return Some(status),
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_malformed_message_ends_the_navigation_with_invalid_argument_and_frees_its_slot() {
+    let limits = Limits {
+        max_navigations: 1,
+        ..Limits::default()
+    };
+    let server = Server::start(limits).await;
+    let status = end_of_a_malformed_navigation(&server)
+        .await
+        .expect("the stream ends with an error, not OK");
+    assert_eq!(status.code(), tonic::Code::InvalidArgument, "{status:?}");
+    assert!(
+        status.message().contains("NavigateRequest") && status.message().contains("decode"),
+        "{status:?}"
+    );
+    // The one navigation slot is free again.
+    let mut client = server.client().await;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while let Err(refused) = client.navigate().await {
+        assert_eq!(
+            refused.code(),
+            tonic::Code::ResourceExhausted,
+            "{refused:?}"
+        );
+        assert!(
+            Instant::now() < deadline,
+            "the slot is still held after 10 s"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    server.stop().await;
+}

@@ -6,10 +6,6 @@ use std::time::Duration;
 use spade_client::v1;
 use spade_server::Limits;
 use tonic_health::pb::{HealthCheckRequest, health_check_response::ServingStatus, health_client};
-use tonic_reflection::pb::v1::{
-    ServerReflectionRequest, server_reflection_client::ServerReflectionClient,
-    server_reflection_request::MessageRequest, server_reflection_response::MessageResponse,
-};
 
 use crate::support::{Server, city, ingest, pose, target_names, target_start};
 
@@ -46,25 +42,33 @@ async fn health_is_serving_for_the_server_and_every_service() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn reflection_lists_every_service() {
-    let server = Server::start(Limits::default()).await;
-    let channel = tonic::transport::Endpoint::from_shared(server.url())
-        .expect("url")
-        .connect()
-        .await
-        .expect("connect");
-    let mut reflection = ServerReflectionClient::new(channel);
+/// The services a reflection client of either version lists.
+const REFLECTED: [&str; 8] = [
+    "grpc.health.v1.Health",
+    "grpc.reflection.v1.ServerReflection",
+    "grpc.reflection.v1alpha.ServerReflection",
+    "spade.v1.Obstructions",
+    "spade.v1.Planner",
+    "spade.v1.SceneGraph",
+    "spade.v1.Store",
+    "spade.v1.Tasks",
+];
+
+/// The services `grpc.reflection.v1` lists.
+async fn listed_by_v1(channel: tonic::transport::Channel) -> Vec<String> {
+    use tonic_reflection::pb::v1::{
+        ServerReflectionRequest, server_reflection_client::ServerReflectionClient,
+        server_reflection_request::MessageRequest, server_reflection_response::MessageResponse,
+    };
     let request = ServerReflectionRequest {
         host: String::new(),
         message_request: Some(MessageRequest::ListServices(String::new())),
     };
-    let mut answers = reflection
+    let answer = ServerReflectionClient::new(channel)
         .server_reflection_info(tokio_stream::iter([request]))
         .await
-        .expect("reflection answers")
-        .into_inner();
-    let answer = answers
+        .expect("reflection v1 answers")
+        .into_inner()
         .message()
         .await
         .expect("a reflection answer")
@@ -78,18 +82,50 @@ async fn reflection_lists_every_service() {
         .map(|service| service.name)
         .collect();
     names.sort();
-    assert_eq!(
-        names,
-        [
-            "grpc.health.v1.Health",
-            "grpc.reflection.v1.ServerReflection",
-            "spade.v1.Obstructions",
-            "spade.v1.Planner",
-            "spade.v1.SceneGraph",
-            "spade.v1.Store",
-            "spade.v1.Tasks",
-        ]
-    );
+    names
+}
+
+/// The services `grpc.reflection.v1alpha` (grpcurl 1.8, Python's grpcio-reflection) lists.
+async fn listed_by_v1alpha(channel: tonic::transport::Channel) -> Vec<String> {
+    use tonic_reflection::pb::v1alpha::{
+        ServerReflectionRequest, server_reflection_client::ServerReflectionClient,
+        server_reflection_request::MessageRequest, server_reflection_response::MessageResponse,
+    };
+    let request = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
+    let answer = ServerReflectionClient::new(channel)
+        .server_reflection_info(tokio_stream::iter([request]))
+        .await
+        .expect("reflection v1alpha answers")
+        .into_inner()
+        .message()
+        .await
+        .expect("a reflection answer")
+        .expect("not empty");
+    let Some(MessageResponse::ListServicesResponse(list)) = answer.message_response else {
+        panic!("not a service list: {answer:?}");
+    };
+    let mut names: Vec<String> = list
+        .service
+        .into_iter()
+        .map(|service| service.name)
+        .collect();
+    names.sort();
+    names
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reflection_v1_and_v1alpha_list_every_service() {
+    let server = Server::start(Limits::default()).await;
+    let channel = tonic::transport::Endpoint::from_shared(server.url())
+        .expect("url")
+        .connect()
+        .await
+        .expect("connect");
+    assert_eq!(listed_by_v1(channel.clone()).await, REFLECTED);
+    assert_eq!(listed_by_v1alpha(channel).await, REFLECTED);
     server.stop().await;
 }
 
@@ -415,7 +451,8 @@ async fn a_plan_past_its_deadline_fails_with_timeout_on_a_worker_and_on_the_bloc
                 assert_eq!(failure.reason(), v1::FailureReason::Timeout);
             }
             other @ (spade_client::ClientError::Rpc(_)
-            | spade_client::ClientError::Connect { .. }) => {
+            | spade_client::ClientError::Connect { .. }
+            | spade_client::ClientError::Config { .. }) => {
                 assert_eq!(other.code(), tonic::Code::Cancelled, "{other:?}");
                 assert!(other.to_string().contains("Timeout expired"), "{other:?}");
             }

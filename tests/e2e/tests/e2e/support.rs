@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use spade_client::{Client, v1};
 use spade_proto::convert::{edge_to_wire, node_to_wire};
-use spade_server::{Config, Limits};
+use spade_server::{Config, Limits, Security};
 use spade_sim::{City, CityConfig};
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
@@ -14,6 +14,7 @@ use tokio::task::JoinHandle;
 pub struct Server {
     pub addr: SocketAddr,
     pub db: tempfile::TempDir,
+    tls: bool,
     stop: Option<oneshot::Sender<()>>,
     task: JoinHandle<Result<(), spade_server::ServerError>>,
 }
@@ -27,13 +28,24 @@ impl Server {
 
     /// Starts a server over the store in `db`.
     pub async fn start_at(db: tempfile::TempDir, limits: Limits) -> Server {
+        Server::start_secured(db, limits, Security::default()).await
+    }
+
+    /// Starts a server over the store in `db` with TLS and tokens as `security` says.
+    pub async fn start_secured(
+        db: tempfile::TempDir,
+        limits: Limits,
+        security: Security,
+    ) -> Server {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .expect("bind a loopback port");
         let addr = listener.local_addr().expect("local address");
+        let tls = security.tls();
         let config = Config {
             addr,
             limits,
+            security,
             ..Config::new(db.path())
         };
         let (stop, stopped) = oneshot::channel::<()>();
@@ -43,13 +55,15 @@ impl Server {
         Server {
             addr,
             db,
+            tls,
             stop: Some(stop),
             task,
         }
     }
 
     pub fn url(&self) -> String {
-        format!("http://{}", self.addr)
+        let scheme = if self.tls { "https" } else { "http" };
+        format!("{scheme}://{}", self.addr)
     }
 
     pub async fn client(&self) -> Client {
