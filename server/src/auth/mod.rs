@@ -11,9 +11,8 @@
 //! `admin` (every rpc, store maintenance included). Health is open to everyone. A token with
 //! several roles is listed once per role.
 //!
-//! The tokens file is re-read when its modification time or size changes (checked every
-//! `tokens_reload_ms`): a token removed from it is refused from the next check on, with no
-//! restart. A file that no longer parses (or cannot be read) leaves the tokens loaded before in
+//! The tokens file is re-read when its content changes (checked every `tokens_reload_ms`): a
+//! token removed from it is refused from the next check on, with no restart. A file that no longer parses (or cannot be read) leaves the tokens loaded before in
 //! force, with a warning in the log; an empty file refuses every token.
 
 pub mod access;
@@ -23,7 +22,7 @@ pub mod tokens;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Duration, SystemTime};
+use std::time::Duration;
 
 use tonic::transport::{Certificate, Identity, ServerTlsConfig};
 
@@ -130,34 +129,64 @@ pub fn tls_config(security: &Security) -> Result<Option<ServerTlsConfig>> {
     Ok(Some(tls))
 }
 
-/// Where the tokens come from, and what the file looked like when it was read last.
+/// Where the tokens come from, and what the file held when it was read last.
 #[derive(Debug)]
 struct TokensFile {
     path: PathBuf,
-    seen: Option<(SystemTime, u64)>,
+    /// A digest of the content read last, or why it could not be read.
+    seen: Option<std::result::Result<u64, std::io::ErrorKind>>,
+}
+
+/// A digest of a file's content, to tell a change. Not a defence: whoever can write the file
+/// chooses the tokens anyway.
+fn digest(bytes: &[u8]) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut hasher = std::hash::DefaultHasher::new();
+    bytes.hash(&mut hasher);
+    hasher.finish()
 }
 
 impl TokensFile {
-    /// The file's modification time and size now.
-    fn stamp(&self) -> Option<(SystemTime, u64)> {
-        let metadata = std::fs::metadata(&self.path).ok()?;
-        Some((metadata.modified().ok()?, metadata.len()))
+    fn new(path: PathBuf) -> TokensFile {
+        TokensFile { path, seen: None }
     }
 
+    /// The tokens of the file now.
     fn read(&mut self) -> Result<Tokens> {
-        self.seen = self.stamp();
-        let text = std::fs::read_to_string(&self.path).map_err(|error| {
-            config_error(format!(
-                "cannot read security.tokens_file {}: {error}",
-                self.path.display()
-            ))
+        let read = std::fs::read(&self.path);
+        self.seen = Some(
+            read.as_ref()
+                .map(|bytes| digest(bytes))
+                .map_err(|error| error.kind()),
+        );
+        self.parse(read)
+    }
+
+    /// The tokens of the file if its content changed since it was read last. Its content, not
+    /// its modification time and size: an operator who rotates a token to one of the same
+    /// length within one tick of the file system's clock leaves both as they were.
+    fn read_if_changed(&mut self) -> Option<Result<Tokens>> {
+        let read = std::fs::read(&self.path);
+        let now = read
+            .as_ref()
+            .map(|bytes| digest(bytes))
+            .map_err(|error| error.kind());
+        if self.seen.as_ref() == Some(&now) {
+            return None;
+        }
+        self.seen = Some(now);
+        Some(self.parse(read))
+    }
+
+    fn parse(&self, read: std::io::Result<Vec<u8>>) -> Result<Tokens> {
+        let shown = self.path.display();
+        let bytes = read.map_err(|error| {
+            config_error(format!("cannot read security.tokens_file {shown}: {error}"))
         })?;
-        Tokens::parse(&text).map_err(|error| {
-            config_error(format!(
-                "security.tokens_file {}: {error}",
-                self.path.display()
-            ))
-        })
+        let text = String::from_utf8(bytes)
+            .map_err(|_| config_error(format!("security.tokens_file {shown}: not UTF-8")))?;
+        Tokens::parse(&text)
+            .map_err(|error| config_error(format!("security.tokens_file {shown}: {error}")))
     }
 }
 
@@ -199,10 +228,7 @@ impl Guard {
                 reload: None,
             });
         };
-        let mut file = TokensFile {
-            path: path.clone(),
-            seen: None,
-        };
+        let mut file = TokensFile::new(path.clone());
         let tokens = file.read()?;
         announce(&tokens);
         let gate = Arc::new(Gate::new(tokens));
@@ -223,17 +249,17 @@ fn announce(tokens: &Tokens) {
     }
 }
 
-/// Re-reads the tokens file whenever its modification time or size changed since the last
-/// read; a file that does not parse leaves the tokens in force.
+/// Re-reads the tokens file whenever its content changed since the last read; a file that does
+/// not parse leaves the tokens in force.
 async fn reload_on_change(mut file: TokensFile, gate: Arc<Gate>, every: Duration) {
     let mut ticks = tokio::time::interval(every);
     ticks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         ticks.tick().await;
-        if file.stamp() == file.seen {
+        let Some(read) = file.read_if_changed() else {
             continue;
-        }
-        match file.read() {
+        };
+        match read {
             Ok(tokens) => {
                 tracing::info!(tokens = tokens.len(), "tokens file reloaded");
                 gate.replace(tokens);
@@ -249,6 +275,42 @@ async fn reload_on_change(mut file: TokensFile, gate: Arc<Gate>, every: Duration
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_token_rotated_to_one_of_the_same_length_within_one_clock_tick_is_reloaded() {
+        let dir = tempfile::tempdir().expect("a folder");
+        let path = dir.path().join("tokens");
+        let old = "old-token-0123456789";
+        let new = "new-token-0123456789";
+        std::fs::write(&path, format!("write {old}\n")).expect("written");
+        let mut file = TokensFile::new(path.clone());
+        let tokens = file.read().expect("parses");
+        assert!(!tokens.roles_of(old.as_bytes()).is_empty());
+        assert!(file.read_if_changed().is_none(), "nothing changed yet");
+
+        // The same size, and the modification time put back: only the content tells.
+        let modified = std::fs::metadata(&path)
+            .and_then(|metadata| metadata.modified())
+            .expect("a modification time");
+        std::fs::write(&path, format!("write {new}\n")).expect("rewritten");
+        std::fs::File::options()
+            .write(true)
+            .open(&path)
+            .and_then(|rewritten| rewritten.set_modified(modified))
+            .expect("the old time set");
+        let reloaded = file
+            .read_if_changed()
+            .expect("the change is seen")
+            .expect("parses");
+        assert!(reloaded.roles_of(old.as_bytes()).is_empty(), "revoked");
+        assert!(!reloaded.roles_of(new.as_bytes()).is_empty());
+        assert!(file.read_if_changed().is_none());
+
+        // A file that cannot be read is reported once, not at every check.
+        std::fs::remove_file(&path).expect("removed");
+        assert!(matches!(file.read_if_changed(), Some(Err(_))));
+        assert!(file.read_if_changed().is_none());
+    }
 
     #[test]
     fn only_loopback_is_served_without_tls_and_tokens() {

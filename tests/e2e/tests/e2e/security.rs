@@ -81,8 +81,10 @@ struct Pki {
     ca_pem: String,
     client_cert_pem: String,
     client_key_pem: String,
-    /// A CA that signed nothing the server presents.
+    /// A CA that signed nothing the server presents or trusts.
     stranger_ca_pem: String,
+    /// A client certificate and key the stranger signed.
+    stranger_client: (String, String),
 }
 
 impl Pki {
@@ -91,7 +93,8 @@ impl Pki {
         let (ca_pem, issuer) = ca("spade e2e CA");
         let (server_cert, server_key) = leaf(&issuer, true);
         let (client_cert_pem, client_key_pem) = leaf(&issuer, false);
-        let (stranger_ca_pem, _) = ca("a stranger's CA");
+        let (stranger_ca_pem, stranger) = ca("a stranger's CA");
+        let stranger_client = leaf(&stranger, false);
         for (name, text) in [
             ("ca.pem", &ca_pem),
             ("server.pem", &server_cert),
@@ -105,6 +108,7 @@ impl Pki {
             client_cert_pem,
             client_key_pem,
             stranger_ca_pem,
+            stranger_client,
         }
     }
 
@@ -453,6 +457,15 @@ async fn client_certificates_are_required_when_the_server_names_a_client_ca() {
         .await
         .expect_err("no client certificate");
     assert!(transport_failure(&anonymous), "{anonymous:?}");
+    // A certificate another CA signed is refused the same way.
+    let (cert, key) = &pki.stranger_client;
+    let impostor = pki
+        .trusting()
+        .with_client_identity(cert.as_bytes(), key.as_bytes());
+    let impostor = first_call(&server.url(), &impostor)
+        .await
+        .expect_err("a client certificate of another CA");
+    assert!(transport_failure(&impostor), "{impostor:?}");
     let robot = pki.trusting().with_client_identity(
         pki.client_cert_pem.as_bytes(),
         pki.client_key_pem.as_bytes(),
@@ -461,28 +474,55 @@ async fn client_certificates_are_required_when_the_server_names_a_client_ca() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn every_address_but_loopback_needs_tls_and_tokens_or_insecure() {
-    let db = tempfile::tempdir().expect("a store folder");
-    // Bound to every interface but never served: the refusal comes before the store opens.
+/// What `serve` says when it refuses a listener on every interface with `security`, or `None`
+/// if it serves (it is stopped at once then).
+async fn refusal_beyond_loopback(db: &Path, security: Security) -> Option<String> {
     let listener = tokio::net::TcpListener::bind("0.0.0.0:0")
         .await
         .expect("bind");
-    let config = spade_server::Config::new(db.path());
-    let refused = tokio::time::timeout(
-        Duration::from_secs(10),
-        spade_server::serve(config, listener, std::future::pending()),
-    )
-    .await
-    .expect("refused at once")
-    .expect_err("refused")
-    .to_string();
-    assert!(
-        refused.contains("without TLS and tokens")
-            && refused.contains("--insecure")
-            && refused.contains("anyone who reaches this address"),
-        "{refused}"
-    );
+    let config = spade_server::Config {
+        security,
+        ..spade_server::Config::new(db)
+    };
+    let served = spade_server::serve(config, listener, std::future::pending());
+    match tokio::time::timeout(Duration::from_secs(10), served).await {
+        Ok(result) => Some(result.expect_err("refused").to_string()),
+        Err(_) => None,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_address_but_loopback_needs_tls_and_tokens_or_insecure() {
+    let pki = Pki::new();
+    let tokens = pki.path("tokens");
+    write_tokens(&tokens, &ALL_TOKENS);
+    let db = tempfile::tempdir().expect("a store folder");
+    // Each refusal says what is missing and why, and comes before the store is opened.
+    let refusals = [
+        (Security::default(), "without TLS and tokens"),
+        (
+            Security {
+                tokens_file: Some(tokens.clone()),
+                ..Security::default()
+            },
+            "tokens would cross the network in the clear",
+        ),
+        (
+            pki.tls(),
+            "without tokens (--tokens FILE, or --tls-client-ca",
+        ),
+    ];
+    for (security, missing) in refusals {
+        let refused = refusal_beyond_loopback(db.path(), security)
+            .await
+            .expect("refused");
+        assert!(
+            refused.contains(missing)
+                && refused.contains("--insecure")
+                && refused.contains("anyone who reaches this address could read and change"),
+            "{refused}"
+        );
+    }
     assert!(
         std::fs::read_dir(db.path())
             .expect("the folder")
@@ -490,6 +530,25 @@ async fn every_address_but_loopback_needs_tls_and_tokens_or_insecure() {
             .is_none(),
         "the store was not opened"
     );
+
+    // --insecure serves every interface in the clear (reached here over loopback) ...
+    let insecure = Security {
+        insecure: true,
+        ..Security::default()
+    };
+    let server = Server::start_on("0.0.0.0:0", db, Limits::default(), insecure).await;
+    let served = first_call(&server.url(), &ConnectOptions::default()).await;
+    assert!(served.is_ok(), "{served:?}");
+    let db = server.stop().await;
+    // ... and so do TLS and tokens, without it.
+    let secured = Security {
+        tokens_file: Some(tokens),
+        ..pki.tls()
+    };
+    let server = Server::start_on("0.0.0.0:0", db, Limits::default(), secured).await;
+    let served = first_call(&server.url(), &pki.trusting().with_token(READ)).await;
+    assert!(served.is_ok(), "{served:?}");
+    server.stop().await;
 }
 
 /// A `tracing` writer into a shared buffer.

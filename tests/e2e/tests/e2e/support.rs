@@ -37,13 +37,29 @@ impl Server {
         limits: Limits,
         security: Security,
     ) -> Server {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        Server::start_on("127.0.0.1:0", db, limits, security).await
+    }
+
+    /// Starts a server listening on `bind` (a port of 0 picks one); clients reach a server on
+    /// every interface (`0.0.0.0`) over loopback.
+    pub async fn start_on(
+        bind: &str,
+        db: tempfile::TempDir,
+        limits: Limits,
+        security: Security,
+    ) -> Server {
+        let listener = tokio::net::TcpListener::bind(bind)
             .await
-            .expect("bind a loopback port");
-        let addr = listener.local_addr().expect("local address");
+            .expect("bind a port");
+        let bound = listener.local_addr().expect("local address");
+        let addr = if bound.ip().is_unspecified() {
+            SocketAddr::from(([127, 0, 0, 1], bound.port()))
+        } else {
+            bound
+        };
         let tls = security.tls();
         let config = Config {
-            addr,
+            addr: bound,
             limits,
             security,
             ..Config::new(db.path())
