@@ -406,10 +406,11 @@ async fn plaintext_and_untrusted_clients_never_reach_a_tls_port() {
     let server = Server::start_secured(db, Limits::default(), pki.tls()).await;
 
     // Plaintext HTTP/2 to the TLS port: the connection opens, and the first call fails in the
-    // client's transport: the server answers the client's first bytes (not a TLS ClientHello)
-    // with a TLS alert and closes, and the client's HTTP/2 reads that alert as a frame too
-    // large: INTERNAL "h2 protocol error: http2 error" (GOAWAY FRAME_SIZE_ERROR), no status of
-    // the server's.
+    // client's transport, with no status of the server's: the server answers the client's
+    // first bytes (not a TLS ClientHello) with a TLS alert and closes. Which code tonic makes
+    // of that depends on what the client's HTTP/2 read first: the alert, as a frame too large
+    // (INTERNAL "h2 protocol error"), or the close (CANCELLED "connection closed", or
+    // UNAVAILABLE).
     let plaintext = first_call(
         &format!("http://{}", server.addr),
         &ConnectOptions::default(),
@@ -417,7 +418,13 @@ async fn plaintext_and_untrusted_clients_never_reach_a_tls_port() {
     .await
     .expect_err("plaintext is refused");
     assert!(transport_failure(&plaintext), "{plaintext:?}");
-    assert_eq!(plaintext.code(), Code::Internal, "{plaintext:?}");
+    assert!(
+        matches!(
+            plaintext.code(),
+            Code::Internal | Code::Cancelled | Code::Unavailable
+        ),
+        "{plaintext:?}"
+    );
 
     // TLS trusting another CA: the handshake fails on the client's side.
     let stranger = ConnectOptions::default().with_tls_ca(pki.stranger_ca_pem.as_bytes());
