@@ -2,7 +2,9 @@
 //!
 //! [`serve`] opens the store (migrating it if it is of an older schema), gets the planner's
 //! index (from its stored parts when they are current: [`pose_index::load_or_build_index`]),
-//! and answers the `spade.v1` services on a bound listener until `shutdown` resolves:
+//! and answers the `spade.v1` services on a bound listener until `shutdown` resolves
+//! ([`Server::open`] then [`Server::serve`], for a caller that announces the server once its
+//! store is open):
 //!
 //! * `SceneGraph`: batch upserts and deletes (the store's validation), node and edge reads,
 //!   children, find by name, class or layer, nodes within a radius.
@@ -186,120 +188,175 @@ fn chain(error: &tonic::transport::Error) -> String {
 }
 
 /// Serves the store of `config` on `listener` until `shutdown` resolves; then finishes the calls
-/// and writes in flight, ends navigation streams, and flushes the store.
+/// and writes in flight, ends navigation streams, and flushes the store. [`Server::open`] then
+/// [`Server::serve`], for a caller with nothing to do between the two; a listener that may not
+/// be served as `config.security` says is refused before the store is opened.
 ///
 /// # Errors
-/// [`ServerError::Config`] for unusable settings: among them an address other than loopback
-/// without TLS and client authentication ([`auth::check_exposure`]), a certificate, key or
-/// tokens file that cannot be read or used; [`ServerError::Store`] if the store cannot be opened
-/// (another process holds it, a newer schema, a corrupt file) or flushed;
-/// [`ServerError::Index`] if the map is inconsistent; [`ServerError::Transport`] if serving
-/// fails.
+/// As [`auth::check_exposure`], [`Server::open`] and [`Server::serve`].
 pub async fn serve(
     config: Config,
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<()> {
-    config.limits.validate()?;
-    config.security.validate()?;
     let bound = listener.local_addr().map_err(ServerError::Bind)?;
     auth::check_exposure(bound, &config.security)?;
-    let mut builder = tonic::transport::Server::builder();
-    if let Some(tls) = auth::tls_config(&config.security)? {
-        builder = builder
-            .tls_config(tls)
-            .map_err(|error| ServerError::Config {
-                reason: format!("security.tls_cert / tls_key: {}", chain(&error)),
-            })?;
+    Server::open(config).await?.serve(listener, shutdown).await
+}
+
+/// A server whose store is open and whose planner's index is ready, not yet answering calls. A
+/// caller that announces the server (`spade serve`'s serving line) does so between
+/// [`Server::open`] and [`Server::serve`], so that the announcement means the store opened.
+pub struct Server {
+    config: Config,
+    state: Arc<state::State>,
+    stop: watch::Sender<bool>,
+    /// The transport, with TLS when the config gives a certificate.
+    builder: tonic::transport::Server,
+    /// The tokens in force and the task that reloads them.
+    guard: auth::Guard,
+}
+
+impl Server {
+    /// Reads the TLS certificate and the tokens of `config`, then opens its store (migrating it
+    /// if it is of an older schema) and gets the planner's index.
+    ///
+    /// # Errors
+    /// [`ServerError::Config`] for unusable limits or security settings (a certificate, key or
+    /// tokens file that cannot be read or used); [`ServerError::Store`] if the store cannot be
+    /// opened (another process holds it, a newer schema, a corrupt file);
+    /// [`ServerError::Index`] if the map is inconsistent.
+    pub async fn open(config: Config) -> Result<Server> {
+        config.limits.validate()?;
+        config.security.validate()?;
+        let mut builder = tonic::transport::Server::builder();
+        if let Some(tls) = auth::tls_config(&config.security)? {
+            builder = builder
+                .tls_config(tls)
+                .map_err(|error| ServerError::Config {
+                    reason: format!("security.tls_cert / tls_key: {}", chain(&error)),
+                })?;
+        }
+        let guard = auth::Guard::start(&config.security)?;
+        let (stop, stopping) = watch::channel(false);
+        let db = config.db.clone();
+        let limits = config.limits.clone();
+        let inline_plans = inline_plans(&config.limits);
+        let state = tokio::task::spawn_blocking(move || -> Result<state::State> {
+            let store = spade_migrations::open(&db)?;
+            Ok(state::State::new(store, limits, stopping, inline_plans)?)
+        })
+        .await??;
+        Ok(Server {
+            config,
+            state: Arc::new(state),
+            stop,
+            builder,
+            guard,
+        })
     }
-    let guard = auth::Guard::start(&config.security)?;
-    let (stop, stopping) = watch::channel(false);
-    let db = config.db.clone();
-    let limits = config.limits.clone();
-    let inline_plans = inline_plans(&config.limits);
-    let state = tokio::task::spawn_blocking(move || -> Result<state::State> {
-        let store = spade_migrations::open(&db)?;
-        Ok(state::State::new(store, limits, stopping, inline_plans)?)
-    })
-    .await??;
-    let state = Arc::new(state);
-    tracing::info!(
-        db = %config.db.display(),
-        addr = %bound,
-        tls = config.security.tls(),
-        tokens = guard.gate.is_some(),
-        "serving"
-    );
 
-    let (health, health_service) = tonic_health::server::health_reporter();
-    health
-        .set_serving::<SceneGraphServer<scene_graph::SceneGraphService>>()
-        .await;
-    health
-        .set_serving::<PlannerServer<planning::PlannerService>>()
-        .await;
-    health
-        .set_serving::<ObstructionsServer<obstructions::ObstructionsService>>()
-        .await;
-    health
-        .set_serving::<TasksServer<tasks::TasksService>>()
-        .await;
-    health
-        .set_serving::<StoreServer<store_service::StoreService>>()
-        .await;
-    let (reflection, reflection_v1alpha) = reflection()?;
+    /// Answers calls on `listener` until `shutdown` resolves; then finishes the calls and writes
+    /// in flight, ends navigation streams, and flushes the store.
+    ///
+    /// # Errors
+    /// [`ServerError::Config`] for a listener that may not be served without TLS and client
+    /// authentication ([`auth::check_exposure`]); [`ServerError::Transport`] if serving fails;
+    /// [`ServerError::Store`] if the final flush fails.
+    pub async fn serve(
+        self,
+        listener: TcpListener,
+        shutdown: impl Future<Output = ()> + Send + 'static,
+    ) -> Result<()> {
+        let Server {
+            config,
+            state,
+            stop,
+            builder,
+            guard,
+        } = self;
+        let bound = listener.local_addr().map_err(ServerError::Bind)?;
+        auth::check_exposure(bound, &config.security)?;
+        tracing::info!(
+            db = %config.db.display(),
+            addr = %bound,
+            tls = config.security.tls(),
+            tokens = guard.gate.is_some(),
+            "serving"
+        );
 
-    let bytes = config.limits.max_message_bytes;
-    macro_rules! sized {
-        ($server:expr) => {
-            $server
-                .max_decoding_message_size(bytes)
-                .max_encoding_message_size(bytes)
+        let (health, health_service) = tonic_health::server::health_reporter();
+        health
+            .set_serving::<SceneGraphServer<scene_graph::SceneGraphService>>()
+            .await;
+        health
+            .set_serving::<PlannerServer<planning::PlannerService>>()
+            .await;
+        health
+            .set_serving::<ObstructionsServer<obstructions::ObstructionsService>>()
+            .await;
+        health
+            .set_serving::<TasksServer<tasks::TasksService>>()
+            .await;
+        health
+            .set_serving::<StoreServer<store_service::StoreService>>()
+            .await;
+        let (reflection, reflection_v1alpha) = reflection()?;
+
+        let bytes = config.limits.max_message_bytes;
+        macro_rules! sized {
+            ($server:expr) => {
+                $server
+                    .max_decoding_message_size(bytes)
+                    .max_encoding_message_size(bytes)
+            };
+        }
+        let Services {
+            scene_graph,
+            planner,
+            obstructions,
+            tasks,
+            store,
+            stop,
+        } = Services::over(&state, stop);
+        let signal = async move {
+            shutdown.await;
+            tracing::info!("shutting down: finishing calls in flight");
+            let _ = stop.send(true);
         };
-    }
-    let Services {
-        scene_graph,
-        planner,
-        obstructions,
-        tasks,
-        store,
-        stop,
-    } = Services::over(&state, stop);
-    let signal = async move {
-        shutdown.await;
-        tracing::info!("shutting down: finishing calls in flight");
-        let _ = stop.send(true);
-    };
-    builder
-        // A span per call: every event a handler logs carries the method.
-        .trace_fn(|request| tracing::debug_span!("rpc", method = %request.uri().path()))
-        .max_concurrent_streams(Some(config.limits.max_concurrent_streams))
-        // The one check of every call: token and role (none without tokens).
-        .layer(auth::CheckLayer::new(guard.gate.clone()))
-        .add_service(health_service)
-        .add_service(reflection)
-        .add_service(reflection_v1alpha)
-        .add_service(sized!(SceneGraphServer::new(scene_graph)))
-        .add_service(sized!(PlannerServer::new(planner)))
-        .add_service(sized!(ObstructionsServer::new(obstructions)))
-        .add_service(sized!(TasksServer::new(tasks)))
-        .add_service(sized!(StoreServer::new(store)))
-        .serve_with_incoming_shutdown(incoming(listener), signal)
-        .await?;
-    drop(guard);
+        builder
+            // A span per call: every event a handler logs carries the method.
+            .trace_fn(|request| tracing::debug_span!("rpc", method = %request.uri().path()))
+            .max_concurrent_streams(Some(config.limits.max_concurrent_streams))
+            // The one check of every call: token and role (none without tokens).
+            .layer(auth::CheckLayer::new(guard.gate.clone()))
+            .add_service(health_service)
+            .add_service(reflection)
+            .add_service(reflection_v1alpha)
+            .add_service(sized!(SceneGraphServer::new(scene_graph)))
+            .add_service(sized!(PlannerServer::new(planner)))
+            .add_service(sized!(ObstructionsServer::new(obstructions)))
+            .add_service(sized!(TasksServer::new(tasks)))
+            .add_service(sized!(StoreServer::new(store)))
+            .serve_with_incoming_shutdown(incoming(listener), signal)
+            .await?;
+        drop(guard);
 
-    if tokio::time::timeout(WRITE_DRAIN, state.writes_finished())
-        .await
-        .is_err()
-    {
-        tracing::warn!("writes still in flight after {WRITE_DRAIN:?}; flushing what is committed");
+        if tokio::time::timeout(WRITE_DRAIN, state.writes_finished())
+            .await
+            .is_err()
+        {
+            tracing::warn!(
+                "writes still in flight after {WRITE_DRAIN:?}; flushing what is committed"
+            );
+        }
+        let flushing = state.clone();
+        tokio::task::spawn_blocking(move || {
+            flushing.save_overlay();
+            flushing.store.flush()
+        })
+        .await??;
+        tracing::info!("stopped; the store is flushed");
+        Ok(())
     }
-    let flushing = state.clone();
-    tokio::task::spawn_blocking(move || {
-        flushing.save_overlay();
-        flushing.store.flush()
-    })
-    .await??;
-    tracing::info!("stopped; the store is flushed");
-    Ok(())
 }

@@ -66,11 +66,17 @@ pub fn serve(
         } else {
             "no authentication"
         };
+        let db = config.db.clone();
+        let server = spade_server::Server::open(config)
+            .await
+            .context("the server failed")?;
+        // Only now: a client (or a supervisor) that waits for this line finds the store open.
         eprintln!(
             "spade: serving {} on {local} ({scheme}, {tokens}; SIGINT or SIGTERM stops it)",
-            config.db.display()
+            db.display()
         );
-        spade_server::serve(config, listener, shutdown_signal())
+        server
+            .serve(listener, shutdown_signal())
             .await
             .context("the server failed")?;
         eprintln!("spade: stopped; the store is flushed");

@@ -408,9 +408,9 @@ async fn plaintext_and_untrusted_clients_never_reach_a_tls_port() {
     // Plaintext HTTP/2 to the TLS port: the connection opens, and the first call fails in the
     // client's transport, with no status of the server's: the server answers the client's
     // first bytes (not a TLS ClientHello) with a TLS alert and closes. Which code tonic makes
-    // of that depends on what the client's HTTP/2 read first: the alert, as a frame too large
-    // (INTERNAL "h2 protocol error"), or the close (CANCELLED "connection closed", or
-    // UNAVAILABLE).
+    // of that depends on what the client's HTTP/2 met first: the alert, read as a frame too
+    // large (INTERNAL "h2 protocol error"), the close (CANCELLED "connection closed",
+    // UNAVAILABLE), or a write after it (UNKNOWN "transport error", a broken pipe).
     let plaintext = first_call(
         &format!("http://{}", server.addr),
         &ConnectOptions::default(),
@@ -421,7 +421,7 @@ async fn plaintext_and_untrusted_clients_never_reach_a_tls_port() {
     assert!(
         matches!(
             plaintext.code(),
-            Code::Internal | Code::Cancelled | Code::Unavailable
+            Code::Internal | Code::Cancelled | Code::Unavailable | Code::Unknown
         ),
         "{plaintext:?}"
     );
