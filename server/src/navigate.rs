@@ -110,15 +110,16 @@ fn take_pending(goal: &mut Goal) -> Vec<Pending> {
 /// The status a navigation ends with when its next message cannot be read: INVALID_ARGUMENT for
 /// a message that does not decode, tonic's own code for one over the size limit.
 fn malformed(status: &Status) -> Status {
-    match status.code() {
-        tonic::Code::OutOfRange | tonic::Code::ResourceExhausted => status.clone(),
-        _ => RpcError::invalid(
-            "NavigateRequest",
-            "request",
-            format!("the message does not decode: {}", shown(status.message())),
-        )
-        .into(),
+    let code = status.code();
+    if code == tonic::Code::OutOfRange || code == tonic::Code::ResourceExhausted {
+        return status.clone();
     }
+    RpcError::invalid(
+        "NavigateRequest",
+        "request",
+        format!("the message does not decode: {}", shown(status.message())),
+    )
+    .into()
 }
 
 async fn run(

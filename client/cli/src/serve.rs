@@ -13,7 +13,8 @@ use crate::remote::block_on;
 pub const TOKENS_VAR: &str = "SPADE_TOKENS";
 
 /// Puts the command line's TLS and token flags over the config file's `[security]`, and the
-/// tokens of [`TOKENS_VAR`] when neither names a tokens file.
+/// tokens of [`TOKENS_VAR`] if it is set (tokens both from a file and from [`TOKENS_VAR`] are
+/// refused by [`spade_server::Security::validate`]).
 fn apply(flags: &ServeSecurity, security: &mut spade_server::Security) {
     if let Some(cert) = &flags.tls_cert {
         security.tls_cert = Some(cert.clone());

@@ -202,7 +202,7 @@ mod tests {
     fn a_bad_line_is_named_without_its_token() {
         let cases = [
             (format!("read {READER}\nreed {WRITER}"), 2, "role"),
-            (format!("{READER}"), 1, "ROLE TOKEN"),
+            (READER.to_owned(), 1, "ROLE TOKEN"),
             (format!("{READER} read"), 1, "role"),
             ("read short".to_owned(), 1, "16 to 512"),
             (format!("write {READER}\"x"), 1, "characters"),

@@ -167,15 +167,20 @@ enum Call {
 }
 
 fn outcome(result: Result<(), ClientError>) -> Outcome {
-    match result {
-        Ok(()) => Outcome::Allowed,
-        Err(error) => match error.code() {
-            code @ (Code::Unauthenticated | Code::PermissionDenied | Code::Unavailable) => {
-                Outcome::Refused(code)
-            }
-            // The service answered: the check let the call through.
-            _ => Outcome::Allowed,
-        },
+    let Err(error) = result else {
+        return Outcome::Allowed;
+    };
+    let code = error.code();
+    // Any other answer is the service's own: the check let the call through.
+    let refusals = [
+        Code::Unauthenticated,
+        Code::PermissionDenied,
+        Code::Unavailable,
+    ];
+    if refusals.contains(&code) {
+        Outcome::Refused(code)
+    } else {
+        Outcome::Allowed
     }
 }
 
@@ -234,8 +239,11 @@ async fn make(call: Call, client: &mut Client, seq: u64) -> Outcome {
     outcome(result)
 }
 
+/// Who presents a token (or none), the token, and what each call gets with it.
+type Row = (&'static str, Option<&'static str>, Vec<(Call, Outcome)>);
+
 /// Who may call what: each row a token (or none) and what each call gets with it.
-fn table() -> Vec<(&'static str, Option<&'static str>, Vec<(Call, Outcome)>)> {
+fn table() -> Vec<Row> {
     use Call::{Batch, Navigate, Plan, ReportObstacle, SetEdgeStatus, Stats};
     use Outcome::{Allowed, Refused};
     let unauthenticated = Refused(Code::Unauthenticated);
@@ -295,6 +303,46 @@ async fn client(server: &Server, options: ConnectOptions) -> Client {
         .expect("a TLS connection")
 }
 
+/// What a `grpc.reflection.v1alpha` listing (grpcurl's `list`) gets with `token`.
+async fn reflection_with(server: &Server, pki: &Pki, token: Option<&str>) -> Outcome {
+    use tonic_reflection::pb::v1alpha::{
+        ServerReflectionRequest, server_reflection_client::ServerReflectionClient,
+        server_reflection_request::MessageRequest,
+    };
+    let tls = tonic::transport::ClientTlsConfig::new()
+        .ca_certificate(tonic::transport::Certificate::from_pem(&pki.ca_pem));
+    let channel = tonic::transport::Endpoint::from_shared(server.url())
+        .expect("url")
+        .tls_config(tls)
+        .expect("tls")
+        .connect()
+        .await
+        .expect("connect");
+    let header: Option<tonic::metadata::AsciiMetadataValue> =
+        token.map(|token| format!("Bearer {token}").parse().expect("a header"));
+    let with_token = move |mut request: tonic::Request<()>| {
+        if let Some(header) = &header {
+            request
+                .metadata_mut()
+                .insert("authorization", header.clone());
+        }
+        Ok(request)
+    };
+    let mut reflection = ServerReflectionClient::with_interceptor(channel, with_token);
+    let request = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
+    let answered = match reflection
+        .server_reflection_info(tokio_stream::iter([request]))
+        .await
+    {
+        Ok(answers) => answers.into_inner().message().await.map(drop),
+        Err(status) => Err(status),
+    };
+    outcome(answered.map_err(ClientError::from))
+}
+
 async fn health_without_a_token(server: &Server, pki: &Pki) -> ServingStatus {
     let tls = tonic::transport::ClientTlsConfig::new()
         .ca_certificate(tonic::transport::Certificate::from_pem(&pki.ca_pem));
@@ -342,6 +390,23 @@ async fn every_token_gets_what_its_role_allows_and_a_revoked_one_is_refused_afte
             if got != expected {
                 failures.push(format!("{who}: {call:?} got {got:?}, not {expected:?}"));
             }
+        }
+    }
+    // Reflection follows `read`.
+    let reflection = [
+        (None, Outcome::Refused(Code::Unauthenticated)),
+        (Some(WRONG), Outcome::Refused(Code::Unauthenticated)),
+        (Some(NAVIGATE), Outcome::Refused(Code::PermissionDenied)),
+        (Some(WRITE), Outcome::Refused(Code::PermissionDenied)),
+        (Some(READ), Outcome::Allowed),
+        (Some(ADMIN), Outcome::Allowed),
+    ];
+    for (token, expected) in reflection {
+        let got = reflection_with(&server, &pki, token).await;
+        if got != expected {
+            failures.push(format!(
+                "reflection with {token:?}: {got:?}, not {expected:?}"
+            ));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
