@@ -162,7 +162,7 @@ fn target(id: u64, name: &str, x: f64, level: u64) -> Node {
 }
 
 /// Two targets, a level each, two poses per level, a feature, eight edges of every relation.
-fn scene() -> WriteBatch {
+pub(crate) fn scene() -> WriteBatch {
     let mut batch = WriteBatch::new("scene");
     batch
         .upsert_node(target(1, "building-1", 0.0, 2))
@@ -249,17 +249,35 @@ fn inverse(store: &Store, revision: u64) -> Result<WriteBatch, TestCaseError> {
     Ok(batch)
 }
 
-fn apply(store: &Store, batch: &WriteBatch) -> Result<(), TestCaseError> {
+/// How often each outcome came up, so that a run shows it reached past the first checks.
+type Outcomes = std::sync::Mutex<std::collections::BTreeMap<String, u64>>;
+
+fn count(outcomes: &Outcomes, outcome: &str) {
+    let mut outcomes = outcomes
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    *outcomes.entry(outcome.to_owned()).or_default() += 1;
+}
+
+/// The variant's name, from its Debug text.
+fn variant(error: &Error) -> String {
+    let text = format!("{error:?}");
+    text.split([' ', '(', '{']).next().unwrap_or_default().to_owned()
+}
+
+fn apply(store: &Store, batch: &WriteBatch, outcomes: &Outcomes) -> Result<(), TestCaseError> {
     let before = store.revision().map_err(fail)?;
     let stored = contents(store)?;
     match store.apply_unflushed(batch) {
         Err(error) => {
+            count(outcomes, &variant(&error));
             prop_assert!(is_refusal(&error), "not a refusal: {error:?}");
             prop_assert_eq!(store.revision().map_err(fail)?, before);
             prop_assert!(contents(store)? == stored, "a refused batch wrote");
         }
-        Ok(commit) if commit.revision == before => {}
+        Ok(commit) if commit.revision == before => count(outcomes, "unchanged"),
         Ok(commit) => {
+            count(outcomes, "committed");
             let undo = inverse(store, commit.revision)?;
             if let Err(error) = store.apply_unflushed(&undo) {
                 return Err(TestCaseError::fail(format!(
@@ -289,7 +307,11 @@ fn batch_validator_refuses_with_a_typed_error_and_writes_nothing() {
     let store = spade_migrations::open(dir.path()).expect("open store");
     store.apply(&scene()).expect("scene");
     let initial = store.counts().expect("counts");
-    run("batch", cases(DEFAULT_CASES), batch(), |batch| apply(&store, &batch));
+    let outcomes = Outcomes::default();
+    run("batch", cases(DEFAULT_CASES), batch(), |batch| {
+        apply(&store, &batch, &outcomes)
+    });
+    println!("fuzz batch outcomes: {outcomes:?}");
     assert_eq!(store.counts().expect("counts"), initial);
     let report = store.check_consistency().expect("check");
     assert!(report.is_consistent(), "{report:?}");

@@ -7,4 +7,5 @@ mod batch;
 mod goal;
 mod migration;
 mod snapshot;
+mod stored;
 mod wire;
