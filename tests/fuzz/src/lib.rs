@@ -133,9 +133,9 @@ pub fn run<S: Strategy>(
             );
             summary
         }
-        Err(TestError::Fail(reason, input)) => panic!(
-            "fuzz {target} (seed {seed:#x}) failed: {reason}\nminimal input: {input:#?}"
-        ),
+        Err(TestError::Fail(reason, input)) => {
+            panic!("fuzz {target} (seed {seed:#x}) failed: {reason}\nminimal input: {input:#?}")
+        }
         Err(TestError::Abort(reason)) => {
             panic!("fuzz {target} (seed {seed:#x}) aborted: {reason}")
         }

@@ -38,7 +38,7 @@ fn name() -> impl Strategy<Value = String> {
     ]
 }
 
-fn layer_fields() -> impl Strategy<Value = LayerFields> {
+fn layer_fields() -> BoxedStrategy<LayerFields> {
     prop_oneof![
         (
             prop_oneof![
@@ -56,9 +56,10 @@ fn layer_fields() -> impl Strategy<Value = LayerFields> {
         coordinate().prop_map(|yaw_rad| LayerFields::Pose { yaw_rad }),
         Just(LayerFields::Feature),
     ]
+    .boxed()
 }
 
-fn attr_value() -> impl Strategy<Value = AttrValue> {
+fn attr_value() -> BoxedStrategy<AttrValue> {
     prop_oneof![
         any::<bool>().prop_map(AttrValue::Bool),
         any::<i64>().prop_map(AttrValue::Int),
@@ -66,9 +67,10 @@ fn attr_value() -> impl Strategy<Value = AttrValue> {
         text().prop_map(AttrValue::Text),
         proptest::collection::vec(coordinate(), 0..4).prop_map(AttrValue::Vector),
     ]
+    .boxed()
 }
 
-pub(crate) fn node() -> impl Strategy<Value = Node> {
+pub(crate) fn node() -> BoxedStrategy<Node> {
     (
         node_id(),
         proptest::option::of(node_id()),
@@ -89,9 +91,10 @@ pub(crate) fn node() -> impl Strategy<Value = Node> {
                 attributes,
             },
         )
+        .boxed()
 }
 
-pub(crate) fn relation() -> impl Strategy<Value = Relation> {
+pub(crate) fn relation() -> BoxedStrategy<Relation> {
     let status = prop_oneof![
         Just(TraversalStatus::Traversable),
         Just(TraversalStatus::Blocked),
@@ -116,9 +119,10 @@ pub(crate) fn relation() -> impl Strategy<Value = Relation> {
                 distance
             }),
     ]
+    .boxed()
 }
 
-fn op() -> impl Strategy<Value = Op> {
+fn op() -> BoxedStrategy<Op> {
     prop_oneof![
         4 => node().prop_map(Op::UpsertNode),
         4 => (edge_id(), node_id(), node_id(), relation())
@@ -127,9 +131,10 @@ fn op() -> impl Strategy<Value = Op> {
             .prop_map(|(node_id, cascade)| Op::DeleteNode { node_id, cascade }),
         1 => edge_id().prop_map(|edge_id| Op::DeleteEdge { edge_id }),
     ]
+    .boxed()
 }
 
-fn batch() -> impl Strategy<Value = WriteBatch> {
+fn batch() -> BoxedStrategy<WriteBatch> {
     (
         prop_oneof![4 => Just("fuzz".to_owned()), 1 => text()],
         proptest::option::of(text()),
@@ -145,6 +150,7 @@ fn batch() -> impl Strategy<Value = WriteBatch> {
             }
             batch
         })
+        .boxed()
 }
 
 fn target(id: u64, name: &str, x: f64, level: u64) -> Node {
@@ -167,22 +173,88 @@ pub(crate) fn scene() -> WriteBatch {
     batch
         .upsert_node(target(1, "building-1", 0.0, 2))
         .upsert_node(Node::level(NodeId(2), NodeId(1), "level-0", 0, [0.0; 3]))
-        .upsert_node(Node::pose(NodeId(3), NodeId(2), "pose-0", [-5.0, 0.0, 1.5], 0.0))
-        .upsert_node(Node::pose(NodeId(4), NodeId(2), "pose-1", [5.0, 0.0, 1.5], 3.1))
-        .upsert_node(Node::feature(NodeId(5), NodeId(3), "window-0", "window", [-1.0, 0.0, 2.0]))
+        .upsert_node(Node::pose(
+            NodeId(3),
+            NodeId(2),
+            "pose-0",
+            [-5.0, 0.0, 1.5],
+            0.0,
+        ))
+        .upsert_node(Node::pose(
+            NodeId(4),
+            NodeId(2),
+            "pose-1",
+            [5.0, 0.0, 1.5],
+            3.1,
+        ))
+        .upsert_node(Node::feature(
+            NodeId(5),
+            NodeId(3),
+            "window-0",
+            "window",
+            [-1.0, 0.0, 2.0],
+        ))
         .upsert_node(target(6, "car-1", 40.0, 7))
-        .upsert_node(Node::level(NodeId(7), NodeId(6), "level-0", 0, [40.0, 0.0, 0.0]))
-        .upsert_node(Node::pose(NodeId(8), NodeId(7), "pose-0", [35.0, 0.0, 1.5], 0.0))
-        .upsert_node(Node::pose(NodeId(9), NodeId(7), "pose-1", [45.0, 0.0, 1.5], 0.0));
+        .upsert_node(Node::level(
+            NodeId(7),
+            NodeId(6),
+            "level-0",
+            0,
+            [40.0, 0.0, 0.0],
+        ))
+        .upsert_node(Node::pose(
+            NodeId(8),
+            NodeId(7),
+            "pose-0",
+            [35.0, 0.0, 1.5],
+            0.0,
+        ))
+        .upsert_node(Node::pose(
+            NodeId(9),
+            NodeId(7),
+            "pose-1",
+            [45.0, 0.0, 1.5],
+            0.0,
+        ));
     let edges = [
         (1, 1, 6, Relation::traversable(40.0)),
-        (2, 1, 6, Relation::Observational { confidence: 0.5, distance: 40.0 }),
+        (
+            2,
+            1,
+            6,
+            Relation::Observational {
+                confidence: 0.5,
+                distance: 40.0,
+            },
+        ),
         (3, 3, 4, Relation::traversable(10.0)),
-        (4, 3, 4, Relation::Symbolic { kind: SymbolicKind::Adjacent }),
+        (
+            4,
+            3,
+            4,
+            Relation::Symbolic {
+                kind: SymbolicKind::Adjacent,
+            },
+        ),
         (5, 4, 8, Relation::traversable(30.0)),
-        (6, 3, 5, Relation::Observational { confidence: 0.9, distance: 4.0 }),
+        (
+            6,
+            3,
+            5,
+            Relation::Observational {
+                confidence: 0.9,
+                distance: 4.0,
+            },
+        ),
         (7, 8, 9, Relation::traversable(10.0)),
-        (8, 1, 2, Relation::Symbolic { kind: SymbolicKind::ParentChild }),
+        (
+            8,
+            1,
+            2,
+            Relation::Symbolic {
+                kind: SymbolicKind::ParentChild,
+            },
+        ),
     ];
     for (id, src, dst, relation) in edges {
         batch.upsert_edge(Edge::new(EdgeId(id), NodeId(src), NodeId(dst), relation));
@@ -262,7 +334,10 @@ fn count(outcomes: &Outcomes, outcome: &str) {
 /// The variant's name, from its Debug text.
 fn variant(error: &Error) -> String {
     let text = format!("{error:?}");
-    text.split([' ', '(', '{']).next().unwrap_or_default().to_owned()
+    text.split([' ', '(', '{'])
+        .next()
+        .unwrap_or_default()
+        .to_owned()
 }
 
 fn apply(store: &Store, batch: &WriteBatch, outcomes: &Outcomes) -> Result<(), TestCaseError> {

@@ -8,7 +8,7 @@ use spade_fuzz::{DEFAULT_CASES, cases, run};
 use spade_model::NodeId;
 use spade_planner::{Goal, GoalParseError, MAX_GOAL_BYTES, parse_goal};
 
-fn token() -> impl Strategy<Value = String> {
+fn token() -> BoxedStrategy<String> {
     prop_oneof![
         3 => prop_oneof![
             Just("GoTo"), Just("goto"), Just("GOTO"), Just("Inspect"), Just("inspect"),
@@ -26,6 +26,7 @@ fn token() -> impl Strategy<Value = String> {
         1 => "\\PC{1,6}",
         1 => "[é漢🚀\u{300}]{1,4}",
     ]
+    .boxed()
 }
 
 fn blank() -> impl Strategy<Value = &'static str> {
@@ -40,18 +41,20 @@ fn blank() -> impl Strategy<Value = &'static str> {
     ]
 }
 
-fn soup() -> impl Strategy<Value = String> {
-    proptest::collection::vec((blank(), token()), 0..9).prop_map(|parts| {
-        parts
-            .into_iter()
-            .map(|(blank, token)| format!("{blank}{token}"))
-            .collect()
-    })
+fn soup() -> BoxedStrategy<String> {
+    proptest::collection::vec((blank(), token()), 0..9)
+        .prop_map(|parts| {
+            parts
+                .into_iter()
+                .map(|(blank, token)| format!("{blank}{token}"))
+                .collect()
+        })
+        .boxed()
 }
 
 /// A goal just under, at or over the limit, padded with a name of multi-byte characters so
 /// that the limit may fall inside one.
-fn long() -> impl Strategy<Value = String> {
+fn long() -> BoxedStrategy<String> {
     (
         prop_oneof![Just("GoTo "), Just("Inspect x in y of ")],
         prop_oneof![Just("a"), Just("é"), Just("漢"), Just("🚀")],
@@ -64,9 +67,10 @@ fn long() -> impl Strategy<Value = String> {
             }
             goal
         })
+        .boxed()
 }
 
-fn name() -> impl Strategy<Value = String> {
+fn name() -> BoxedStrategy<String> {
     prop_oneof![
         4 => "[A-Za-z0-9][A-Za-z0-9_-]{0,10}",
         1 => prop_oneof![Just("of"), Just("GOTO"), Just("In"), Just("#12"), Just("#")]
@@ -74,9 +78,10 @@ fn name() -> impl Strategy<Value = String> {
         1 => "[a-z]{1,4} [a-z]{1,4}",
         1 => "[^\"]{1,8}",
     ]
+    .boxed()
 }
 
-fn goal() -> impl Strategy<Value = Goal> {
+fn goal() -> BoxedStrategy<Goal> {
     prop_oneof![
         name().prop_map(|target| Goal::GoToTarget { target }),
         (name(), name()).prop_map(|(level, target)| Goal::GoToLevel { level, target }),
@@ -93,14 +98,21 @@ fn goal() -> impl Strategy<Value = Goal> {
             node_id: NodeId(id)
         }),
     ]
+    .boxed()
 }
 
 /// The error points into the input: a byte offset at most its length, the column of that
 /// place, a short echo of what was found.
 fn check_error(input: &str, error: &GoalParseError) -> Result<(), TestCaseError> {
-    prop_assert!(error.offset <= input.len(), "offset past the end: {error:?}");
+    prop_assert!(
+        error.offset <= input.len(),
+        "offset past the end: {error:?}"
+    );
     prop_assert!(!error.expected.is_empty());
-    prop_assert!(error.found.chars().count() <= 80, "echoes too much: {error:?}");
+    prop_assert!(
+        error.found.chars().count() <= 80,
+        "echoes too much: {error:?}"
+    );
     if input.len() <= MAX_GOAL_BYTES {
         prop_assert!(input.is_char_boundary(error.offset), "{error:?}");
         let column = input[..error.offset].chars().count() + 1;

@@ -42,17 +42,23 @@ fn v1_relation(relation: Relation) -> v1::Relation {
     }
 }
 
-fn v1_edge() -> impl Strategy<Value = v1::Edge> {
-    (edge_id(), node_id(), node_id(), relation()).prop_map(|(id, src, dst, relation)| v1::Edge {
-        id: v1::EdgeId(id.0),
-        src: v1::NodeId(src.0),
-        dst: v1::NodeId(dst.0),
-        relation: v1_relation(relation),
-    })
+fn v1_edge() -> BoxedStrategy<v1::Edge> {
+    (edge_id(), node_id(), node_id(), relation())
+        .prop_map(|(id, src, dst, relation)| v1::Edge {
+            id: v1::EdgeId(id.0),
+            src: v1::NodeId(src.0),
+            dst: v1::NodeId(dst.0),
+            relation: v1_relation(relation),
+        })
+        .boxed()
 }
 
-fn v2_change() -> impl Strategy<Value = v2::ChangeRecord> {
-    let node_change = (node_id(), proptest::option::of(node()), proptest::option::of(node()))
+fn v2_change() -> BoxedStrategy<v2::ChangeRecord> {
+    let node_change = (
+        node_id(),
+        proptest::option::of(node()),
+        proptest::option::of(node()),
+    )
         .prop_map(|(node_id, before, after)| spade_storage::NodeChange {
             node_id,
             before,
@@ -65,7 +71,8 @@ fn v2_change() -> impl Strategy<Value = v2::ChangeRecord> {
         .prop_map(|(edge_id, after)| spade_storage::EdgeChange {
             edge_id,
             before: None,
-            after: after.map(|(src, dst, relation)| spade_model::Edge::new(edge_id, src, dst, relation)),
+            after: after
+                .map(|(src, dst, relation)| spade_model::Edge::new(edge_id, src, dst, relation)),
         });
     (
         any::<u64>(),
@@ -84,6 +91,7 @@ fn v2_change() -> impl Strategy<Value = v2::ChangeRecord> {
                 edges,
             })
         })
+        .boxed()
 }
 
 #[derive(Debug, Clone)]
@@ -92,8 +100,12 @@ enum Old {
     Change(v2::ChangeRecord),
 }
 
-fn old() -> impl Strategy<Value = Old> {
-    prop_oneof![v1_edge().prop_map(Old::Edge), v2_change().prop_map(Old::Change)]
+fn old() -> BoxedStrategy<Old> {
+    prop_oneof![
+        v1_edge().prop_map(Old::Edge),
+        v2_change().prop_map(Old::Change)
+    ]
+    .boxed()
 }
 
 fn read_old(value: &Old, corruption: &Corruption) -> Result<(), TestCaseError> {
@@ -108,7 +120,10 @@ fn read_old(value: &Old, corruption: &Corruption) -> Result<(), TestCaseError> {
             }
             if undamaged {
                 let ends = result.map_err(TestCaseError::fail)?;
-                prop_assert_eq!((ends.id, ends.src.0, ends.dst.0), (edge.id.0, edge.src.0, edge.dst.0));
+                prop_assert_eq!(
+                    (ends.id, ends.src.0, ends.dst.0),
+                    (edge.id.0, edge.src.0, edge.dst.0)
+                );
             }
         }
         Old::Change(record) => {

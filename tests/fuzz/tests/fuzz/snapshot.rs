@@ -14,9 +14,10 @@ use spade_storage::{ChangeRecord, EdgeChange, Error, LayerSnapshot, NodeChange};
 
 use crate::batch::{edge_id, node, node_id, relation};
 
-fn edge() -> impl Strategy<Value = Edge> {
+fn edge() -> BoxedStrategy<Edge> {
     (edge_id(), node_id(), node_id(), relation())
         .prop_map(|(id, src, dst, relation)| Edge::new(id, src, dst, relation))
+        .boxed()
 }
 
 fn mode() -> impl Strategy<Value = TaskMode> {
@@ -28,7 +29,7 @@ fn mode() -> impl Strategy<Value = TaskMode> {
 }
 
 /// A graph as the store builds it, or arrays of any lengths (which the shape check refuses).
-fn graph() -> impl Strategy<Value = CsrGraph> {
+fn graph() -> BoxedStrategy<CsrGraph> {
     let built = (
         any::<u64>(),
         mode(),
@@ -47,7 +48,17 @@ fn graph() -> impl Strategy<Value = CsrGraph> {
         proptest::collection::vec(any::<u64>(), 0..6),
     )
         .prop_map(
-            |(revision, mode_code, node_ids, offsets, targets, weights, status, relations, edge_ids)| {
+            |(
+                revision,
+                mode_code,
+                node_ids,
+                offsets,
+                targets,
+                weights,
+                status,
+                relations,
+                edge_ids,
+            )| {
                 CsrGraph {
                     revision,
                     mode_code,
@@ -61,10 +72,10 @@ fn graph() -> impl Strategy<Value = CsrGraph> {
                 }
             },
         );
-    prop_oneof![4 => built, 1 => raw]
+    prop_oneof![4 => built, 1 => raw].boxed()
 }
 
-fn change_record() -> impl Strategy<Value = ChangeRecord> {
+fn change_record() -> BoxedStrategy<ChangeRecord> {
     let node_change = (
         node_id(),
         proptest::option::of(node()),
@@ -103,6 +114,7 @@ fn change_record() -> impl Strategy<Value = ChangeRecord> {
                 edges,
             },
         )
+        .boxed()
 }
 
 /// What is stored and read back.
@@ -114,13 +126,14 @@ enum Stored {
     Change(ChangeRecord),
 }
 
-fn stored() -> impl Strategy<Value = Stored> {
+fn stored() -> BoxedStrategy<Stored> {
     prop_oneof![
         4 => graph().prop_map(Stored::Snapshot),
         2 => node().prop_map(Stored::Node),
         2 => edge().prop_map(Stored::Edge),
         2 => change_record().prop_map(Stored::Change),
     ]
+    .boxed()
 }
 
 fn is_corrupt<T>(result: &Result<T, Error>) -> Result<(), TestCaseError> {

@@ -126,12 +126,13 @@ enum Damage {
     Removed,
 }
 
-fn damage() -> impl Strategy<Value = Damage> {
+fn damage() -> BoxedStrategy<Damage> {
     prop_oneof![
         6 => corruption().prop_map(Damage::Value),
         2 => corruption().prop_map(Damage::Key),
         1 => Just(Damage::Removed),
     ]
+    .boxed()
 }
 
 const GOALS: [&str; 6] = [
@@ -264,9 +265,12 @@ fn a_damaged_entry_is_read_and_planned_over_without_a_panic() {
     let entries = entries(&store);
     let count = entries.len();
     let strategy = (0..count, damage(), kind(), 0..GOALS.len());
-    run("stored", cases(DEFAULT_CASES), strategy, |(index, damage, kind, goal)| {
-        damaged(&store, &entries[index], &damage, kind, GOALS[goal])
-    });
+    run(
+        "stored",
+        cases(DEFAULT_CASES),
+        strategy,
+        |(index, damage, kind, goal)| damaged(&store, &entries[index], &damage, kind, GOALS[goal]),
+    );
     let report = store.check_consistency().expect("check");
     assert!(report.is_consistent(), "{report:?}");
 }

@@ -7,8 +7,8 @@
 //! not convert is a `WireError` naming a field under the request's path; one that converts
 //! reads back the same through model -> wire -> model.
 
-use prost::Message;
 use proptest::prelude::*;
+use prost::Message;
 use spade_fuzz::{Corruption, DEFAULT_CASES, cases, coordinate, corrupted, corruption, run, text};
 use spade_proto::convert::{
     aabb_from_wire, edge_from_wire, edge_to_wire, node_from_wire, node_to_wire,
@@ -29,7 +29,7 @@ fn vec3() -> impl Strategy<Value = v1::Vec3> {
     (coordinate(), coordinate(), coordinate()).prop_map(|(x, y, z)| v1::Vec3 { x, y, z })
 }
 
-fn attr_value() -> impl Strategy<Value = v1::AttrValue> {
+fn attr_value() -> BoxedStrategy<v1::AttrValue> {
     use v1::attr_value::Value;
     let value = prop_oneof![
         any::<bool>().prop_map(Value::BoolValue),
@@ -39,10 +39,12 @@ fn attr_value() -> impl Strategy<Value = v1::AttrValue> {
         proptest::collection::vec(coordinate(), 0..4)
             .prop_map(|values| Value::VectorValue(v1::DoubleList { values })),
     ];
-    proptest::option::weighted(0.9, value).prop_map(|value| v1::AttrValue { value })
+    proptest::option::weighted(0.9, value)
+        .prop_map(|value| v1::AttrValue { value })
+        .boxed()
 }
 
-fn node() -> impl Strategy<Value = v1::Node> {
+fn node() -> BoxedStrategy<v1::Node> {
     use v1::node::Fields;
     let fields = prop_oneof![
         (enum_value(), id()).prop_map(|(inspection, transition_level_id)| Fields::Target(
@@ -72,9 +74,10 @@ fn node() -> impl Strategy<Value = v1::Node> {
                 fields,
             },
         )
+        .boxed()
 }
 
-fn edge() -> impl Strategy<Value = v1::Edge> {
+fn edge() -> BoxedStrategy<v1::Edge> {
     use v1::edge::Relation;
     let relation = prop_oneof![
         (enum_value(), prop_oneof![Just(String::new()), text()])
@@ -88,17 +91,17 @@ fn edge() -> impl Strategy<Value = v1::Edge> {
             })
         }),
     ];
-    (id(), id(), id(), proptest::option::weighted(0.9, relation)).prop_map(
-        |(id, src_id, dst_id, relation)| v1::Edge {
+    (id(), id(), id(), proptest::option::weighted(0.9, relation))
+        .prop_map(|(id, src_id, dst_id, relation)| v1::Edge {
             id,
             src_id,
             dst_id,
             relation,
-        },
-    )
+        })
+        .boxed()
 }
 
-fn batch() -> impl Strategy<Value = v1::ApplyBatchRequest> {
+fn batch() -> BoxedStrategy<v1::ApplyBatchRequest> {
     use v1::batch_op::Op;
     let op = prop_oneof![
         4 => node().prop_map(Op::UpsertNode),
@@ -117,17 +120,19 @@ fn batch() -> impl Strategy<Value = v1::ApplyBatchRequest> {
             reason,
             ops: ops.into_iter().map(|op| v1::BatchOp { op }).collect(),
         })
+        .boxed()
 }
 
-fn aabb() -> impl Strategy<Value = v1::Aabb> {
+fn aabb() -> BoxedStrategy<v1::Aabb> {
     (
         proptest::option::weighted(0.9, vec3()),
         proptest::option::weighted(0.9, vec3()),
     )
         .prop_map(|(min, max)| v1::Aabb { min, max })
+        .boxed()
 }
 
-fn obstruction() -> impl Strategy<Value = v1::ObstructionReport> {
+fn obstruction() -> BoxedStrategy<v1::ObstructionReport> {
     use v1::obstruction_report::Obstruction;
     let obstruction = prop_oneof![
         aabb().prop_map(Obstruction::Box),
@@ -137,16 +142,19 @@ fn obstruction() -> impl Strategy<Value = v1::ObstructionReport> {
     ];
     proptest::option::weighted(0.9, obstruction)
         .prop_map(|obstruction| v1::ObstructionReport { obstruction })
+        .boxed()
 }
 
-fn scope() -> impl Strategy<Value = v1::Scope> {
+fn scope() -> BoxedStrategy<v1::Scope> {
     use v1::scope::Scope;
     let scope = prop_oneof![
         Just(Scope::GlobalGraph(v1::Global {})),
         id().prop_map(Scope::WithinId),
         (id(), id()).prop_map(|(a_id, b_id)| Scope::Between(v1::Between { a_id, b_id })),
     ];
-    proptest::option::weighted(0.9, scope).prop_map(|scope| v1::Scope { scope })
+    proptest::option::weighted(0.9, scope)
+        .prop_map(|scope| v1::Scope { scope })
+        .boxed()
 }
 
 /// One message of each kind a request carries that has a conversion.
@@ -159,7 +167,7 @@ enum Wire {
     Scope(v1::Scope),
 }
 
-fn wire() -> impl Strategy<Value = Wire> {
+fn wire() -> BoxedStrategy<Wire> {
     prop_oneof![
         6 => batch().prop_map(Wire::Batch),
         2 => obstruction().prop_map(Wire::Obstruction),
@@ -168,6 +176,7 @@ fn wire() -> impl Strategy<Value = Wire> {
         1 => aabb().prop_map(Wire::Box),
         1 => scope().prop_map(Wire::Scope),
     ]
+    .boxed()
 }
 
 /// A refusal names a field under `path`.
@@ -209,8 +218,8 @@ fn convert_batch(request: &v1::ApplyBatchRequest) -> Result<(), TestCaseError> {
                     prop_assert!(same(&back, &Ok(model)), "{back:?}");
                 }
             }
-            Some(Op::DeleteNodeId(_) | Op::DeleteNodeCascadeId(_) | Op::DeleteEdgeId(_))
-            | None => {}
+            Some(Op::DeleteNodeId(_) | Op::DeleteNodeCascadeId(_) | Op::DeleteEdgeId(_)) | None => {
+            }
         }
     }
     Ok(())
