@@ -82,12 +82,15 @@ pub fn run<S: Strategy>(
     test: impl Fn(S::Value) -> Result<(), TestCaseError>,
 ) -> RunSummary {
     let seed = seed();
-    let mut config = Config::default();
-    config.cases = cases;
-    config.rng_seed = RngSeed::Fixed(seed);
-    // Regressions live as named tests in the crates they belong to, not in persistence files.
-    config.failure_persistence = None;
-    config.max_shrink_time = 120_000;
+    let config = Config {
+        cases,
+        rng_seed: RngSeed::Fixed(seed),
+        // Regressions live as named tests in the crates they belong to, not in persistence
+        // files.
+        failure_persistence: None,
+        max_shrink_time: 120_000,
+        ..Config::default()
+    };
     let mut runner = TestRunner::new(config);
 
     let started = Instant::now();

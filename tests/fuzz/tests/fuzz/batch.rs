@@ -386,6 +386,9 @@ fn batch_validator_refuses_with_a_typed_error_and_writes_nothing() {
     run("batch", cases(DEFAULT_CASES), batch(), |batch| {
         apply(&store, &batch, &outcomes)
     });
+    let outcomes = outcomes
+        .into_inner()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     println!("fuzz batch outcomes: {outcomes:?}");
     assert_eq!(store.counts().expect("counts"), initial);
     let report = store.check_consistency().expect("check");
