@@ -145,11 +145,10 @@ fn is_corrupt<T>(result: &Result<T, Error>) -> Result<(), TestCaseError> {
 
 /// Every arc of every node, by plain indexing: panics if the shape check let a bad one by.
 fn walk(snapshot: &LayerSnapshot) -> Result<(), TestCaseError> {
-    let graph = snapshot
-        .graph()
-        .map_err(|error| TestCaseError::fail(format!("validated once, not twice: {error}")))?;
+    let graph = snapshot.graph().map_err(|error| {
+        TestCaseError::fail(format!("accepted, then refused on a second read: {error}"))
+    })?;
     let nodes = graph.node_ids.len();
-    let mut total = 0.0f64;
     for index in 0..nodes {
         let start = graph.offsets[index].to_native() as usize;
         let end = graph.offsets[index + 1].to_native() as usize;
@@ -157,12 +156,11 @@ fn walk(snapshot: &LayerSnapshot) -> Result<(), TestCaseError> {
             let head = graph.targets[arc].to_native() as usize;
             prop_assert!(head < nodes);
             let _ = graph.node_ids[head].to_native();
-            total += graph.weights[arc].to_native();
+            let _ = graph.weights[arc].to_native();
             let _ = (graph.status[arc], graph.relations[arc]);
             let _ = graph.edge_ids[arc].to_native();
         }
     }
-    let _ = total;
     let owned = rkyv::deserialize::<CsrGraph, rkyv::rancor::Error>(graph);
     prop_assert!(owned.is_ok(), "{owned:?}");
     Ok(())
