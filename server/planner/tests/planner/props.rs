@@ -296,6 +296,23 @@ proptest! {
         queries in prop::collection::vec((any::<usize>(), any::<u8>(), any::<usize>()), 3),
     ) {
         let (city, mut scene) = irregular_city(targets, seed, extra_edges);
+        if !city.nodes.iter().any(|node| node.layer() == Layer::Pose) {
+            // A city of targets without poses (one target may have none): there is nowhere
+            // to start, and every planner refuses alike.
+            let mut p = planners(&scene);
+            let goal = format!("GoTo #{}", city.nodes[0].id);
+            let start = [0.0, 0.0, 0.0, 0.0];
+            let options = PlanOptions::default();
+            let spade = p.spade.plan(&scene, start, &goal, &options);
+            for other in [&mut p.paper, &mut p.flat, &mut p.subsampled] {
+                let answer = other.plan(&scene, start, &goal, &options);
+                match (&spade, &answer) {
+                    (Err(a), Err(b)) => prop_assert!(same_failure(a, b), "{a} / {b}"),
+                    _ => prop_assert!(false, "a city without poses planned: {spade:?} / {answer:?}"),
+                }
+            }
+            return Ok(());
+        }
         block_some(&city, &mut scene, seed, blocked_per_mille);
         let mut p = planners(&scene);
         for (start_pick, kind, goal_pick) in queries {
