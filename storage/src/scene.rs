@@ -45,6 +45,20 @@ impl Store {
         Ok(self.apply(&self.status_batch(writes)?)?.revision)
     }
 
+    /// As [`Store::set_edge_statuses`], unless `deadline` has passed when the write is about to
+    /// commit: then nothing is written and the answer is `None` ([`Store::apply_before`]).
+    ///
+    /// # Errors
+    /// As [`Store::set_edge_statuses`].
+    pub fn set_edge_statuses_before(
+        &self,
+        writes: &[StatusWrite<'_>],
+        deadline: std::time::Instant,
+    ) -> Result<Option<u64>> {
+        let commit = self.apply_before(&self.status_batch(writes)?, deadline)?;
+        Ok(commit.map(|commit| commit.revision))
+    }
+
     /// As [`Store::set_edge_statuses`], but returns once the write is committed (every read
     /// sees it), before it is durable: [`Store::wait_flushed`] with the revision returned
     /// waits for that ([`Store::apply_unflushed`]).

@@ -41,7 +41,18 @@ impl Store {
     /// written. [`Error::Engine`] if the commit or the flush fails ([`Error::is_data_loss`]
     /// tells a corrupt file from an I/O failure).
     pub fn apply(&self, batch: &WriteBatch) -> Result<Commit> {
-        self.apply_with(batch, Flush::Now)
+        self.apply_committed(batch, Flush::Now)
+    }
+
+    /// As [`Store::apply`], unless `deadline` has passed when the batch is about to commit:
+    /// then nothing is written and the answer is `None`. The check is the last step before the
+    /// commit, under the writer lock, so a batch that waited for other writers or took long to
+    /// validate is not committed after its caller stopped waiting for it.
+    ///
+    /// # Errors
+    /// As [`Store::apply`].
+    pub fn apply_before(&self, batch: &WriteBatch, deadline: Instant) -> Result<Option<Commit>> {
+        self.apply_with(batch, Flush::Now, Some(deadline))
     }
 
     /// As [`Store::apply`], but returns once the batch is committed, before it is durable:
@@ -55,7 +66,7 @@ impl Store {
     /// # Errors
     /// As [`Store::apply`], but for the flush's, which [`Store::wait_flushed`] returns.
     pub fn apply_unflushed(&self, batch: &WriteBatch) -> Result<Commit> {
-        self.apply_with(batch, Flush::Background)
+        self.apply_committed(batch, Flush::Background)
     }
 
     /// Waits until the batch committed as `revision` by [`Store::apply_unflushed`] (and every
@@ -95,7 +106,20 @@ impl Store {
         Ok(())
     }
 
-    fn apply_with(&self, batch: &WriteBatch, flush: Flush) -> Result<Commit> {
+    /// [`Store::apply_with`] without a deadline, which always commits.
+    fn apply_committed(&self, batch: &WriteBatch, flush: Flush) -> Result<Commit> {
+        let commit = self.apply_with(batch, flush, None)?;
+        commit.ok_or_else(|| Error::Transaction {
+            reason: "a write without a deadline was not committed".to_owned(),
+        })
+    }
+
+    fn apply_with(
+        &self,
+        batch: &WriteBatch,
+        flush: Flush,
+        deadline: Option<Instant>,
+    ) -> Result<Option<Commit>> {
         if flush == Flush::Background {
             // Started before anything is committed, so that a thread refused fails the batch
             // rather than follow a commit already visible.
@@ -109,13 +133,20 @@ impl Store {
             // Nothing to write, but a retry after a failed flush lands here: make sure what the
             // caller sees as committed is durable before saying so.
             self.flush_records(current, flush)?;
-            return Ok(Commit {
+            return Ok(Some(Commit {
                 revision: current,
                 nodes_changed: 0,
                 edges_changed: 0,
-            });
+            }));
         };
         let prepared_at = Instant::now();
+        if deadline.is_some_and(|deadline| prepared_at >= deadline) {
+            tracing::debug!(
+                revision = current + 1,
+                "the batch's deadline passed: not committed"
+            );
+            return Ok(None);
+        }
         // Under the writer lock, so no other write can move these between here and the commit.
         let scopes_before = self.status_scopes_before(&prepared)?;
         self.commit_and_restamp(&prepared.writes)?;
@@ -141,11 +172,11 @@ impl Store {
             "committed batch"
         );
         debug_assert_eq!(self.counts().ok(), Some(prepared.counts));
-        Ok(Commit {
+        Ok(Some(Commit {
             revision: prepared.record.revision,
             nodes_changed: prepared.record.nodes.len(),
             edges_changed: prepared.record.edges.len(),
-        })
+        }))
     }
 
     /// The revision of each scope of a status-only batch's edges before it commits: which

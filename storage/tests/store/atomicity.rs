@@ -128,3 +128,21 @@ fn a_cascade_and_explicit_deletions_inside_it_commute() {
         assert_eq!((commit.nodes_changed, commit.edges_changed), (4, 4));
     }
 }
+
+#[test]
+fn a_batch_whose_deadline_passed_before_its_commit_writes_nothing() {
+    let (_dir, store) = open_temp();
+    let passed = std::time::Instant::now();
+    let late = store
+        .apply_before(&small_city(), passed)
+        .expect("a valid batch");
+    assert_eq!(late, None, "committed after its deadline");
+    assert_eq!(store.revision().expect("revision"), 0);
+
+    let soon = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let commit = store
+        .apply_before(&small_city(), soon)
+        .expect("a valid batch")
+        .expect("committed before its deadline");
+    assert_eq!(commit.revision, 1);
+}
