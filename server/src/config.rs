@@ -8,6 +8,8 @@
 //! [limits]
 //! max_batch_ops = 10000
 //! max_navigations = 64
+//! navigation_idle_timeout_ms = 60000
+//! max_inflight_bytes = 268435456
 //!
 //! [security]
 //! tls_cert = "/etc/spade/server.pem"
@@ -54,20 +56,46 @@ pub struct Limits {
     pub max_navigations: usize,
     /// The most points in one obstruction report.
     pub max_points_per_report: usize,
-    /// The largest obstacle box or region, metres along any axis (its voxels, at 0.2 m, are
-    /// filled one by one).
+    /// The largest obstacle box or region, metres along any axis.
     pub max_obstacle_extent_m: f64,
+    /// The most voxels (0.2 m) an obstacle report or cleared region may touch: those of its
+    /// bounds grown on every side by the robot's reach, which its collision checks may read.
+    /// What an obstacle costs follows them (a large robot reaches far), not the box alone.
+    pub max_obstacle_voxels: u64,
     /// The longest pose edge an obstacle report considers, metres: edges are found from the poses
     /// within this distance of the obstacle.
     pub max_pose_edge_m: f64,
-    /// The time a plan may take when the client set no deadline, milliseconds.
+    /// The time a plan or a write may take when the client set no deadline (`grpc-timeout`),
+    /// milliseconds. A write whose deadline passed before its commit is not committed.
     pub default_timeout_ms: u64,
+    /// The most work a plan's alternatives may ask for: Yen's k (`alternatives + 1`) times the
+    /// targets of the map, each Yen iteration being about a search of the target graph per
+    /// target of the route before it.
+    pub max_yen_work: u64,
+    /// The most nodes a radius query may find (`NodesWithinRadius` before its page is cut,
+    /// the poses near an obstacle report): each is found, sorted, and for an obstacle its
+    /// edges read.
+    pub max_radius_results: usize,
+    /// The most nodes a query may scan to fill one page (`FindByLayer`, `FindByClass`).
+    pub max_nodes_scanned: usize,
+    /// How long a navigation stream may go without a message from its client, milliseconds:
+    /// then it is closed (RESOURCE_EXHAUSTED) and its slot freed for another robot.
+    pub navigation_idle_timeout_ms: u64,
+    /// The most bytes of request messages in flight at once over all clients (batches and
+    /// obstacle reports, counted by their encoded size while they are converted and applied);
+    /// a request waits for room until its deadline. At least `max_message_bytes`.
+    pub max_inflight_bytes: usize,
     /// The most spade plans that run at once on the async workers that took them rather than
     /// on the blocking pool (two thread hand-offs fewer per plan). Unset: one fewer than the
     /// workers, and never more than that, so one worker always stays free for I/O; 0 sends
     /// every plan to the blocking pool.
     pub plans_on_workers: Option<usize>,
 }
+
+/// Voxels an obstacle report may touch by default: a 30 m box (the largest by default) for a
+/// robot of up to 10 m radius, each under 50 ms of CPU (`cargo bench -p spade-geometry --bench
+/// detour`, `obstacle/*`; BENCHMARKS.md).
+const DEFAULT_MAX_OBSTACLE_VOXELS: u64 = 20_000_000;
 
 impl Default for Limits {
     fn default() -> Limits {
@@ -78,8 +106,14 @@ impl Default for Limits {
             max_navigations: 64,
             max_points_per_report: 100_000,
             max_obstacle_extent_m: 30.0,
+            max_obstacle_voxels: DEFAULT_MAX_OBSTACLE_VOXELS,
             max_pose_edge_m: 60.0,
             default_timeout_ms: 30_000,
+            max_yen_work: 16_000,
+            max_radius_results: 100_000,
+            max_nodes_scanned: 1_000_000,
+            navigation_idle_timeout_ms: 60_000,
+            max_inflight_bytes: 256 * 1024 * 1024,
             plans_on_workers: None,
         }
     }
@@ -195,6 +229,23 @@ impl Limits {
         positive("max_navigations", as_u64(self.max_navigations))?;
         positive("max_points_per_report", as_u64(self.max_points_per_report))?;
         positive("default_timeout_ms", self.default_timeout_ms)?;
+        positive("max_obstacle_voxels", self.max_obstacle_voxels)?;
+        positive("max_yen_work", self.max_yen_work)?;
+        positive("max_radius_results", as_u64(self.max_radius_results))?;
+        positive("max_nodes_scanned", as_u64(self.max_nodes_scanned))?;
+        positive(
+            "navigation_idle_timeout_ms",
+            self.navigation_idle_timeout_ms,
+        )?;
+        if self.max_inflight_bytes < self.max_message_bytes {
+            return Err(ServerError::Config {
+                reason: format!(
+                    "limits.max_inflight_bytes ({}) must be at least limits.max_message_bytes \
+                     ({}): a message of the largest size must fit",
+                    self.max_inflight_bytes, self.max_message_bytes
+                ),
+            });
+        }
         for (name, value) in [
             ("max_obstacle_extent_m", self.max_obstacle_extent_m),
             ("max_pose_edge_m", self.max_pose_edge_m),
@@ -338,6 +389,53 @@ mod tests {
             .expect_err("a zero limit is refused")
             .to_string();
         assert!(error.contains("limits.max_navigations"), "{error}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn every_cost_limit_is_read_from_the_file_and_checked() {
+        let dir = std::env::temp_dir().join(format!("spade-config-cost-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("a folder");
+        let file = dir.join("limits.toml");
+        std::fs::write(
+            &file,
+            "[limits]\nmax_obstacle_voxels = 7\nmax_yen_work = 8\nmax_radius_results = 9\n\
+             max_nodes_scanned = 10\nnavigation_idle_timeout_ms = 11\n\
+             max_message_bytes = 12\nmax_inflight_bytes = 13\n",
+        )
+        .expect("written");
+        let limits = Config::load(Some(&file), Some(Path::new("db")), None)
+            .expect("loads")
+            .limits;
+        assert_eq!(
+            (
+                limits.max_obstacle_voxels,
+                limits.max_yen_work,
+                limits.max_radius_results,
+                limits.max_nodes_scanned,
+                limits.navigation_idle_timeout_ms,
+                limits.max_inflight_bytes,
+            ),
+            (7, 8, 9, 10, 11, 13)
+        );
+
+        for (name, text) in [
+            ("max_obstacle_voxels", "max_obstacle_voxels = 0"),
+            ("max_yen_work", "max_yen_work = 0"),
+            ("max_radius_results", "max_radius_results = 0"),
+            ("max_nodes_scanned", "max_nodes_scanned = 0"),
+            (
+                "navigation_idle_timeout_ms",
+                "navigation_idle_timeout_ms = 0",
+            ),
+            ("max_inflight_bytes", "max_inflight_bytes = 1024"),
+        ] {
+            std::fs::write(&file, format!("[limits]\n{text}\n")).expect("written");
+            let error = Config::load(Some(&file), Some(Path::new("db")), None)
+                .expect_err("refused")
+                .to_string();
+            assert!(error.contains(&format!("limits.{name}")), "{error}");
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

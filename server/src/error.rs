@@ -98,7 +98,7 @@ pub(crate) enum RpcError {
     /// A batch of more operations than the server takes: RESOURCE_EXHAUSTED.
     #[error(
         "spade.v1.ApplyBatchRequest.ops: {count} operations, more than this server's limit of \
-         {limit} per batch; split the batch"
+         {limit} per batch (limits.max_batch_ops); split the batch"
     )]
     TooManyOps {
         /// Operations in the batch.
@@ -107,7 +107,10 @@ pub(crate) enum RpcError {
         limit: usize,
     },
     /// A point cloud of more points than the server takes: RESOURCE_EXHAUSTED.
-    #[error("spade.v1.{message}.{field}: {count} points, more than this server's limit of {limit}")]
+    #[error(
+        "spade.v1.{message}.{field}: {count} points, more than this server's limit of {limit} \
+         (limits.max_points_per_report)"
+    )]
     TooManyPoints {
         /// The request message.
         message: &'static str,
@@ -121,7 +124,7 @@ pub(crate) enum RpcError {
     /// An obstacle or region larger than the server takes: RESOURCE_EXHAUSTED.
     #[error(
         "spade.v1.{message}.{field}: {extent_m} m along {axis}, more than this server's limit \
-         of {limit_m} m: report it in parts"
+         of {limit_m} m (limits.max_obstacle_extent_m): report it in parts"
     )]
     ObstacleTooLarge {
         /// The request message.
@@ -136,10 +139,64 @@ pub(crate) enum RpcError {
         limit_m: f64,
     },
     /// Every navigation slot is taken: RESOURCE_EXHAUSTED.
-    #[error("{limit} navigation streams are open, this server's limit: close one first")]
+    #[error(
+        "{limit} navigation streams are open, this server's limit (limits.max_navigations): close \
+         one first"
+    )]
     TooManyNavigations {
         /// [`crate::Limits::max_navigations`].
         limit: usize,
+    },
+    /// A request that would cost more than a limit of the server allows (voxels, Yen's work,
+    /// radius results, nodes scanned): RESOURCE_EXHAUSTED, naming the limit and its value.
+    #[error(
+        "spade.v1.{message}.{field}: {cost}, more than this server's limits.{limit} of {value}"
+    )]
+    OverLimit {
+        /// The request message.
+        message: &'static str,
+        /// The field the cost follows from.
+        field: &'static str,
+        /// What the request would cost, in the limit's unit (`20250000 voxels`).
+        cost: String,
+        /// The limit's name in [`crate::Limits`].
+        limit: &'static str,
+        /// Its value.
+        value: u64,
+    },
+    /// A request that does not fit in the memory budget for requests in flight, alone or
+    /// before its deadline: RESOURCE_EXHAUSTED, naming the budget.
+    #[error(
+        "spade.v1.{message}: {bytes} bytes do not fit in this server's limits.max_inflight_bytes \
+         of {budget} {why}"
+    )]
+    OverBudget {
+        /// The request message.
+        message: &'static str,
+        /// Its encoded size.
+        bytes: usize,
+        /// [`crate::Limits::max_inflight_bytes`].
+        budget: usize,
+        /// `alone`, or `before the deadline with the requests in flight`.
+        why: &'static str,
+    },
+    /// A navigation stream whose client sent nothing for too long: RESOURCE_EXHAUSTED.
+    #[error(
+        "no message on this navigation stream for {idle_ms} ms, this server's \
+         limits.navigation_idle_timeout_ms: the stream is closed and its slot freed"
+    )]
+    NavigationIdle {
+        /// [`crate::Limits::navigation_idle_timeout_ms`].
+        idle_ms: u64,
+    },
+    /// A write whose deadline passed before it was committed: DEADLINE_EXCEEDED; nothing was
+    /// written.
+    #[error("spade.v1.{message}: not committed, the deadline of {limit:?} passed first")]
+    WriteTimeout {
+        /// The request message.
+        message: &'static str,
+        /// The deadline.
+        limit: Duration,
     },
     /// A plan that did not finish within the call's deadline: DEADLINE_EXCEEDED, with a
     /// `PlanFailure` of reason TIMEOUT.
@@ -212,7 +269,11 @@ impl From<RpcError> for Status {
             RpcError::TooManyOps { .. }
             | RpcError::TooManyPoints { .. }
             | RpcError::ObstacleTooLarge { .. }
-            | RpcError::TooManyNavigations { .. } => (Code::ResourceExhausted, None),
+            | RpcError::TooManyNavigations { .. }
+            | RpcError::OverLimit { .. }
+            | RpcError::OverBudget { .. }
+            | RpcError::NavigationIdle { .. } => (Code::ResourceExhausted, None),
+            RpcError::WriteTimeout { .. } => (Code::DeadlineExceeded, None),
             RpcError::Timeout { .. } => {
                 let failure = v1::PlanFailure {
                     reason: v1::FailureReason::Timeout.into(),

@@ -51,6 +51,7 @@ use tonic::transport::server::TcpIncoming;
 
 pub mod auth;
 pub mod config;
+mod deadline;
 mod error;
 mod navigate;
 mod obstructions;
@@ -132,6 +133,13 @@ impl Services {
         Ok(Services::over(&Arc::new(state), stop))
     }
 
+    /// The most bytes of request messages held in the memory budget at once so far
+    /// ([`Limits::max_inflight_bytes`]), for tests that check the budget holds.
+    #[doc(hidden)]
+    pub fn peak_inflight_bytes(&self) -> usize {
+        self.scene_graph.state().peak_inflight_bytes()
+    }
+
     /// Ends the navigation streams, as shutdown does.
     #[doc(hidden)]
     pub fn shut_down(&self) {
@@ -206,9 +214,11 @@ pub async fn serve(
     auth::check_exposure(bound, &config.security)?;
     let mut builder = tonic::transport::Server::builder();
     if let Some(tls) = auth::tls_config(&config.security)? {
-        builder = builder.tls_config(tls).map_err(|error| ServerError::Config {
-            reason: format!("security.tls_cert / tls_key: {}", chain(&error)),
-        })?;
+        builder = builder
+            .tls_config(tls)
+            .map_err(|error| ServerError::Config {
+                reason: format!("security.tls_cert / tls_key: {}", chain(&error)),
+            })?;
     }
     let guard = auth::Guard::start(&config.security)?;
     let (stop, stopping) = watch::channel(false);

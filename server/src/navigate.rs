@@ -2,7 +2,9 @@
 //! goal). Each request is handled off the async executor; what it produced is sent in order:
 //! the new events, a route update when the route changed, feedback after a robot state, and a
 //! result when the goal ended. The task ends, and its session with it, when the client closes or
-//! drops its side, when the client stops reading, or when the server shuts down.
+//! drops its side, when the client stops reading, when the client sends nothing for
+//! [`Limits::navigation_idle_timeout_ms`](crate::Limits) (RESOURCE_EXHAUSTED: its slot is
+//! freed for another robot), or when the server shuts down.
 //!
 //! A route is sent as soon as it is planned, its status write committed but maybe not yet
 //! durable. A second task per stream ([`confirm_durable`]) waits for each such write on a
@@ -132,6 +134,8 @@ async fn run(
     let mut shutdown = state.shutdown.clone();
     let mut goal: Option<Goal> = None;
     let mut last_seq = 0;
+    let idle_ms = state.limits.navigation_idle_timeout_ms;
+    let idle = std::time::Duration::from_millis(idle_ms);
     loop {
         let message = tokio::select! {
             message = inbound.message() => message,
@@ -140,6 +144,12 @@ async fn run(
                 break;
             }
             () = outbox.closed() => break,
+            () = tokio::time::sleep(idle) => {
+                tracing::debug!(idle_ms, "navigation stream idle: closed");
+                // A client that reads nothing either is not waited for: the slot is freed.
+                let _ = outbox.try_send(Err(RpcError::NavigationIdle { idle_ms }.into()));
+                break;
+            }
         };
         let request = match message {
             Ok(Some(request)) => request,
@@ -179,8 +189,10 @@ async fn run(
         };
         goal = handled.goal;
         for message in handled.messages {
-            if outbox.send(Ok(message)).await.is_err() {
-                return;
+            // A client that stopped reading for as long as the idle timeout frees its slot.
+            match tokio::time::timeout(idle, outbox.send(Ok(message))).await {
+                Ok(Ok(())) => {}
+                Ok(Err(_)) | Err(_) => return,
             }
         }
         // After the answer that announced them: each `durable` follows its route.

@@ -8,7 +8,9 @@
 use std::collections::BTreeSet;
 use std::sync::Arc;
 
+use prost::Message;
 use spade_geometry::{MapConfig, OccupancyMap, Robot};
+use spade_model::read::StatusWrite;
 use spade_model::{EdgeId, Layer, Relation, TraversalStatus};
 use spade_proto::convert::{aabb_from_wire, points_from_wire, reason_from_wire, status_from_wire};
 use spade_proto::v1::{
@@ -18,7 +20,9 @@ use spade_storage::{STATUS_SESSION, WriteBatch};
 use tonic::{Request, Response, Status};
 
 use crate::blocking;
+use crate::deadline::Deadline;
 use crate::error::{InRequest, RpcError};
+use crate::scene_graph::radius_results_within;
 use crate::state::State;
 
 const DEFAULT_RADIUS_M: f64 = 0.3;
@@ -67,6 +71,15 @@ impl Shape {
     }
 }
 
+/// How far from its centre the robot can meet a voxel, metres.
+fn reach_m(robot: &Robot) -> f64 {
+    robot
+        .half_extents_m()
+        .iter()
+        .fold(0.0_f64, |a, b| a.max(*b))
+        + RESOLUTION_M
+}
+
 fn robot(radius_m: f64, message: &'static str) -> Result<Robot, RpcError> {
     let radius_m = if radius_m == 0.0 {
         DEFAULT_RADIUS_M
@@ -99,6 +112,30 @@ impl Obstacle {
         Ok(self)
     }
 
+    /// The obstacle, unless checking it for `robot` would touch more than `limit` voxels: those
+    /// of its bounds grown on every side by the robot's reach, which the collision checks of
+    /// the edges near it may read.
+    fn touching_at_most(self, robot: &Robot, limit: u64) -> Result<Obstacle, RpcError> {
+        let (min, max) = self.shape.bounds();
+        let reach = reach_m(robot);
+        // Finite and at most a few thousand a side: the extent and the radius are bounded.
+        let voxels = (0..3)
+            .map(|axis| ((max[axis] - min[axis] + 2.0 * reach) / RESOLUTION_M).ceil() as u64 + 1)
+            .fold(1_u64, u64::saturating_mul);
+        if voxels > limit {
+            return Err(RpcError::OverLimit {
+                message: self.message,
+                field: self.field,
+                cost: format!(
+                    "{voxels} voxels of {RESOLUTION_M} m within the robot's reach of {reach} m"
+                ),
+                limit: "max_obstacle_voxels",
+                value: limit,
+            });
+        }
+        Ok(self)
+    }
+
     /// What the geometric layer refused of it.
     fn refused(&self, source: spade_geometry::GeometryError) -> RpcError {
         RpcError::Geometry {
@@ -110,21 +147,18 @@ impl Obstacle {
 }
 
 /// The traversable pose edges near `shape` whose stretch the robot, swept along it, would
-/// collide with the shape; of status `wanted` only.
+/// collide with the shape; of status `wanted` only. Stops at the deadline.
 fn edges_meeting(
     state: &State,
     obstacle: &Obstacle,
     robot: &Robot,
+    deadline: Deadline,
     wanted: impl Fn(&TraversalStatus) -> bool,
 ) -> Result<Vec<spade_model::Edge>, RpcError> {
     let (min, max) = obstacle.shape.bounds();
     let centre = [0, 1, 2].map(|axis| 0.5 * (min[axis] + max[axis]));
     let half = [0, 1, 2].map(|axis| 0.5 * (max[axis] - min[axis]));
-    let reach = robot
-        .half_extents_m()
-        .iter()
-        .fold(0.0_f64, |a, b| a.max(*b))
-        + RESOLUTION_M;
+    let reach = reach_m(robot);
     let config = MapConfig {
         resolution_m: RESOLUTION_M,
         half_extents_m: half.map(|half| half + reach + 1.0),
@@ -139,10 +173,13 @@ fn edges_meeting(
     let index = state.index()?;
     let half_diagonal = half.iter().map(|half| half * half).sum::<f64>().sqrt();
     let radius = half_diagonal + state.limits.max_pose_edge_m;
-    let poses = index.nodes_within(centre, radius, Some(Layer::Pose), usize::MAX);
+    let most = state.limits.max_radius_results;
+    let poses = index.nodes_within(centre, radius, Some(Layer::Pose), most.saturating_add(1));
+    radius_results_within((obstacle.message, obstacle.field), poses.len(), most)?;
     let mut seen = BTreeSet::new();
     let mut meeting = Vec::new();
     for (pose, _) in poses {
+        deadline.check_write(obstacle.message)?;
         for edge_id in state.store.edges_of(pose)? {
             if !seen.insert(edge_id) {
                 continue;
@@ -171,12 +208,14 @@ fn edges_meeting(
     Ok(meeting)
 }
 
-/// Writes `status` on every edge in one batch; answers the revision and the ids, sorted.
+/// Writes `status` on every edge in one batch, unless the deadline passes first; answers the
+/// revision and the ids, sorted.
 fn write_statuses(
     state: &State,
     edges: Vec<spade_model::Edge>,
     status_to: TraversalStatus,
     reason: &str,
+    (deadline, message): (Deadline, &'static str),
 ) -> Result<v1::StatusChange, RpcError> {
     let mut batch = WriteBatch::new(STATUS_SESSION).with_reason(reason);
     let mut ids: Vec<EdgeId> = Vec::new();
@@ -188,7 +227,10 @@ fn write_statuses(
         batch.upsert_edge(edge);
     }
     ids.sort_unstable();
-    let commit = state.store.apply(&batch)?;
+    let commit = state
+        .store
+        .apply_before(&batch, deadline.at)?
+        .ok_or_else(|| deadline.write_timeout(message))?;
     Ok(v1::StatusChange {
         revision: commit.revision,
         edge_ids: ids.into_iter().map(|edge| edge.0).collect(),
@@ -243,6 +285,7 @@ impl Obstructions for ObstructionsService {
         request: Request<v1::SetEdgeStatusRequest>,
     ) -> Result<Response<v1::StatusChange>, Status> {
         const MESSAGE: &str = "SetEdgeStatusRequest";
+        let deadline = Deadline::of(&request, self.state.limits.default_timeout_ms);
         let request = request.into_inner();
         let status_to = status_from_wire(request.status, "status", None).in_request(MESSAGE)?;
         reason_from_wire(&request.reason, "reason").in_request(MESSAGE)?;
@@ -252,9 +295,15 @@ impl Obstructions for ObstructionsService {
         let change = blocking(move || {
             let _guard = guard;
             let before = state.store.revision()?;
+            let write = StatusWrite {
+                edge_id,
+                status: status_to,
+                reason: &request.reason,
+            };
             let revision = state
                 .store
-                .set_edge_status(edge_id, status_to, &request.reason)?;
+                .set_edge_statuses_before(&[write], deadline.at)?
+                .ok_or_else(|| deadline.write_timeout(MESSAGE))?;
             let changed = revision != before;
             Ok(v1::StatusChange {
                 revision,
@@ -269,11 +318,18 @@ impl Obstructions for ObstructionsService {
         &self,
         request: Request<v1::ReportObstacleRequest>,
     ) -> Result<Response<v1::StatusChange>, Status> {
-        let request = request.into_inner();
         let limits = &self.state.limits;
+        let deadline = Deadline::of(&request, limits.default_timeout_ms);
+        let bytes = request.get_ref().encoded_len();
+        let _held = self
+            .state
+            .hold_bytes("ReportObstacleRequest", bytes, deadline)
+            .await?;
+        let request = request.into_inner();
         let obstacle = obstacle_from_wire(&request.obstacle, limits.max_points_per_report)?
             .within(limits.max_obstacle_extent_m)?;
         let robot = robot(request.robot_radius_m, obstacle.message)?;
+        let obstacle = obstacle.touching_at_most(&robot, limits.max_obstacle_voxels)?;
         let reason = reason_from_wire(&request.reason, "reason")
             .in_request(obstacle.message)?
             .unwrap_or("obstacle reported")
@@ -282,10 +338,10 @@ impl Obstructions for ObstructionsService {
         let guard = state.write_guard();
         let change = blocking(move || {
             let _guard = guard;
-            let edges = edges_meeting(&state, &obstacle, &robot, |status| {
-                *status != TraversalStatus::Blocked
-            })?;
-            write_statuses(&state, edges, TraversalStatus::Blocked, &reason)
+            let blocked = |status: &TraversalStatus| *status != TraversalStatus::Blocked;
+            let edges = edges_meeting(&state, &obstacle, &robot, deadline, blocked)?;
+            let write = (deadline, obstacle.message);
+            write_statuses(&state, edges, TraversalStatus::Blocked, &reason, write)
         })
         .await?;
         Ok(Response::new(change))
@@ -296,6 +352,8 @@ impl Obstructions for ObstructionsService {
         request: Request<v1::ClearRegionRequest>,
     ) -> Result<Response<v1::StatusChange>, Status> {
         const MESSAGE: &str = "ClearRegionRequest";
+        let limits = &self.state.limits;
+        let deadline = Deadline::of(&request, limits.default_timeout_ms);
         let request = request.into_inner();
         let (min, max) = aabb_from_wire(&request.region, "region").in_request(MESSAGE)?;
         let region = Obstacle {
@@ -303,8 +361,9 @@ impl Obstructions for ObstructionsService {
             message: MESSAGE,
             field: "region",
         }
-        .within(self.state.limits.max_obstacle_extent_m)?;
+        .within(limits.max_obstacle_extent_m)?;
         let robot = robot(request.robot_radius_m, MESSAGE)?;
+        let region = region.touching_at_most(&robot, limits.max_obstacle_voxels)?;
         let reason = reason_from_wire(&request.reason, "reason")
             .in_request(MESSAGE)?
             .unwrap_or("region reported free")
@@ -313,10 +372,10 @@ impl Obstructions for ObstructionsService {
         let guard = state.write_guard();
         let change = blocking(move || {
             let _guard = guard;
-            let edges = edges_meeting(&state, &region, &robot, |status| {
-                *status == TraversalStatus::Blocked
-            })?;
-            write_statuses(&state, edges, TraversalStatus::Traversable, &reason)
+            let cleared = |status: &TraversalStatus| *status == TraversalStatus::Blocked;
+            let edges = edges_meeting(&state, &region, &robot, deadline, cleared)?;
+            let write = (deadline, MESSAGE);
+            write_statuses(&state, edges, TraversalStatus::Traversable, &reason, write)
         })
         .await?;
         Ok(Response::new(change))

@@ -2,7 +2,7 @@
 
 use std::pin::Pin;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use spade_planner::{PlanError, PlanOptions, Planner, PlannerKind};
 use spade_proto::convert::{planner_from_wire, robot_pose_from_wire, route_to_wire};
@@ -10,6 +10,7 @@ use spade_proto::v1::{self, planner_server::Planner as PlannerRpc};
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status, Streaming};
 
+use crate::deadline::Deadline;
 use crate::error::{InRequest, RpcError};
 use crate::state::State;
 use crate::{blocking, navigate};
@@ -39,33 +40,29 @@ pub(crate) fn options(max_distance_m: f64, alternatives: u32) -> PlanOptions {
     }
 }
 
-/// The time a call may take: the client's `grpc-timeout`, else the server's default.
-pub(crate) fn deadline<T>(request: &Request<T>, default_ms: u64) -> Duration {
-    request
-        .metadata()
-        .get("grpc-timeout")
-        .and_then(|value| value.to_str().ok())
-        .and_then(parse_grpc_timeout)
-        .unwrap_or(Duration::from_millis(default_ms))
-}
-
-/// `grpc-timeout` as the gRPC spec writes it: at most 8 digits and a unit (H, M, S, m, u, n).
-fn parse_grpc_timeout(text: &str) -> Option<Duration> {
-    let split = text.len().checked_sub(1)?;
-    let (digits, unit) = (text.get(..split)?, text.get(split..)?);
-    if digits.is_empty() || digits.len() > 8 {
-        return None;
+/// Refuses alternatives that would cost more than [`crate::Limits::max_yen_work`]: Yen's k
+/// (`alternatives + 1`) times the map's targets.
+///
+/// # Errors
+/// [`RpcError::OverLimit`]; the index's errors.
+fn yen_within(state: &State, alternatives: usize) -> Result<(), RpcError> {
+    if alternatives == 0 {
+        return Ok(());
     }
-    let value: u64 = digits.parse().ok()?;
-    Some(match unit {
-        "H" => Duration::from_secs(value.saturating_mul(3600)),
-        "M" => Duration::from_secs(value.saturating_mul(60)),
-        "S" => Duration::from_secs(value),
-        "m" => Duration::from_millis(value),
-        "u" => Duration::from_micros(value),
-        "n" => Duration::from_nanos(value),
-        _ => return None,
-    })
+    let targets = state.index()?.target_ids().len();
+    let k = alternatives.saturating_add(1);
+    let work = u64::try_from(k.saturating_mul(targets)).unwrap_or(u64::MAX);
+    let limit = state.limits.max_yen_work;
+    if work > limit {
+        return Err(RpcError::OverLimit {
+            message: "PlanRequest",
+            field: "alternatives",
+            cost: format!("{k} routes (Yen's k) x {targets} targets = {work}"),
+            limit: "max_yen_work",
+            value: limit,
+        });
+    }
+    Ok(())
 }
 
 /// Plans `goal` from `start` with the planner `take` answers, gives the planner back to `state`
@@ -96,7 +93,7 @@ impl PlannerRpc for PlannerService {
         request: Request<v1::PlanRequest>,
     ) -> Result<Response<v1::PlanResponse>, Status> {
         const MESSAGE: &str = "PlanRequest";
-        let limit = deadline(&request, self.state.limits.default_timeout_ms);
+        let limit = Deadline::of(&request, self.state.limits.default_timeout_ms).limit;
         let request = request.into_inner();
         let start = robot_pose_from_wire(&request.start, "start").in_request(MESSAGE)?;
         let kind = planner_from_wire(request.planner, "planner").in_request(MESSAGE)?;
@@ -135,6 +132,7 @@ impl PlannerRpc for PlannerService {
         }
         let state = self.state.clone();
         let work = blocking(move || {
+            yen_within(&state, options.alternatives)?;
             plan_with(
                 &state,
                 || state.planner(kind),
@@ -158,22 +156,5 @@ impl PlannerRpc for PlannerService {
     ) -> Result<Response<Self::NavigateStream>, Status> {
         let stream = navigate::open(self.state.clone(), request.into_inner())?;
         Ok(Response::new(Box::pin(stream)))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn grpc_timeouts_parse_as_the_spec_writes_them() {
-        assert_eq!(parse_grpc_timeout("100m"), Some(Duration::from_millis(100)));
-        assert_eq!(parse_grpc_timeout("2S"), Some(Duration::from_secs(2)));
-        assert_eq!(parse_grpc_timeout("1H"), Some(Duration::from_secs(3600)));
-        assert_eq!(parse_grpc_timeout("5u"), Some(Duration::from_micros(5)));
-        assert_eq!(parse_grpc_timeout("m"), None);
-        assert_eq!(parse_grpc_timeout("123456789S"), None);
-        assert_eq!(parse_grpc_timeout("10x"), None);
-        assert_eq!(parse_grpc_timeout(""), None);
     }
 }

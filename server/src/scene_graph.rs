@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use prost::Message;
 use spade_model::read::SceneRead;
 use spade_model::{EdgeId, Layer, NodeId, Scope};
 use spade_planner::{MapWarning, PlanError, change_warnings};
@@ -16,6 +17,7 @@ use spade_storage::{Error as StoreError, WriteBatch};
 use tonic::{Request, Response, Status};
 
 use crate::blocking;
+use crate::deadline::Deadline;
 use crate::error::{InRequest, RpcError};
 use crate::state::State;
 
@@ -32,6 +34,10 @@ pub struct SceneGraphService {
 impl SceneGraphService {
     pub(crate) fn new(state: Arc<State>) -> SceneGraphService {
         SceneGraphService { state }
+    }
+
+    pub(crate) fn state(&self) -> &State {
+        &self.state
     }
 }
 
@@ -100,6 +106,24 @@ fn batch_from_wire(
     Ok(batch)
 }
 
+/// Refuses a radius query that finds more than [`crate::Limits::max_radius_results`] nodes.
+pub(crate) fn radius_results_within(
+    (message, field): (&'static str, &'static str),
+    found: usize,
+    most: usize,
+) -> Result<(), RpcError> {
+    if found > most {
+        return Err(RpcError::OverLimit {
+            message,
+            field,
+            cost: format!("more than {most} nodes within the radius"),
+            limit: "max_radius_results",
+            value: u64::try_from(most).unwrap_or(u64::MAX),
+        });
+    }
+    Ok(())
+}
+
 fn changes_nodes(batch: &WriteBatch) -> bool {
     batch.ops().iter().any(|op| match op {
         spade_storage::Op::UpsertNode(_) | spade_storage::Op::DeleteNode { .. } => true,
@@ -120,14 +144,36 @@ fn node_list(store: &spade_storage::Store, ids: &[NodeId]) -> Result<v1::NodeLis
     })
 }
 
-/// A page of nodes in id order, from `after`, that `keep` accepts.
+/// Refuses a query that scans more than [`crate::Limits::max_nodes_scanned`] nodes.
+fn scanned_within(message: &'static str, scanned: usize, limit: usize) -> Result<(), RpcError> {
+    if scanned > limit {
+        return Err(RpcError::OverLimit {
+            message,
+            field: "after_id",
+            cost: format!("more than {limit} nodes scanned for one page"),
+            limit: "max_nodes_scanned",
+            value: u64::try_from(limit).unwrap_or(u64::MAX),
+        });
+    }
+    Ok(())
+}
+
+/// A page of nodes in id order, from `after`, that `keep` accepts, scanning at most
+/// `max_scanned` nodes: a full page whose scan for a next node reaches the limit is answered
+/// as if there were one (the next page may be empty), a page the limit cuts short is refused.
 fn page(
     nodes: impl Iterator<Item = Result<spade_model::Node, StoreError>>,
     limit: usize,
+    max_scanned: usize,
     keep: impl Fn(&spade_model::Node) -> bool,
-) -> Result<v1::NodeList, StoreError> {
+) -> Result<v1::NodeList, RpcError> {
     let mut list = v1::NodeList::default();
-    for node in nodes {
+    for (scanned, node) in nodes.enumerate() {
+        if scanned >= max_scanned && list.nodes.len() == limit {
+            list.next_after_id = list.nodes.last().map_or(0, |last| last.id);
+            break;
+        }
+        scanned_within("FindByLayerRequest", scanned + 1, max_scanned)?;
         let node = node?;
         if !keep(&node) {
             continue;
@@ -170,6 +216,10 @@ impl SceneGraph for SceneGraphService {
         &self,
         request: Request<v1::ApplyBatchRequest>,
     ) -> Result<Response<v1::ApplyBatchResponse>, Status> {
+        const MESSAGE: &str = "ApplyBatchRequest";
+        let deadline = Deadline::of(&request, self.state.limits.default_timeout_ms);
+        let bytes = request.get_ref().encoded_len();
+        let _held = self.state.hold_bytes(MESSAGE, bytes, deadline).await?;
         let batch = batch_from_wire(request.get_ref(), self.state.limits.max_batch_ops)?;
         let nodes = changes_nodes(&batch);
         let state = self.state.clone();
@@ -177,7 +227,10 @@ impl SceneGraph for SceneGraphService {
         let (commit, warnings) = blocking(move || {
             let _guard = guard;
             let before = state.store.revision()?;
-            let commit = state.store.apply(&batch)?;
+            let commit = state
+                .store
+                .apply_before(&batch, deadline.at)?
+                .ok_or_else(|| deadline.write_timeout(MESSAGE))?;
             if nodes && commit.nodes_changed > 0 {
                 state.nodes_changed();
             }
@@ -274,9 +327,10 @@ impl SceneGraph for SceneGraphService {
         let limit = page_size(request.limit, "FindByClassRequest")?;
         let state = self.state.clone();
         let list = blocking(move || {
-            let ids: Vec<NodeId> = state
-                .store
-                .nodes_by_class(&request.semantic_class)?
+            let class = state.store.nodes_by_class(&request.semantic_class)?;
+            let max_scanned = state.limits.max_nodes_scanned;
+            scanned_within("FindByClassRequest", class.len(), max_scanned)?;
+            let ids: Vec<NodeId> = class
                 .into_iter()
                 .filter(|node| node.0 > request.after_id)
                 .collect();
@@ -302,7 +356,8 @@ impl SceneGraph for SceneGraphService {
         let state = self.state.clone();
         let list = blocking(move || {
             let nodes = state.store.nodes_after(NodeId(request.after_id));
-            Ok(page(nodes, limit, |node| node.layer() == layer)?)
+            let max_scanned = state.limits.max_nodes_scanned;
+            page(nodes, limit, max_scanned, |node| node.layer() == layer)
         })
         .await?;
         Ok(Response::new(list))
@@ -331,8 +386,10 @@ impl SceneGraph for SceneGraphService {
         let state = self.state.clone();
         let list = blocking(move || {
             let index = state.index()?;
-            let hits = index.nodes_within(center, request.radius_m, layer, limit);
-            let ids: Vec<NodeId> = hits.into_iter().map(|(node, _)| node).collect();
+            let most = state.limits.max_radius_results;
+            let hits = index.nodes_within(center, request.radius_m, layer, most.saturating_add(1));
+            radius_results_within((MESSAGE, "radius_m"), hits.len(), most)?;
+            let ids: Vec<NodeId> = hits.into_iter().take(limit).map(|(node, _)| node).collect();
             Ok(node_list(&state.store, &ids)?)
         })
         .await?;

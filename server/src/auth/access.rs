@@ -63,7 +63,10 @@ pub const RPCS: &[(&str, Access)] = &[
         Access::Roles(&[Navigate, Write]),
     ),
     // Batches and status writes: write.
-    ("/spade.v1.Obstructions/SetEdgeStatus", Access::Roles(&[Write])),
+    (
+        "/spade.v1.Obstructions/SetEdgeStatus",
+        Access::Roles(&[Write]),
+    ),
     ("/spade.v1.SceneGraph/ApplyBatch", Access::Roles(&[Write])),
 ];
 

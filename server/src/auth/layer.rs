@@ -60,7 +60,9 @@ impl Gate {
         };
         let roles = self.tokens().roles_of(token);
         if roles.is_empty() {
-            return Err(Status::unauthenticated("the bearer token is not valid here"));
+            return Err(Status::unauthenticated(
+                "the bearer token is not valid here",
+            ));
         }
         if roles.contains(super::Role::Admin) || needed.iter().any(|role| roles.contains(*role)) {
             return Ok(());
@@ -212,18 +214,26 @@ mod tests {
         let plan = "/spade.v1.Planner/Plan";
         let batch = "/spade.v1.SceneGraph/ApplyBatch";
         assert!(gate.check(health, &http::HeaderMap::new()).is_ok());
-        let none = gate.check(plan, &http::HeaderMap::new()).expect_err("no token");
+        let none = gate
+            .check(plan, &http::HeaderMap::new())
+            .expect_err("no token");
         assert_eq!(none.code(), tonic::Code::Unauthenticated);
         let wrong = gate
             .check(plan, &headers("Bearer reader-token-9999999999"))
             .expect_err("a wrong token");
         assert_eq!(wrong.code(), tonic::Code::Unauthenticated);
-        assert!(gate.check(plan, &headers(&format!("bearer {READER}"))).is_ok());
+        assert!(
+            gate.check(plan, &headers(&format!("bearer {READER}")))
+                .is_ok()
+        );
         let denied = gate
             .check(batch, &headers(&format!("Bearer {READER}")))
             .expect_err("a reader cannot write");
         assert_eq!(denied.code(), tonic::Code::PermissionDenied);
-        assert!(denied.message().contains("needs one of write, admin"), "{denied:?}");
+        assert!(
+            denied.message().contains("needs one of write, admin"),
+            "{denied:?}"
+        );
         assert!(!denied.message().contains(READER));
         let basic = gate
             .check(plan, &headers(&format!("Basic {READER}")))

@@ -77,7 +77,9 @@ impl Roles {
 
     /// The roles in the set, in [`Role::ALL`] order.
     pub fn iter(self) -> impl Iterator<Item = Role> {
-        Role::ALL.into_iter().filter(move |role| self.contains(*role))
+        Role::ALL
+            .into_iter()
+            .filter(move |role| self.contains(*role))
     }
 }
 
@@ -180,9 +182,7 @@ mod tests {
 
     #[test]
     fn each_token_has_the_roles_of_its_lines() {
-        let text = format!(
-            "# comment\n\nread {READER}\n  write   {WRITER}  \nread {WRITER}\n"
-        );
+        let text = format!("# comment\n\nread {READER}\n  write   {WRITER}  \nread {WRITER}\n");
         let tokens = Tokens::parse(&text).expect("parses");
         assert_eq!(tokens.len(), 2);
         assert_eq!(

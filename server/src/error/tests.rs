@@ -115,7 +115,7 @@ fn covers<T>(samples: &[T], position: impl Fn(&T) -> usize, count: usize) -> Res
     }
 }
 
-const RPC_VARIANTS: usize = 14;
+const RPC_VARIANTS: usize = 18;
 
 fn rpc_position(error: &RpcError) -> usize {
     match error {
@@ -133,6 +133,10 @@ fn rpc_position(error: &RpcError) -> usize {
         RpcError::Store(_) => 11,
         RpcError::Plan(_) => 12,
         RpcError::Task(_) => 13,
+        RpcError::OverLimit { .. } => 14,
+        RpcError::OverBudget { .. } => 15,
+        RpcError::NavigationIdle { .. } => 16,
+        RpcError::WriteTimeout { .. } => 17,
     }
 }
 
@@ -388,7 +392,42 @@ async fn rpc_samples() -> Vec<Sample> {
         sample(
             RpcError::TooManyNavigations { limit: 2 },
             Code::ResourceExhausted,
-            "2 navigation streams",
+            "2 navigation streams are open, this server's limit (limits.max_navigations)",
+        ),
+        sample(
+            RpcError::OverLimit {
+                message: "ReportObstacleRequest",
+                field: "robot_radius_m",
+                cost: "27000000 voxels".to_owned(),
+                limit: "max_obstacle_voxels",
+                value: 20_000_000,
+            },
+            Code::ResourceExhausted,
+            "ReportObstacleRequest.robot_radius_m: 27000000 voxels, more than this server's \
+             limits.max_obstacle_voxels of 20000000",
+        ),
+        sample(
+            RpcError::OverBudget {
+                message: "ApplyBatchRequest",
+                bytes: 300,
+                budget: 200,
+                why: "alone",
+            },
+            Code::ResourceExhausted,
+            "300 bytes do not fit in this server's limits.max_inflight_bytes of 200 alone",
+        ),
+        sample(
+            RpcError::NavigationIdle { idle_ms: 50 },
+            Code::ResourceExhausted,
+            "for 50 ms, this server's limits.navigation_idle_timeout_ms",
+        ),
+        sample(
+            RpcError::WriteTimeout {
+                message: "ApplyBatchRequest",
+                limit: Duration::from_millis(7),
+            },
+            Code::DeadlineExceeded,
+            "ApplyBatchRequest: not committed, the deadline of 7ms passed first",
         ),
         Sample {
             reason: Some(v1::FailureReason::Timeout),

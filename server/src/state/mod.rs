@@ -3,8 +3,10 @@
 //! ([`overlay_cache`]); the planners kept between plans
 //! ([`planners`]); the slots of plans on the async workers ([`inline_plans`]); the writes in
 //! flight that shutdown waits for ([`writes`]); the navigation streams open ([`navigations`]);
-//! and the store as the planner's scene ([`scene`]).
+//! the memory budget for requests in flight ([`budget`]); and the store as the planner's scene
+//! ([`scene`]).
 
+mod budget;
 mod index_cache;
 mod inline_plans;
 mod navigations;
@@ -20,8 +22,12 @@ use spade_storage::Store;
 use tokio::sync::{SemaphorePermit, watch};
 
 use crate::config::Limits;
+use crate::deadline::Deadline;
+use crate::error::RpcError;
 use crate::overlay::{load_or_build_overlay, save_overlay};
 use crate::pose_index::load_or_build_index;
+use budget::Budget;
+pub(crate) use budget::BudgetHold;
 use index_cache::IndexCache;
 use inline_plans::InlinePlans;
 pub(crate) use navigations::NavigationSlot;
@@ -42,6 +48,7 @@ pub(crate) struct State {
     inline_plans: InlinePlans,
     writes: Writes,
     navigations: Navigations,
+    budget: Budget,
     /// Turns true when the server starts shutting down: navigation streams end.
     pub shutdown: watch::Receiver<bool>,
 }
@@ -69,6 +76,7 @@ impl State {
             "overlay ready"
         );
         let navigations = Navigations::new(limits.max_navigations);
+        let budget = Budget::new(limits.max_inflight_bytes);
         Ok(State {
             store,
             limits,
@@ -78,6 +86,7 @@ impl State {
             inline_plans: InlinePlans::new(inline_plans),
             writes: Writes::default(),
             navigations,
+            budget,
             shutdown,
         })
     }
@@ -181,6 +190,25 @@ impl State {
     /// The most navigation streams open at once.
     pub fn navigations_limit(&self) -> usize {
         self.navigations.limit()
+    }
+
+    /// Holds `bytes` of [`Limits::max_inflight_bytes`] for a request `message` until the hold
+    /// drops, waiting for room until `deadline`.
+    ///
+    /// # Errors
+    /// [`RpcError::OverBudget`] when they do not fit, alone or in time.
+    pub async fn hold_bytes(
+        &self,
+        message: &'static str,
+        bytes: usize,
+        deadline: Deadline,
+    ) -> Result<BudgetHold, RpcError> {
+        self.budget.hold(message, bytes, deadline.at).await
+    }
+
+    /// The most bytes of requests held in the budget at once so far.
+    pub fn peak_inflight_bytes(&self) -> usize {
+        self.budget.peak_bytes()
     }
 }
 

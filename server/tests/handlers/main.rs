@@ -1,6 +1,7 @@
 //! The handlers without the network: each `spade.v1` service called directly over a city in a
 //! temporary store, every rpc at least once answered and once refused.
 
+mod limits;
 mod obstructions;
 mod planner;
 mod scene_graph;

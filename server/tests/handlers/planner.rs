@@ -254,3 +254,50 @@ async fn navigate_refuses_a_stream_over_the_limit_and_ends_streams_on_shutdown()
         status.message()
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn navigate_closes_idle_streams_and_serves_a_new_navigation_in_their_slots() {
+    let fixture = Fixture::with_limits(Limits {
+        max_navigations: 2,
+        navigation_idle_timeout_ms: 200,
+        ..Limits::default()
+    });
+    let mut idle = Vec::new();
+    for _ in 0..2 {
+        idle.push(Navigator::open(&fixture).await.expect("a stream"));
+    }
+    let Err(status) = Navigator::open(&fixture).await else {
+        panic!("a third stream over the limit of two");
+    };
+    assert_eq!(status.code(), Code::ResourceExhausted);
+    for navigator in &mut idle {
+        let ended = navigator.responses.next().await.expect("a last message");
+        let status = ended.expect_err("the stream ends with a status");
+        assert_eq!(status.code(), Code::ResourceExhausted);
+        assert!(
+            status
+                .message()
+                .contains("for 200 ms, this server's limits.navigation_idle_timeout_ms"),
+            "{}",
+            status.message()
+        );
+    }
+    // The slots are freed as the streams' tasks end, just after their last message.
+    let mut navigator = None;
+    for _ in 0..100 {
+        if let Ok(open) = Navigator::open(&fixture).await {
+            navigator = Some(open);
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+    let mut navigator = navigator.expect("a slot freed by the idle timeout");
+    let last = &fixture.targets()[3].name;
+    let started = navigator
+        .exchange(goal(&fixture, &format!("GoTo {last}")))
+        .await;
+    assert!(
+        matches!(started.last(), Some(Out::Feedback(_))),
+        "{started:?}"
+    );
+}
