@@ -1,6 +1,7 @@
 //! End-to-end tests: a real server on `127.0.0.1:0`, real clients over loopback TCP.
 
 mod bad_input;
+mod limits;
 mod navigate;
 mod service;
 mod support;
