@@ -431,3 +431,70 @@ async fn forty_concurrent_15_mb_batches_stay_within_the_memory_budget() {
     // 50 nodes of 37,500 reals: 15 MB a batch, a budget of 16 of them (240 MB).
     concurrent_batches_stay_within_the_budget(37_500, 16).await;
 }
+
+/// The CPU time this process has used, all its threads: `utime + stime` of `/proc/self/stat`,
+/// in clock ticks of 10 ms (Linux's `USER_HZ`).
+fn process_cpu_ms() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").expect("/proc/self/stat");
+    // After the command's name in parentheses: state is field 3, utime 14 and stime 15.
+    let after = stat.rsplit_once(')').map_or("", |(_, rest)| rest);
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    let ticks: u64 = [11, 12]
+        .iter()
+        .map(|at| fields[*at].parse::<u64>().expect("a tick count"))
+        .sum();
+    ticks as f64 * 10.0
+}
+
+/// Issue 15's obstacle reports, a 30 m box over a city's streets by robot radius, each under
+/// 50 ms of server CPU: `cargo test --release -p spade-server --test handlers -- --ignored
+/// obstacle_reports_cost` (the figures are printed; the bound is asserted in release builds).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "a timing: run in release (cargo test --release ... -- --ignored)"]
+async fn obstacle_reports_cost_under_50_ms_of_cpu_at_every_radius() {
+    const RUNS: u32 = 10;
+    let fixture = Fixture::of_city(100, Limits::default());
+    let service = &fixture.services.obstructions;
+    // Centred on a pose of the first target: the streets around it pass through the box.
+    let start = fixture.start_at(fixture.targets()[0]).position;
+    let centre = start.map_or([0.0; 3], |at| [at.x, at.y, at.z]);
+    let box_30m = || around(centre, 15.0);
+    // 11.5 m: the largest radius the default max_obstacle_voxels takes with a 30 m box.
+    for radius_m in [0.3, 2.0, 5.0, 10.0, 11.5] {
+        let mut total_ms = 0.0;
+        let mut blocked = 0;
+        for _ in 0..RUNS {
+            let before = process_cpu_ms();
+            let change = answer(
+                service.report_obstacle(report(box_30m(), radius_m)).await,
+                "a 30 m box",
+            );
+            total_ms += process_cpu_ms() - before;
+            blocked = change.edge_ids.len();
+            let region = match box_30m() {
+                Some(Obstacle::Box(aabb)) => Some(aabb),
+                Some(Obstacle::Points(_)) | None => None,
+            };
+            answer(
+                service
+                    .clear_region(Request::new(v1::ClearRegionRequest {
+                        region,
+                        robot_radius_m: radius_m,
+                        reason: String::new(),
+                    }))
+                    .await,
+                "cleared for the next run",
+            );
+        }
+        let mean_ms = total_ms / f64::from(RUNS);
+        println!("30 m box, robot radius {radius_m} m: {mean_ms:.1} ms of CPU, {blocked} edges");
+        if !cfg!(debug_assertions) {
+            assert!(mean_ms < 50.0, "radius {radius_m} m: {mean_ms} ms");
+        }
+    }
+    refused(
+        service.report_obstacle(report(box_30m(), 12.0)).await,
+        Code::ResourceExhausted,
+        "limits.max_obstacle_voxels",
+    );
+}

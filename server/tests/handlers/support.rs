@@ -25,10 +25,15 @@ impl Fixture {
 
     /// The services with `limits`.
     pub fn with_limits(limits: Limits) -> Fixture {
+        Fixture::of_city(4, limits)
+    }
+
+    /// The services with `limits` over a city of `targets` targets.
+    pub fn of_city(targets: usize, limits: Limits) -> Fixture {
         let db = tempfile::tempdir().expect("a temporary folder");
         let store = spade_migrations::open(db.path()).expect("a new store");
         let city = City::generate(&CityConfig {
-            targets: 4,
+            targets,
             seed: 3,
             extra_edges: 1,
         });
