@@ -118,7 +118,15 @@ async fn a_batch_whose_client_deadline_passes_first_is_never_committed() {
         .apply_batch(request)
         .await
         .expect_err("the deadline passes first");
-    assert_eq!(status.code(), tonic::Code::DeadlineExceeded, "{status:?}");
+    // tonic's server answers a call it dropped at its `grpc-timeout` CANCELLED ("Timeout
+    // expired"); the client's own timer, DEADLINE_EXCEEDED. Either way the client was told no.
+    assert!(
+        matches!(
+            status.code(),
+            tonic::Code::DeadlineExceeded | tonic::Code::Cancelled
+        ),
+        "{status:?}"
+    );
 
     // Whatever the server was doing when the client gave up, it does not commit it later.
     tokio::time::sleep(Duration::from_millis(500)).await;
