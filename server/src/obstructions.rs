@@ -80,6 +80,16 @@ fn reach_m(robot: &Robot) -> f64 {
         + RESOLUTION_M
 }
 
+/// Whether a robot of `reach_m` swept along `stretch` may meet a voxel of the box `[min, max]`:
+/// their boxes overlap, the box grown by a voxel for the voxels its faces cut.
+fn may_meet(stretch: [[f64; 3]; 2], (min, max): ([f64; 3], [f64; 3]), reach_m: f64) -> bool {
+    let [from, to] = stretch;
+    let grow = reach_m + RESOLUTION_M;
+    (0..3).all(|axis| {
+        from[axis].min(to[axis]) - grow <= max[axis] && from[axis].max(to[axis]) + grow >= min[axis]
+    })
+}
+
 fn robot(radius_m: f64, message: &'static str) -> Result<Robot, RpcError> {
     let radius_m = if radius_m == 0.0 {
         DEFAULT_RADIUS_M
@@ -194,7 +204,10 @@ fn edges_meeting(
             let (Some(src), Some(dst)) = ends else {
                 continue;
             };
-            if !wanted(status) {
+            // The map holds only the obstacle: a stretch whose swept box stays clear of it
+            // needs no check (most edges near a large obstacle, and the costliest to check
+            // for a large robot).
+            if !wanted(status) || !may_meet([src.position, dst.position], (min, max), reach) {
                 continue;
             }
             let check = map
