@@ -93,8 +93,8 @@ pub struct Limits {
 }
 
 /// Voxels an obstacle report may touch by default: a 30 m box (the largest by default) for a
-/// robot of up to 10 m radius, each under 50 ms of CPU (`cargo bench -p spade-geometry --bench
-/// detour`, `obstacle/*`; BENCHMARKS.md).
+/// robot of up to about 11.5 m radius. What its checks read grows with the cube of the robot's
+/// reach: the handler test `obstacle_reports_cost_under_50_ms_of_cpu_at_every_radius` times it.
 const DEFAULT_MAX_OBSTACLE_VOXELS: u64 = 20_000_000;
 
 impl Default for Limits {
