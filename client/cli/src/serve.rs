@@ -13,7 +13,8 @@ use crate::remote::block_on;
 pub const TOKENS_VAR: &str = "SPADE_TOKENS";
 
 /// Puts the command line's TLS and token flags over the config file's `[security]`, and the
-/// tokens of [`TOKENS_VAR`] when neither names a tokens file.
+/// tokens of [`TOKENS_VAR`] if it is set (tokens both from a file and from [`TOKENS_VAR`] are
+/// refused by [`spade_server::Security::validate`]).
 fn apply(flags: &ServeSecurity, security: &mut spade_server::Security) {
     if let Some(cert) = &flags.tls_cert {
         security.tls_cert = Some(cert.clone());
@@ -66,11 +67,17 @@ pub fn serve(
         } else {
             "no authentication"
         };
+        let db = config.db.clone();
+        let server = spade_server::Server::open(config)
+            .await
+            .context("the server failed")?;
+        // Only now: a client (or a supervisor) that waits for this line finds the store open.
         eprintln!(
             "spade: serving {} on {local} ({scheme}, {tokens}; SIGINT or SIGTERM stops it)",
-            config.db.display()
+            db.display()
         );
-        spade_server::serve(config, listener, shutdown_signal())
+        server
+            .serve(listener, shutdown_signal())
             .await
             .context("the server failed")?;
         eprintln!("spade: stopped; the store is flushed");
