@@ -53,6 +53,7 @@ use tonic::transport::server::TcpIncoming;
 
 pub mod auth;
 pub mod config;
+mod deadline;
 mod error;
 mod navigate;
 mod obstructions;
@@ -132,6 +133,13 @@ impl Services {
         let inline_plans = inline_plans(&limits);
         let state = state::State::new(store, limits, stopping, inline_plans)?;
         Ok(Services::over(&Arc::new(state), stop))
+    }
+
+    /// The most bytes of request messages held in the memory budget at once so far
+    /// ([`Limits::max_inflight_bytes`]), for tests that check the budget holds.
+    #[doc(hidden)]
+    pub fn peak_inflight_bytes(&self) -> usize {
+        self.scene_graph.state().peak_inflight_bytes()
     }
 
     /// Ends the navigation streams, as shutdown does.

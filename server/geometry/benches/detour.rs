@@ -10,8 +10,9 @@
 //!   outcome it measures, so a faster search that finds another answer fails here first.
 //! * `obstacle/*`: a `ReportObstacle` of a 30 m box as the server runs it: a map sized to the
 //!   box and the robot, the box voxelised, then every pose edge of a 10 m street grid over it
-//!   checked with a capsule of radius 0.3 m, 2 m, 5 m, 10 m and 49.9 m (the largest the server
-//!   accepts).
+//!   checked with a capsule of radius 0.3 m, 2 m, 5 m, 10 m and 49.9 m (the largest robot the
+//!   geometric layer takes; the server's default `max_obstacle_voxels` refuses it with a 30 m
+//!   box, and takes it up to about 11.5 m).
 
 use std::hint::black_box;
 use std::time::Duration;

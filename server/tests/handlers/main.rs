@@ -2,6 +2,7 @@
 //! temporary store, every rpc at least once answered and once refused.
 
 mod cache_lineage;
+mod limits;
 mod obstructions;
 mod planner;
 mod scene_graph;

@@ -2,6 +2,7 @@
 
 mod bad_input;
 mod grpcurl;
+mod limits;
 mod navigate;
 mod security;
 mod service;
