@@ -407,7 +407,13 @@ async fn concurrent_batches_stay_within_the_budget(batch_floats: usize, budget_b
     );
     assert!(peak >= batch_bytes, "the batches were counted: {peak}");
 
-    let alone = targets_batch(&fixture, first + BATCHES * NODES, NODES, batch_floats * 10);
+    // One batch larger than the whole budget, whatever the budget's size.
+    let alone = targets_batch(
+        &fixture,
+        first + BATCHES * NODES,
+        NODES,
+        batch_floats * (budget_batches + 1),
+    );
     refused(
         fixture
             .services
