@@ -182,6 +182,39 @@ pub struct Route {
 }
 
 impl Route {
+    /// A segment route into the next target `to_target` (incomplete: no global route), arriving
+    /// at `entry` on `level`.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn into_next_target(
+        planner: PlannerKind,
+        start: &Localized,
+        to_target: NodeId,
+        level: NodeId,
+        entry: Option<NodeId>,
+        cost_m: f64,
+        segments: Vec<Segment>,
+        steps: Vec<StepStats>,
+    ) -> Route {
+        Route {
+            planner,
+            start: *start,
+            terminal: Terminal {
+                target: to_target,
+                level,
+                pose: entry,
+                feature: None,
+            },
+            complete: false,
+            targets: vec![start.target, to_target],
+            global_cost_m: 0.0,
+            alternatives: Vec::new(),
+            cost_m,
+            segments,
+            steps,
+            micros: 0,
+        }
+    }
+
     /// The route's full pose sequence: the segments joined at their shared ends.
     pub fn poses(&self) -> Vec<RoutePose> {
         let mut poses: Vec<RoutePose> = Vec::new();

@@ -123,24 +123,16 @@ impl Planner {
             .target(to_target)
             .and_then(|target| target.transition_level)
             .unwrap_or(start.level);
-        Ok(Route {
-            planner: self.kind,
-            start: *start,
-            terminal: Terminal {
-                target: to_target,
-                level,
-                pose: entry,
-                feature: None,
-            },
-            complete: false,
-            targets: vec![start.target, to_target],
-            global_cost_m: 0.0,
-            alternatives: Vec::new(),
-            cost_m: segment.cost_m(),
-            segments: vec![segment],
-            steps: walk.into_steps(),
-            micros: 0,
-        })
+        Ok(Route::into_next_target(
+            self.kind,
+            start,
+            to_target,
+            level,
+            entry,
+            segment.cost_m(),
+            vec![segment],
+            walk.into_steps(),
+        ))
     }
 
     /// A flat baseline's one search over its pose-layer graph.

@@ -265,24 +265,16 @@ impl Planner {
         let level = entry
             .and_then(|pose| self.index.pose(pose))
             .map_or(start.level, |pose| pose.level);
-        Ok(Route {
-            planner: self.kind,
-            start: *start,
-            terminal: Terminal {
-                target: to_target,
-                level,
-                pose: entry,
-                feature: None,
-            },
-            complete: false,
-            targets: vec![start.target, to_target],
-            global_cost_m: 0.0,
-            alternatives: Vec::new(),
+        Ok(Route::into_next_target(
+            self.kind,
+            start,
+            to_target,
+            level,
+            entry,
             cost_m,
             segments,
-            steps: vec![step(Step::Cells, self.last, started)],
-            micros: 0,
-        })
+            vec![step(Step::Cells, self.last, started)],
+        ))
     }
 
     /// Why the exact planner found no route from `start` to `goals`: the Blocked edges on the
