@@ -105,14 +105,15 @@ fn a_quick_run_reports_the_added_time_against_a_bare_call_of_the_same_bytes() {
         );
         // One client's queries are all different: each is searched. Several clients send the
         // same queries at once, and a server planner may answer one with the route it just
-        // planned for another client (the same query): that reuse is counted, not forbidden.
+        // planned for another client (the same query): that reuse is counted, and stays rare
+        // enough that the row still times searches (under half of the requests' plans).
         if row.clients == 1 {
             assert_eq!(
                 row.grpc_plans_reused, 0,
                 "every gRPC plan searched: {row:?}"
             );
         } else {
-            assert!(row.grpc_plans_reused <= row.requests, "{row:?}");
+            assert!(row.grpc_plans_reused * 2 < row.requests, "{row:?}");
         }
         assert_eq!(row.in_process_plans_reused, 0, "{row:?}");
         assert_eq!(row.added_p50_us, row.overhead_p50_us);
