@@ -15,6 +15,10 @@
 //! tls_cert = "/etc/spade/server.pem"
 //! tls_key = "/etc/spade/server.key"
 //! tokens_file = "/etc/spade/tokens"
+//!
+//! [operations]
+//! metrics_addr = "127.0.0.1:9464"
+//! scrub_every_s = 86400
 //! ```
 
 use std::net::SocketAddr;
@@ -39,6 +43,49 @@ pub struct Config {
     pub limits: Limits,
     /// TLS, bearer tokens, and whether serving other hosts without them is allowed.
     pub security: Security,
+    /// The metrics port and the background scrub.
+    pub operations: Operations,
+}
+
+/// What operations run beside the service (`[operations]` in the config file).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Operations {
+    /// Where to serve Prometheus metrics (`GET /metrics`, plain HTTP, no authentication: bind it
+    /// where only the scraper reaches); none by default.
+    pub metrics_addr: Option<SocketAddr>,
+    /// How often the background scrub reads every record of the store, seconds; 0 turns it off.
+    pub scrub_every_s: u64,
+    /// The background scrub's pace, bytes read per second, so that it never competes with the
+    /// calls it runs beside.
+    pub scrub_bytes_per_s: u64,
+}
+
+impl Default for Operations {
+    fn default() -> Operations {
+        Operations {
+            metrics_addr: None,
+            scrub_every_s: 24 * 60 * 60,
+            scrub_bytes_per_s: 32 * 1024 * 1024,
+        }
+    }
+}
+
+impl Operations {
+    /// Checks that the settings are usable.
+    ///
+    /// # Errors
+    /// [`ServerError::Config`] for a scrub pace of 0.
+    pub fn validate(&self) -> Result<()> {
+        if self.scrub_bytes_per_s == 0 {
+            return Err(ServerError::Config {
+                reason: "operations.scrub_bytes_per_s must be > 0 (scrub_every_s = 0 turns the \
+                         scrub off)"
+                    .to_owned(),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// Bounds on what one request or one client may ask of the server.
@@ -127,6 +174,7 @@ struct ConfigFile {
     addr: Option<String>,
     limits: Limits,
     security: Security,
+    operations: Operations,
 }
 
 impl Config {
@@ -142,6 +190,7 @@ impl Config {
                 .unwrap_or_else(|_| SocketAddr::from(([127, 0, 0, 1], 50051))),
             limits: Limits::default(),
             security: Security::default(),
+            operations: Operations::default(),
         }
     }
 
@@ -179,9 +228,11 @@ impl Config {
             addr,
             limits: parsed.limits,
             security: parsed.security,
+            operations: parsed.operations,
         };
         config.limits.validate()?;
         config.security.validate()?;
+        config.operations.validate()?;
         Ok(config)
     }
 }
@@ -390,6 +441,35 @@ mod tests {
             .to_string();
         assert!(error.contains("limits.max_navigations"), "{error}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_operations_section_is_read_and_checked() {
+        let dir = tempfile::tempdir().expect("a folder");
+        let file = dir.path().join("operations.toml");
+        std::fs::write(
+            &file,
+            "[operations]\nmetrics_addr = \"127.0.0.1:9464\"\nscrub_every_s = 0\n",
+        )
+        .expect("written");
+        let operations = Config::load(Some(&file), Some(Path::new("db")), None)
+            .expect("loads")
+            .operations;
+        assert_eq!(operations.metrics_addr, "127.0.0.1:9464".parse().ok());
+        assert_eq!(operations.scrub_every_s, 0);
+        std::fs::write(&file, "[operations]\nscrub_bytes_per_s = 0\n").expect("written");
+        let refused = Config::load(Some(&file), Some(Path::new("db")), None)
+            .expect_err("a pace of 0")
+            .to_string();
+        assert!(
+            refused.contains("operations.scrub_bytes_per_s"),
+            "{refused}"
+        );
+        std::fs::write(&file, "[operations]\nmetrics_addr = \"localhost\"\n").expect("written");
+        let refused = Config::load(Some(&file), Some(Path::new("db")), None)
+            .expect_err("not an address")
+            .to_string();
+        assert!(refused.contains("metrics_addr"), "{refused}");
     }
 
     #[test]

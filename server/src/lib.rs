@@ -61,11 +61,13 @@ pub mod overlay;
 mod planning;
 pub mod pose_index;
 mod scene_graph;
+mod scrub;
 mod state;
 mod store_service;
 mod tasks;
+pub mod telemetry;
 
-pub use config::{Config, DEFAULT_ADDR, Limits, Security};
+pub use config::{Config, DEFAULT_ADDR, Limits, Operations, Security};
 pub use error::{Result, ServerError};
 
 use error::RpcError;
@@ -79,7 +81,9 @@ where
     T: Send + 'static,
     F: FnOnce() -> Result<T, RpcError> + Send + 'static,
 {
-    tokio::task::spawn_blocking(work).await?
+    // In the call's span: what the work logs carries the request id.
+    let span = tracing::Span::current();
+    tokio::task::spawn_blocking(move || span.in_scope(work)).await?
 }
 
 /// The connections of `listener`, with `TCP_NODELAY` set on each. `Server::tcp_nodelay` does not
@@ -183,6 +187,30 @@ fn reflection() -> Result<(
     Ok((builder().build_v1()?, builder().build_v1alpha()?))
 }
 
+/// Serves metrics on `listener` until the server starts shutting down.
+///
+/// # Errors
+/// As [`telemetry::recorder`].
+fn spawn_metrics(listener: TcpListener, state: &Arc<state::State>) -> Result<()> {
+    let handle = telemetry::recorder()?;
+    for (cache, outcome) in state.loaded {
+        telemetry::cache(cache, outcome);
+    }
+    let addr = listener.local_addr().map_err(ServerError::Bind)?;
+    let mut stopping = state.shutdown.clone();
+    let stopped = async move {
+        let _ = stopping.wait_for(|stopping| *stopping).await;
+    };
+    let served = telemetry::serve_metrics(listener, handle, state.clone(), stopped);
+    tokio::spawn(async move {
+        if let Err(error) = served.await {
+            tracing::error!(%error, "the metrics endpoint stopped");
+        }
+    });
+    tracing::info!(%addr, "metrics at http://{addr}/metrics");
+    Ok(())
+}
+
 /// The transport's error with its causes, on one line (a bad certificate or key).
 fn chain(error: &tonic::transport::Error) -> String {
     let mut text = error.to_string();
@@ -223,6 +251,9 @@ pub struct Server {
     builder: tonic::transport::Server,
     /// The tokens in force and the task that reloads them.
     guard: auth::Guard,
+    /// Where to serve metrics, if anywhere: bound by [`Server::with_metrics`], or here from
+    /// `config.operations.metrics_addr` when [`Server::serve`] starts.
+    metrics: Option<TcpListener>,
 }
 
 impl Server {
@@ -261,7 +292,29 @@ impl Server {
             stop,
             builder,
             guard,
+            metrics: None,
         })
+    }
+
+    /// Serves Prometheus metrics on `listener` (rather than on `config.operations.metrics_addr`)
+    /// once [`Server::serve`] starts: for a caller that binds its listeners itself, or binds
+    /// port 0 and must know the port.
+    pub fn with_metrics(mut self, listener: TcpListener) -> Server {
+        self.metrics = Some(listener);
+        self
+    }
+
+    /// The metrics listener: the one given, or `config.operations.metrics_addr` bound now.
+    async fn metrics_listener(&mut self) -> Result<Option<TcpListener>> {
+        if let Some(listener) = self.metrics.take() {
+            return Ok(Some(listener));
+        }
+        let Some(addr) = self.config.operations.metrics_addr else {
+            return Ok(None);
+        };
+        Ok(Some(
+            TcpListener::bind(addr).await.map_err(ServerError::Bind)?,
+        ))
     }
 
     /// Answers calls on `listener` until `shutdown` resolves; then finishes the calls and writes
@@ -272,19 +325,25 @@ impl Server {
     /// authentication ([`auth::check_exposure`]); [`ServerError::Transport`] if serving fails;
     /// [`ServerError::Store`] if the final flush fails.
     pub async fn serve(
-        self,
+        mut self,
         listener: TcpListener,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> Result<()> {
+        let bound = listener.local_addr().map_err(ServerError::Bind)?;
+        auth::check_exposure(bound, &self.config.security)?;
+        let metrics = self.metrics_listener().await?;
         let Server {
             config,
             state,
             stop,
             builder,
             guard,
+            metrics: _,
         } = self;
-        let bound = listener.local_addr().map_err(ServerError::Bind)?;
-        auth::check_exposure(bound, &config.security)?;
+        if let Some(metrics) = metrics {
+            spawn_metrics(metrics, &state)?;
+        }
+        scrub::spawn(&state, &config.operations);
         tracing::info!(
             db = %config.db.display(),
             addr = %bound,
@@ -333,9 +392,10 @@ impl Server {
             let _ = stop.send(true);
         };
         builder
-            // A span per call: every event a handler logs carries the method.
-            .trace_fn(|request| tracing::debug_span!("rpc", method = %request.uri().path()))
             .max_concurrent_streams(Some(config.limits.max_concurrent_streams))
+            // First, so that it sees every call, refused ones too: a request id and a span per
+            // call (every event a handler logs carries both), counted by method and code.
+            .layer(telemetry::RequestLayer::new())
             // The one check of every call: token and role (none without tokens).
             .layer(auth::CheckLayer::new(guard.gate.clone()))
             .add_service(health_service)

@@ -28,6 +28,7 @@ use spade_proto::v1::{self, navigate_request::Request as In, navigate_response::
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Status, Streaming};
+use tracing::Instrument;
 
 use crate::error::{RpcError, store_code};
 use crate::planning::options;
@@ -60,8 +61,9 @@ pub(crate) fn open(
     let (writes, to_confirm) = mpsc::unbounded_channel();
     let flushes = state.clone();
     let wait = move |write: PendingDurable| write.wait(&mut flushes.scene());
-    tokio::spawn(confirm_durable(wait, to_confirm, outbox.clone()));
-    tokio::spawn(run(state, slot, inbound, outbox, writes));
+    // In the stream's span: what the navigation logs carries its request id.
+    tokio::spawn(confirm_durable(wait, to_confirm, outbox.clone()).in_current_span());
+    tokio::spawn(run(state, slot, inbound, outbox, writes).in_current_span());
     Ok(ReceiverStream::new(receiver))
 }
 
@@ -179,8 +181,11 @@ async fn run(
         }
         let seq = last_seq;
         let worker = state.clone();
-        let handled =
-            tokio::task::spawn_blocking(move || handle(&worker, goal, request, seq)).await;
+        let span = tracing::Span::current();
+        let handled = tokio::task::spawn_blocking(move || {
+            span.in_scope(|| handle(&worker, goal, request, seq))
+        })
+        .await;
         let handled = match handled {
             Ok(handled) => handled,
             Err(error) => {
@@ -545,6 +550,7 @@ fn report(mut goal: Goal, mut messages: Vec<v1::NavigateResponse>) -> Handled {
         EventKind::Reached { .. } | EventKind::Unreachable { .. } => false,
     });
     for event in new {
+        crate::telemetry::navigation_event(event.kind.name());
         messages.push(message(goal.seq, Out::Event(event_to_wire(event))));
     }
     goal.sent = events.len();

@@ -13,7 +13,7 @@ use tonic::{Request, Response, Status, Streaming};
 use crate::deadline::Deadline;
 use crate::error::{InRequest, RpcError};
 use crate::state::State;
-use crate::{blocking, navigate};
+use crate::{blocking, navigate, telemetry};
 
 /// `spade.v1.Planner` over one server's state.
 pub struct PlannerService {
@@ -86,9 +86,9 @@ fn plan_with(
     })
 }
 
-#[tonic::async_trait]
-impl PlannerRpc for PlannerService {
-    async fn plan(
+impl PlannerService {
+    /// A plan's answer: the route, or the refusal.
+    async fn answer_plan(
         &self,
         request: Request<v1::PlanRequest>,
     ) -> Result<Response<v1::PlanResponse>, Status> {
@@ -145,6 +145,20 @@ impl PlannerRpc for PlannerService {
             Ok(answer) => late(answer?),
             Err(_) => Err(RpcError::Timeout { limit }.into()),
         }
+    }
+}
+
+#[tonic::async_trait]
+impl PlannerRpc for PlannerService {
+    async fn plan(
+        &self,
+        request: Request<v1::PlanRequest>,
+    ) -> Result<Response<v1::PlanResponse>, Status> {
+        let planner = planner_from_wire(request.get_ref().planner, "planner")
+            .map_or("invalid", PlannerKind::as_str);
+        let answer = self.answer_plan(request).await;
+        telemetry::plan(planner, answer.as_ref().map(|_| ()).map_err(Status::code));
+        answer
     }
 
     type NavigateStream =

@@ -179,7 +179,9 @@ fn run(shared: &Shared, db: &sled::Db) {
         }
         let target = state.requested;
         drop(state);
+        let started = std::time::Instant::now();
         let flushed = db.flush();
+        crate::metric::flush("background", started.elapsed().as_secs_f64());
         state = shared.lock();
         match flushed {
             Ok(_) => {

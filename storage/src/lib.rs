@@ -73,9 +73,11 @@ mod error;
 mod flusher;
 pub mod keys;
 mod lineage;
+pub mod metric;
 pub mod raw;
 mod read;
 mod scene;
+mod scrub;
 mod snapshot;
 mod write;
 
@@ -88,6 +90,7 @@ pub use lineage::{Digest, Lineage, StoreId};
 pub use raw::{RawStore, RawTree};
 pub use read::Projection;
 pub use scene::STATUS_SESSION;
+pub use scrub::{Damage, ScrubPace, ScrubReport};
 pub use snapshot::LayerSnapshot;
 pub use spade_model::{ArchivedCsrGraph, CsrGraph};
 pub use write::Commit;
@@ -298,6 +301,14 @@ impl Store {
     pub fn flush(&self) -> Result<()> {
         self.raw.flush()?;
         self.raw.flush_cache()
+    }
+
+    /// The store's size on disk, bytes: its records and its cache.
+    ///
+    /// # Errors
+    /// [`Error::Engine`] if a file's size cannot be read.
+    pub fn size_on_disk(&self) -> Result<u64> {
+        Ok(self.raw.db().size_on_disk()? + self.raw.cache().size_on_disk()?)
     }
 
     /// Closes the store so that its next open is fast, and returns once it is: what the end of

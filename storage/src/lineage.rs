@@ -220,6 +220,7 @@ impl Store {
         let Some(foreign) = self.foreign(&stamp)? else {
             return Ok(Some(value));
         };
+        metrics::counter!(crate::metric::CACHE_FOREIGN).increment(1);
         if self.foreign_warned.swap(true, Ordering::SeqCst) {
             tracing::debug!(entry = %what(), %foreign, "cache value of another lineage; rebuilding it");
         } else {

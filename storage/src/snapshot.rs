@@ -125,8 +125,10 @@ impl Store {
             // records this store no longer has, so it is rebuilt too.
             && stored.revision()? == touched
         {
+            crate::metric::cache("snapshot", "hit");
             return Ok(stored);
         }
+        crate::metric::cache("snapshot", "built");
         let (projection, touched) =
             self.scan_consistent(scope, || self.project_scan(scope, mode))?;
         let graph = CsrGraph::from_edges(touched, mode, &projection.edges);
@@ -161,6 +163,7 @@ impl Store {
             Ok(stored) => Ok(Some(stored)),
             Err(error) => {
                 tracing::warn!(%scope, %mode, %error, "stored snapshot is damaged; rebuilding it");
+                crate::metric::cache("snapshot", "damaged");
                 Ok(None)
             }
         }

@@ -99,7 +99,9 @@ impl Store {
         if flush == Flush::Background && self.flusher()?.request(revision) {
             return Ok(());
         }
+        let started = Instant::now();
         self.raw.flush()?;
+        crate::metric::flush("writer", started.elapsed().as_secs_f64());
         if let Some(flusher) = self.flusher.get() {
             flusher.flushed(revision);
         }
@@ -153,6 +155,10 @@ impl Store {
         let committed_at = Instant::now();
         self.flush_records(prepared.record.revision, flush)?;
         let flushed_at = Instant::now();
+        metrics::histogram!(crate::metric::VALIDATE_SECONDS)
+            .record((prepared_at - started).as_secs_f64());
+        metrics::histogram!(crate::metric::COMMIT_SECONDS)
+            .record((committed_at - prepared_at).as_secs_f64());
         for ((scope, edge_id, status), before) in prepared.status_only.iter().zip(scopes_before) {
             self.patch_cached_status(*scope, *edge_id, *status, before, prepared.record.revision);
         }

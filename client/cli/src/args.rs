@@ -148,11 +148,15 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Check every index against the primary data.
+    /// Check every index against the primary data; with --scrub, first read back and check
+    /// every record of every tree (damage is named by tree and key).
     Check {
         /// Folder of the store.
         #[arg(long)]
         db: PathBuf,
+        /// Read every record first: pages' CRCs, values' decoding, the lineage's digests.
+        #[arg(long)]
+        scrub: bool,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -174,9 +178,13 @@ pub enum ServiceCommand {
         /// Address to listen on; the default is loopback only.
         #[arg(long)]
         addr: Option<String>,
-        /// A TOML config file (addr, db, [limits], [security]).
+        /// A TOML config file (addr, db, [limits], [security], [operations]).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Serve Prometheus metrics at http://ADDR/metrics (plain HTTP, no authentication);
+        /// wins over the config file's operations.metrics_addr.
+        #[arg(long, value_name = "ADDR")]
+        metrics_addr: Option<std::net::SocketAddr>,
         /// TLS and tokens (these win over the config file's [security]).
         #[command(flatten)]
         security: ServeSecurity,

@@ -228,11 +228,83 @@ pub fn nodes(
     Ok(())
 }
 
-/// `spade check`: checks every index against the primary data and prints the report.
+/// `spade check --scrub`'s first part: every record read back and checked. Prints what it
+/// found as text, or returns it as JSON for the one object `--json` prints.
 ///
 /// # Errors
-/// If the store cannot be read or is inconsistent.
-pub fn check(store: &Store, json: bool) -> Result<()> {
+/// If the scrub cannot run.
+fn scrub(store: &Store, json: bool) -> Result<(spade_storage::ScrubReport, serde_json::Value)> {
+    let started = Instant::now();
+    let report = store.scrub(&spade_storage::ScrubPace::full())?;
+    let seconds = started.elapsed().as_secs_f64();
+    let records: u64 = report.records.iter().map(|(_, records)| records).sum();
+    let listed = report.damage.iter().map(|damage| {
+        serde_json::json!({
+            "tree": damage.tree,
+            "key": shown_key(&damage.key),
+            "problem": damage.problem,
+        })
+    });
+    let view = serde_json::json!({
+        "clean": report.is_clean(),
+        "records": report.records.iter().copied().collect::<std::collections::BTreeMap<_, _>>(),
+        "bytes": report.bytes,
+        "digests_checked": report.digests_checked,
+        "damaged": report.damaged,
+        "damage": listed.collect::<Vec<_>>(),
+        "seconds": seconds,
+    });
+    if !json {
+        println!(
+            "scrubbed {records} records ({} bytes, {} digests chained) in {seconds:.2} s: {} damaged",
+            report.bytes, report.digests_checked, report.damaged
+        );
+        for damage in &report.damage {
+            println!(
+                "  damaged: {} key {}: {}",
+                damage.tree,
+                shown_key(&damage.key),
+                damage.problem
+            );
+        }
+        let unlisted = report.damaged.saturating_sub(report.damage.len() as u64);
+        if unlisted > 0 {
+            println!("  ... and {unlisted} more");
+        }
+    }
+    Ok((report, view))
+}
+
+/// A key as hex.
+fn shown_key(key: &[u8]) -> String {
+    key.iter().map(|byte| format!("{byte:02x}")).collect()
+}
+
+/// `spade check`: with `scrub`, every record read back and checked first; then every index
+/// checked against the primary data. Prints the reports.
+///
+/// # Errors
+/// If the store cannot be read, has damaged records or is inconsistent.
+pub fn check(store: &Store, scrub_first: bool, json: bool) -> Result<()> {
+    let mut scrub_view = None;
+    if scrub_first {
+        let (scrubbed, view) = scrub(store, json)?;
+        if !scrubbed.is_clean() {
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&serde_json::json!({ "scrub": view }))?
+                );
+            }
+            bail!(
+                "store {}: the scrub found damaged records ({}): restore it from a backup (the \
+                 index check was not run: it reads the damaged records)",
+                store.path().display(),
+                scrubbed.damaged
+            );
+        }
+        scrub_view = Some(view);
+    }
     let started = Instant::now();
     let report = store.check_consistency()?;
     // Warnings are read only from a consistent store: an inconsistent one may not read.
@@ -251,6 +323,7 @@ pub fn check(store: &Store, json: bool) -> Result<()> {
             "problems": report.problems,
             "warnings": warnings.iter().map(ToString::to_string).collect::<Vec<_>>(),
             "seconds": seconds,
+            "scrub": scrub_view,
         });
         println!("{}", serde_json::to_string_pretty(&view)?);
     } else {

@@ -133,7 +133,7 @@ fn run_store(command: Command) -> Result<()> {
             let mut store = open_existing(&db)?;
             simulate::run(&mut store, goals, obstructions, seed, strategy, json)
         }
-        Command::Check { db, json } => inspect::check(&open_existing(&db)?, json),
+        Command::Check { db, scrub, json } => inspect::check(&open_existing(&db)?, scrub, json),
     }
 }
 
@@ -159,8 +159,17 @@ pub fn run_service(command: ServiceCommand) -> Result<()> {
             db,
             addr,
             config,
+            metrics_addr,
             security,
-        } => serve::serve(db.as_deref(), addr.as_deref(), config.as_deref(), &security),
+        } => serve::serve(
+            &serve::Sources {
+                db: db.as_deref(),
+                addr: addr.as_deref(),
+                config_file: config.as_deref(),
+                metrics_addr,
+            },
+            &security,
+        ),
         ServiceCommand::Demo {
             out,
             targets,

@@ -37,19 +37,30 @@ fn apply(flags: &ServeSecurity, security: &mut spade_server::Security) {
     }
 }
 
+/// Where the config comes from: the command line's store, address and metrics address over
+/// the config file's.
+pub struct Sources<'a> {
+    /// `--db`.
+    pub db: Option<&'a Path>,
+    /// `--addr`.
+    pub addr: Option<&'a str>,
+    /// `--config`.
+    pub config_file: Option<&'a Path>,
+    /// `--metrics-addr`.
+    pub metrics_addr: Option<std::net::SocketAddr>,
+}
+
 /// `spade serve`: serves the store until SIGINT or SIGTERM, then shuts down gracefully.
 ///
 /// # Errors
 /// A bad config, an address that cannot be bound or that may not be served without TLS and
 /// tokens, a store that cannot be opened.
-pub fn serve(
-    db: Option<&Path>,
-    addr: Option<&str>,
-    config_file: Option<&Path>,
-    flags: &ServeSecurity,
-) -> Result<()> {
-    let mut config = spade_server::Config::load(config_file, db, addr)?;
+pub fn serve(sources: &Sources<'_>, flags: &ServeSecurity) -> Result<()> {
+    let mut config = spade_server::Config::load(sources.config_file, sources.db, sources.addr)?;
     apply(flags, &mut config.security);
+    if let Some(metrics_addr) = sources.metrics_addr {
+        config.operations.metrics_addr = Some(metrics_addr);
+    }
     config.security.validate()?;
     spade_server::auth::check_exposure(config.addr, &config.security)?;
     block_on(async move {
@@ -57,6 +68,14 @@ pub fn serve(
             .await
             .with_context(|| format!("cannot listen on {}", config.addr))?;
         let local = listener.local_addr()?;
+        let metrics = match config.operations.metrics_addr {
+            None => None,
+            Some(addr) => Some(
+                tokio::net::TcpListener::bind(addr)
+                    .await
+                    .with_context(|| format!("cannot serve metrics on {addr}"))?,
+            ),
+        };
         let scheme = if config.security.tls() {
             "TLS"
         } else {
@@ -68,7 +87,7 @@ pub fn serve(
             "no authentication"
         };
         let db = config.db.clone();
-        let server = spade_server::Server::open(config)
+        let mut server = spade_server::Server::open(config)
             .await
             .context("the server failed")?;
         // Only now: a client (or a supervisor) that waits for this line finds the store open.
@@ -76,6 +95,10 @@ pub fn serve(
             "spade: serving {} on {local} ({scheme}, {tokens}; SIGINT or SIGTERM stops it)",
             db.display()
         );
+        if let Some(metrics) = metrics {
+            eprintln!("spade: metrics at http://{}/metrics", metrics.local_addr()?);
+            server = server.with_metrics(metrics);
+        }
         server
             .serve(listener, shutdown_signal())
             .await

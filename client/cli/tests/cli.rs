@@ -555,3 +555,35 @@ fn remote_commands_without_a_server_are_one_line_errors() {
     let output = spade(&["serve", "--addr", "not-an-address", "--db", "x"]);
     assert_one_line_error(&output, "not an address");
 }
+
+#[test]
+fn check_scrub_reads_every_record_and_names_a_damaged_one() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("city");
+    generate(&db, 4, 2, 0);
+    let db_arg = db.display().to_string();
+    let clean = stdout_json(&spade(&["check", "--db", &db_arg, "--scrub", "--json"]));
+    assert_eq!(clean["consistent"], true);
+    assert_eq!(clean["scrub"]["clean"], true, "{clean}");
+    assert_eq!(clean["scrub"]["damaged"], 0);
+    assert!(clean["scrub"]["records"]["nodes"].as_u64().expect("n") > 0);
+    assert!(clean["scrub"]["digests_checked"].as_u64().expect("n") > 0);
+
+    {
+        let store = spade_migrations::open(&db).expect("open");
+        store
+            .raw()
+            .tree(spade_storage::keys::tree::NODES)
+            .expect("tree")
+            .insert(&spade_storage::keys::id(3), &[0xde, 0xad])
+            .expect("damage node 3");
+        store.close().expect("close");
+    }
+    let damaged = spade(&["check", "--db", &db_arg, "--scrub"]);
+    assert_one_line_error(&damaged, "the scrub found damaged records (1)");
+    let stdout = String::from_utf8_lossy(&damaged.stdout);
+    assert!(
+        stdout.contains("damaged: nodes key 0000000000000003"),
+        "{stdout}"
+    );
+}

@@ -96,6 +96,11 @@ impl Budget {
         self.budget_bytes / UNIT_BYTES
     }
 
+    /// The bytes held now.
+    pub fn held_bytes(&self) -> usize {
+        self.held.now.load(Ordering::SeqCst)
+    }
+
     /// The most bytes held at once so far.
     pub fn peak_bytes(&self) -> usize {
         self.held.peak.load(Ordering::SeqCst)

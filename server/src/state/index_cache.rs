@@ -55,6 +55,7 @@ impl IndexCache {
     ) -> Result<Arc<PoseIndex>, PlanError> {
         let wanted = self.node_generation.load(Ordering::SeqCst);
         if let Some(index) = self.current_at(wanted) {
+            crate::telemetry::cache("pose_index", "hit");
             return Ok(index);
         }
         let _rebuilding = self
@@ -72,6 +73,7 @@ impl IndexCache {
         });
         *self.entry.write().unwrap_or_else(PoisonError::into_inner) = entry;
         tracing::debug!(generation = wanted, "pose index rebuilt");
+        crate::telemetry::cache("pose_index", "rebuilt");
         Ok(index)
     }
 

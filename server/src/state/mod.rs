@@ -24,8 +24,8 @@ use tokio::sync::{SemaphorePermit, watch};
 use crate::config::Limits;
 use crate::deadline::Deadline;
 use crate::error::RpcError;
-use crate::overlay::{load_or_build_overlay, save_overlay};
-use crate::pose_index::load_or_build_index;
+use crate::overlay::{OverlaySource, load_or_build_overlay, save_overlay};
+use crate::pose_index::{IndexSource, load_or_build_index};
 use budget::Budget;
 pub(crate) use budget::BudgetHold;
 use index_cache::IndexCache;
@@ -51,6 +51,9 @@ pub(crate) struct State {
     budget: Budget,
     /// Turns true when the server starts shutting down: navigation streams end.
     pub shutdown: watch::Receiver<bool>,
+    /// How the stored caches were found at open (cache, outcome), counted once the metrics
+    /// recorder is installed.
+    pub loaded: [(&'static str, &'static str); 2],
 }
 
 impl State {
@@ -68,7 +71,16 @@ impl State {
     ) -> Result<State, PlanError> {
         let (index, source) = load_or_build_index(&store)?;
         tracing::info!(?source, poses = index.pose_count(), "pose index ready");
+        let index_loaded = match source {
+            IndexSource::Stored => "hit",
+            IndexSource::Built => "built",
+        };
         let (overlay, source) = load_or_build_overlay(&store)?;
+        let overlay_loaded = match source {
+            OverlaySource::Stored => "hit",
+            OverlaySource::Updated { .. } => "updated",
+            OverlaySource::Built => "built",
+        };
         tracing::info!(
             ?source,
             cells = overlay.cells().len(),
@@ -88,6 +100,10 @@ impl State {
             navigations,
             budget,
             shutdown,
+            loaded: [
+                ("stored_pose_index", index_loaded),
+                ("stored_overlay", overlay_loaded),
+            ],
         })
     }
 
@@ -162,6 +178,7 @@ impl State {
     pub fn inline_plan(&self) -> Option<(SemaphorePermit<'_>, Arc<PoseIndex>)> {
         let permit = self.inline_plans.try_take()?;
         let index = self.index.current()?;
+        crate::telemetry::cache("pose_index", "hit");
         // An overlay behind the store must be customised first: not on an async worker.
         let revision = self.store.revision().ok()?;
         (self.overlay.newest().revision() == revision).then_some((permit, index))
@@ -204,6 +221,11 @@ impl State {
         deadline: Deadline,
     ) -> Result<BudgetHold, RpcError> {
         self.budget.hold(message, bytes, deadline.at).await
+    }
+
+    /// The bytes of requests held in the budget now.
+    pub fn inflight_bytes(&self) -> usize {
+        self.budget.held_bytes()
     }
 
     /// The most bytes of requests held in the budget at once so far.

@@ -7,6 +7,7 @@ mod fixtures;
 mod lineage;
 mod model_based;
 mod projection;
+mod scrub;
 mod snapshots;
 mod status;
 mod validation;
