@@ -279,7 +279,7 @@ fn code_of(headers: &http::HeaderMap) -> Option<&'static str> {
 }
 
 /// A code's canonical name, as gRPC's documentation spells it.
-pub(crate) fn code_name(code: tonic::Code) -> &'static str {
+pub fn code_name(code: tonic::Code) -> &'static str {
     use tonic::Code;
     match code {
         Code::Ok => "OK",

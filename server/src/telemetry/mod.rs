@@ -20,7 +20,7 @@ use std::sync::{Arc, OnceLock};
 use metrics_exporter_prometheus::{Matcher, PrometheusBuilder, PrometheusHandle};
 use tokio::net::TcpListener;
 
-pub use layer::{RequestLayer, request_id_of};
+pub use layer::{RequestLayer, code_name, request_id_of};
 
 use crate::state::State;
 use crate::{Result, ServerError};

@@ -5,10 +5,11 @@
 //! cargo run --release -p spade-bench -- --suite all [--quick] --out DIR
 //! ```
 //!
-//! It prints one JSON document on stdout, `{"report": .., "replanning": .., "grpc": ..}` (the
-//! keys of the suites that ran), and with `--out DIR` writes a results folder: `report.json`
-//! and `summary.md` (the markdown tables) of the suites storage to cold, their SVG plots, `raw/`
-//! (per-step data of the mission, not for committing), `replanning.json` and `grpc.json`. Each
+//! It prints one JSON document on stdout, `{"report": .., "replanning": .., "grpc": ..,
+//! "soak": ..}` (the keys of the suites that ran), and with `--out DIR` writes a results folder:
+//! `report.json` and `summary.md` (the markdown tables) of the suites storage to cold, their SVG
+//! plots, `raw/` (per-step data of the mission, not for committing), `replanning.json`,
+//! `grpc.json` and `soak.json`. Each
 //! JSON document starts with the same run header ([`meta::Meta`]: machine, commit, date,
 //! command).
 //!
@@ -29,6 +30,9 @@
 //! * **replanning** ([`replanning`]): spade's local-first cascade vs. the global strategy on
 //!   missions with hidden obstructions.
 //! * **grpc** ([`grpc`]): `Plan` over gRPC on loopback vs. in-process.
+//! * **soak** ([`soak`]): 32 clients mixing plans, navigations, queries and writes for 10
+//!   minutes against `spade serve` in a process of its own: latency per rpc, errors by code,
+//!   the server's memory and file descriptors, its metrics endpoint's counts.
 //!
 //! Warm-up: every query runs once before it is timed. Timings are medians ([`stats`]) over
 //! repetitions in one process; ratios compare figures from the same run. Only `--release`
@@ -49,6 +53,7 @@ pub mod planner;
 pub mod plot;
 pub mod replanning;
 pub mod report;
+pub mod soak;
 pub mod stats;
 pub mod storage;
 pub mod summary;
@@ -83,6 +88,10 @@ pub struct Args {
     /// `--work-dir`.
     #[arg(long, value_enum, hide = true)]
     pub cold_child: Option<cold::GraphSource>,
+    /// Internal to the soak suite: this process is the server, `spade serve` over the store at
+    /// this folder on loopback ports the system picks.
+    #[arg(long, value_name = "DIR", hide = true)]
+    pub soak_server: Option<PathBuf>,
 }
 
 /// Which benchmarks run.
@@ -102,6 +111,8 @@ pub enum Suite {
     Replanning,
     /// `Plan` over gRPC on loopback vs. in-process.
     Grpc,
+    /// 32 clients mixing every kind of call for 10 minutes against `spade serve`.
+    Soak,
     /// Every suite, in the order above.
     All,
 }
@@ -127,6 +138,8 @@ struct Documents {
     replanning: Option<replanning::ReplanningReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
     grpc: Option<grpc::GrpcReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    soak: Option<soak::SoakReport>,
 }
 
 /// Runs the suites `args` names (or, with `--cold-child`, one cold-start measurement), prints
@@ -142,6 +155,9 @@ pub fn run(args: &Args) -> Result<()> {
             .as_deref()
             .context("--cold-child needs --work-dir <store>")?;
         return cold::child(dir, source);
+    }
+    if let Some(dir) = &args.soak_server {
+        return soak::serve_child(dir);
     }
     if cfg!(debug_assertions) {
         eprintln!(
@@ -171,6 +187,11 @@ pub fn run(args: &Args) -> Result<()> {
         let grpc = grpc::run(args.quick, SEED, &work)?;
         write_json(out, "grpc.json", &grpc)?;
         documents.grpc = Some(grpc);
+    }
+    if args.suite.runs(Suite::Soak) {
+        let soak = soak::run(args.quick, &work)?;
+        write_json(out, "soak.json", &soak)?;
+        documents.soak = Some(soak);
     }
     println!("{}", serde_json::to_string_pretty(&documents)?);
     if let Some(out) = out {
