@@ -38,9 +38,8 @@ const NAVIGATION_STEPS: usize = 5;
 pub(super) struct MapView {
     targets: Vec<String>,
     poses: Vec<(NodeId, [f64; 3])>,
-    /// Per client, the pose edges it may write (its levels', off their bridges), with their
-    /// ends' positions.
-    owned: Vec<Vec<(Edge, [f64; 3], [f64; 3])>>,
+    /// Per client, the pose edges it may write (its levels', off their bridges).
+    owned: Vec<Vec<OwnedEdge>>,
     nodes: u64,
 }
 
@@ -65,11 +64,11 @@ impl MapView {
         for (index, edges) in by_level.values().enumerate() {
             for &edge in edges {
                 if joined_without(edges, edge) {
-                    owned[index % shares].push((
-                        edge.clone(),
-                        node(edge.src).position,
-                        node(edge.dst).position,
-                    ));
+                    owned[index % shares].push(OwnedEdge {
+                        edge: edge.clone(),
+                        from: node(edge.src).position,
+                        to: node(edge.dst).position,
+                    });
                 }
             }
         }
@@ -92,7 +91,7 @@ impl MapView {
     }
 
     /// The edges client `index` may write.
-    fn owned(&self, index: u64) -> &[(Edge, [f64; 3], [f64; 3])] {
+    fn owned(&self, index: u64) -> &[OwnedEdge] {
         &self.owned[(index as usize) % self.owned.len()]
     }
 }
@@ -287,14 +286,22 @@ async fn query(
     }
 }
 
-/// A client's writable edges, with their ends' positions.
-type Owned = [(Edge, [f64; 3], [f64; 3])];
+/// A pose edge one client may write, with its ends' positions.
+#[derive(Clone, Debug)]
+struct OwnedEdge {
+    edge: Edge,
+    from: [f64; 3],
+    to: [f64; 3],
+}
+
+/// A client's writable edges.
+type Owned = [OwnedEdge];
 
 async fn status(client: &mut Client, owned: &Owned, rng: &mut ChaCha8Rng, log: &mut ClientLog) {
     if owned.is_empty() {
         return;
     }
-    let edge_id = pick(owned, rng).0.id.0;
+    let edge_id = pick(owned, rng).edge.id.0;
     for status in [
         v1::TraversalStatus::Blocked,
         v1::TraversalStatus::Traversable,
@@ -326,7 +333,7 @@ async fn batch(
     }
     let ops = (0..BATCH_EDGES)
         .map(|_| {
-            let mut edge = pick(owned, rng).0.clone();
+            let mut edge = pick(owned, rng).edge.clone();
             if raised && let Relation::Traversable { cost, .. } = &mut edge.relation {
                 *cost *= 1.01;
             }
@@ -351,7 +358,7 @@ async fn obstacle(client: &mut Client, owned: &Owned, rng: &mut ChaCha8Rng, log:
     if owned.is_empty() {
         return;
     }
-    let (_, a, b) = pick(owned, rng);
+    let OwnedEdge { from: a, to: b, .. } = pick(owned, rng);
     let corner = |d: f64| v1::Vec3 {
         x: (a[0] + b[0]) / 2.0 + d,
         y: (a[1] + b[1]) / 2.0 + d,
@@ -440,21 +447,23 @@ async fn navigate(client: &mut Client, map: &MapView, rng: &mut ChaCha8Rng, log:
     let cancelled = navigator.exchange(In::Cancel(v1::Cancel {})).await;
     log.record(NAVIGATE_EXCHANGE, exchanged, &cancelled);
     let mut responses = navigator.close();
-    let ended = tokio::time::timeout(Duration::from_secs(30), async {
+    let drained = tokio::time::timeout(Duration::from_secs(30), async {
         loop {
             match responses.message().await {
                 Ok(Some(_)) => {}
-                Ok(None) => return Ok(()),
-                Err(status) => return Err(ClientError::from(status)),
+                Ok(None) => return None,
+                Err(status) => return Some(status),
             }
         }
     })
-    .await
-    .unwrap_or_else(|_| {
-        Err(ClientError::from(tonic::Status::deadline_exceeded(
+    .await;
+    let ended = match drained {
+        Ok(None) => Ok(()),
+        Ok(Some(status)) => Err(ClientError::from(status)),
+        Err(_) => Err(ClientError::from(tonic::Status::deadline_exceeded(
             "the navigation stream did not end within 30 s of closing",
-        )))
-    });
+        ))),
+    };
     log.record(NAVIGATE, started, &ended);
     log.navigations += 1;
 }
