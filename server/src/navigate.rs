@@ -31,6 +31,7 @@ use tonic::{Status, Streaming};
 use tracing::Instrument;
 
 use crate::error::{RpcError, store_code};
+use crate::obstructions::{over_cost, points_bounds};
 use crate::planning::options;
 use crate::state::{NavigationSlot, State};
 
@@ -71,6 +72,8 @@ pub(crate) fn open(
 struct Goal {
     seq: u64,
     navigation: Navigation,
+    /// The robot its obstructions are checked for (their cost bounded as a `ReportObstacle`'s).
+    robot: Robot,
     accepted: Instant,
     speed_m_per_s: f64,
     /// Events of the log already sent.
@@ -411,6 +414,16 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
                     ),
                 )));
             }
+            let bounds = match &obstruction {
+                spade_navigation::Obstruction::Box { min_m, max_m } => Some((*min_m, *max_m)),
+                spade_navigation::Obstruction::Points(points) => Some(points_bounds(points)),
+                spade_navigation::Obstruction::Edge(_) => None,
+            };
+            if let Some(reason) =
+                bounds.and_then(|bounds| over_cost(bounds, &goal.robot, &state.limits))
+            {
+                return Err(Box::new(rejected(goal.seq, "obstruction", &reason)));
+            }
             let mut scene = state.scene();
             let outcome = goal
                 .navigation
@@ -422,6 +435,9 @@ fn handle(state: &State, goal: Option<Goal>, request: In, seq: u64) -> Handled {
         In::Clear(aabb) => with_goal(goal, seq, "clear", |goal| {
             let (min_m, max_m) = aabb_from_wire(&Some(aabb), "clear")
                 .map_err(|error| wire_rejected(goal.seq, &error))?;
+            if let Some(reason) = over_cost((min_m, max_m), &goal.robot, &state.limits) {
+                return Err(Box::new(rejected(goal.seq, "clear", &reason)));
+            }
             let mut scene = state.scene();
             let outcome = goal
                 .navigation
@@ -524,6 +540,7 @@ fn start(state: &State, request: &v1::NavigateGoal, seq: u64) -> Handled {
             let goal = Goal {
                 seq,
                 navigation,
+                robot,
                 accepted: Instant::now(),
                 speed_m_per_s,
                 sent: 0,

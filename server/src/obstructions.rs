@@ -56,17 +56,7 @@ impl Shape {
     fn bounds(&self) -> ([f64; 3], [f64; 3]) {
         match self {
             Shape::Box(min, max) => (*min, *max),
-            Shape::Points(points) => {
-                let mut min = [f64::INFINITY; 3];
-                let mut max = [f64::NEG_INFINITY; 3];
-                for point in points {
-                    for axis in 0..3 {
-                        min[axis] = min[axis].min(point[axis]);
-                        max[axis] = max[axis].max(point[axis]);
-                    }
-                }
-                (min, max)
-            }
+            Shape::Points(points) => points_bounds(points),
         }
     }
 }
@@ -103,35 +93,84 @@ fn robot(radius_m: f64, message: &'static str) -> Result<Robot, RpcError> {
     })
 }
 
+/// The smallest box holding `points` (an inverted one for none).
+pub(crate) fn points_bounds(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let mut min = [f64::INFINITY; 3];
+    let mut max = [f64::NEG_INFINITY; 3];
+    for point in points {
+        for axis in 0..3 {
+            min[axis] = min[axis].min(point[axis]);
+            max[axis] = max[axis].max(point[axis]);
+        }
+    }
+    (min, max)
+}
+
+/// The first axis along which the box `(min, max)` is longer than `limit_m`, with its extent.
+fn longer_than((min, max): ([f64; 3], [f64; 3]), limit_m: f64) -> Option<(&'static str, f64)> {
+    ["x", "y", "z"]
+        .into_iter()
+        .enumerate()
+        .map(|(axis, name)| (name, max[axis] - min[axis]))
+        .find(|(_, extent_m)| *extent_m > limit_m)
+}
+
+/// The voxels a check of the box `(min, max)` for `robot` may read: those of the box grown on
+/// every side by the robot's reach. Finite and at most a few thousand a side once the extent
+/// is within [`Limits::max_obstacle_extent_m`](crate::Limits) and the robot valid.
+fn voxels_touched((min, max): ([f64; 3], [f64; 3]), robot: &Robot) -> u64 {
+    let reach = reach_m(robot);
+    (0..3)
+        .map(|axis| ((max[axis] - min[axis] + 2.0 * reach) / RESOLUTION_M).ceil() as u64 + 1)
+        .fold(1_u64, u64::saturating_mul)
+}
+
+/// Why a navigation's obstruction or cleared region of `bounds` may not be checked for its
+/// `robot` within `limits`, naming the limit; `None` when it may. The same bounds as a
+/// `ReportObstacle` or a `ClearRegion` of that box and robot.
+pub(crate) fn over_cost(
+    bounds: ([f64; 3], [f64; 3]),
+    robot: &Robot,
+    limits: &crate::Limits,
+) -> Option<String> {
+    if let Some((axis, extent_m)) = longer_than(bounds, limits.max_obstacle_extent_m) {
+        return Some(format!(
+            "{extent_m} m along {axis}, more than this server's limits.max_obstacle_extent_m of {} m",
+            limits.max_obstacle_extent_m
+        ));
+    }
+    let voxels = voxels_touched(bounds, robot);
+    (voxels > limits.max_obstacle_voxels).then(|| {
+        format!(
+            "{voxels} voxels of {RESOLUTION_M} m within the robot's reach of {} m, more than this \
+             server's limits.max_obstacle_voxels of {}",
+            reach_m(robot),
+            limits.max_obstacle_voxels
+        )
+    })
+}
+
 impl Obstacle {
     /// The obstacle, unless it is larger than `limit_m` along an axis.
     fn within(self, limit_m: f64) -> Result<Obstacle, RpcError> {
-        let (min, max) = self.shape.bounds();
-        for (axis, name) in ["x", "y", "z"].into_iter().enumerate() {
-            let extent_m = max[axis] - min[axis];
-            if extent_m > limit_m {
-                return Err(RpcError::ObstacleTooLarge {
-                    message: self.message,
-                    field: self.field,
-                    axis: name,
-                    extent_m,
-                    limit_m,
-                });
-            }
+        match longer_than(self.shape.bounds(), limit_m) {
+            Some((axis, extent_m)) => Err(RpcError::ObstacleTooLarge {
+                message: self.message,
+                field: self.field,
+                axis,
+                extent_m,
+                limit_m,
+            }),
+            None => Ok(self),
         }
-        Ok(self)
     }
 
     /// The obstacle, unless checking it for `robot` would touch more than `limit` voxels: those
     /// of its bounds grown on every side by the robot's reach, which the collision checks of
     /// the edges near it may read.
     fn touching_at_most(self, robot: &Robot, limit: u64) -> Result<Obstacle, RpcError> {
-        let (min, max) = self.shape.bounds();
+        let voxels = voxels_touched(self.shape.bounds(), robot);
         let reach = reach_m(robot);
-        // Finite and at most a few thousand a side: the extent and the radius are bounded.
-        let voxels = (0..3)
-            .map(|axis| ((max[axis] - min[axis] + 2.0 * reach) / RESOLUTION_M).ceil() as u64 + 1)
-            .fold(1_u64, u64::saturating_mul);
         if voxels > limit {
             return Err(RpcError::OverLimit {
                 message: self.message,

@@ -301,3 +301,64 @@ async fn navigate_closes_idle_streams_and_serves_a_new_navigation_in_their_slots
         "{started:?}"
     );
 }
+
+/// A navigation's obstruction reports and cleared regions cost what a `ReportObstacle` or a
+/// `ClearRegion` of the same box and robot may: over the extent or voxel limit, rejected by name
+/// and the goal goes on; within them, checked.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn navigate_rejects_obstructions_over_the_extent_or_voxel_limits_and_goes_on() {
+    let fixture = Fixture::with_limits(Limits {
+        max_obstacle_voxels: 20_000,
+        ..Limits::default()
+    });
+    let mut navigator = Navigator::open(&fixture).await.expect("a stream");
+    let last = &fixture.targets()[3].name;
+    let mut robot_goal = goal(&fixture, &format!("GoTo {last}"));
+    if let In::Goal(goal) = &mut robot_goal {
+        goal.robot_radius_m = 2.0;
+    }
+    let started = navigator.exchange(robot_goal).await;
+    assert!(
+        matches!(started.last(), Some(Out::Feedback(_))),
+        "{started:?}"
+    );
+    let at = |x: f64, y: f64, z: f64| Some(v1::Vec3 { x, y, z });
+    let cube = |half_m: f64| v1::Aabb {
+        min: at(-half_m, -half_m, -half_m),
+        max: at(half_m, half_m, half_m),
+    };
+    let obstruction = |aabb: v1::Aabb| {
+        In::Obstruction(v1::ObstructionReport {
+            obstruction: Some(v1::obstruction_report::Obstruction::Box(aabb)),
+        })
+    };
+    let cases = [
+        (
+            obstruction(cube(20.0)),
+            "obstruction",
+            "limits.max_obstacle_extent_m of 30 m",
+        ),
+        (
+            obstruction(cube(2.0)),
+            "obstruction",
+            "limits.max_obstacle_voxels of 20000",
+        ),
+        (
+            In::Clear(cube(2.0)),
+            "clear",
+            "limits.max_obstacle_voxels of 20000",
+        ),
+    ];
+    for (request, field, limit) in cases {
+        let answer = navigator.exchange(request).await;
+        let Some(Out::Rejected(rejection)) = answer.last() else {
+            panic!("not rejected: {answer:?}");
+        };
+        let failure = rejection.failure.as_ref().expect("a failure");
+        assert_eq!(failure.field, field);
+        assert!(failure.message.contains(limit), "{}", failure.message);
+    }
+    // The goal goes on, and a report within the limits is checked.
+    let small = navigator.exchange(obstruction(cube(0.05))).await;
+    assert!(matches!(small.last(), Some(Out::Feedback(_))), "{small:?}");
+}
