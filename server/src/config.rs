@@ -53,6 +53,7 @@ pub struct Config {
 pub struct Operations {
     /// Where to serve Prometheus metrics (`GET /metrics`, plain HTTP, no authentication: bind it
     /// where only the scraper reaches); none by default.
+    #[serde(deserialize_with = "metrics_addr")]
     pub metrics_addr: Option<SocketAddr>,
     /// How often the background scrub reads every record of the store, seconds; 0 turns it off.
     pub scrub_every_s: u64,
@@ -69,6 +70,18 @@ impl Default for Operations {
             scrub_bytes_per_s: 32 * 1024 * 1024,
         }
     }
+}
+
+/// `operations.metrics_addr`, with a message that names it and shows an address.
+fn metrics_addr<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> std::result::Result<Option<SocketAddr>, D::Error> {
+    let text = String::deserialize(deserializer)?;
+    text.parse().map(Some).map_err(|_| {
+        serde::de::Error::custom(format!(
+            "operations.metrics_addr `{text}` is not an address such as 127.0.0.1:9464"
+        ))
+    })
 }
 
 impl Operations {
@@ -132,6 +145,10 @@ pub struct Limits {
     /// obstacle reports, counted by their encoded size while they are converted and applied);
     /// a request waits for room until its deadline. At least `max_message_bytes`.
     pub max_inflight_bytes: usize,
+    /// Bytes a batch must leave free on the store's disk (its encoded size three times over
+    /// counted as used): a write that would leave less is refused `RESOURCE_EXHAUSTED` before
+    /// anything is written. 0 keeps none.
+    pub min_free_disk_bytes: u64,
     /// The most spade plans that run at once on the async workers that took them rather than
     /// on the blocking pool (two thread hand-offs fewer per plan). Unset: one fewer than the
     /// workers, and never more than that, so one worker always stays free for I/O; 0 sends
@@ -161,6 +178,7 @@ impl Default for Limits {
             max_nodes_scanned: 1_000_000,
             navigation_idle_timeout_ms: 60_000,
             max_inflight_bytes: 256 * 1024 * 1024,
+            min_free_disk_bytes: 64 * 1024 * 1024,
             plans_on_workers: None,
         }
     }
@@ -481,7 +499,7 @@ mod tests {
             &file,
             "[limits]\nmax_obstacle_voxels = 7\nmax_yen_work = 8\nmax_radius_results = 9\n\
              max_nodes_scanned = 10\nnavigation_idle_timeout_ms = 11\n\
-             max_message_bytes = 12\nmax_inflight_bytes = 13\n",
+             max_message_bytes = 12\nmax_inflight_bytes = 13\nmin_free_disk_bytes = 14\n",
         )
         .expect("written");
         let limits = Config::load(Some(&file), Some(Path::new("db")), None)
@@ -495,8 +513,9 @@ mod tests {
                 limits.max_nodes_scanned,
                 limits.navigation_idle_timeout_ms,
                 limits.max_inflight_bytes,
+                limits.min_free_disk_bytes,
             ),
-            (7, 8, 9, 10, 11, 13)
+            (7, 8, 9, 10, 11, 13, 14)
         );
 
         for (name, text) in [

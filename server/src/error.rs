@@ -349,6 +349,7 @@ pub(crate) fn store_code(error: &StoreError) -> Code {
             Code::Unavailable
         }
         StoreError::Corrupt { .. } => Code::DataLoss,
+        StoreError::DiskFull { .. } => Code::ResourceExhausted,
         StoreError::Encode { .. } => Code::Internal,
         StoreError::SchemaTooNew { .. }
         | StoreError::SchemaOutdated { .. }

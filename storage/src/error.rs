@@ -58,6 +58,24 @@ pub enum Error {
         /// What rkyv said.
         reason: String,
     },
+    /// The disk holding the store has less free space than the store keeps in reserve, with
+    /// the batch counted: nothing was written.
+    #[error(
+        "the disk holding {} has {free_bytes} bytes free: less than the {reserve_bytes} bytes this \
+         server keeps free (limits.min_free_disk_bytes) and the batch's {batch_bytes}; nothing was \
+         written: free space on the disk and retry",
+        path.display()
+    )]
+    DiskFull {
+        /// The store's folder.
+        path: std::path::PathBuf,
+        /// Bytes free on its file system.
+        free_bytes: u64,
+        /// Bytes the store keeps free.
+        reserve_bytes: u64,
+        /// What the batch may take on disk, bytes.
+        batch_bytes: u64,
+    },
     /// The store was written by newer code.
     #[error(
         "store schema version {found} is newer than this build supports ({supported}): upgrade spade"

@@ -79,6 +79,7 @@ mod read;
 mod scene;
 mod scrub;
 mod snapshot;
+mod space;
 mod write;
 
 pub use batch::{ChangeRecord, EdgeChange, MAX_TEXT_BYTES, NodeChange, Op, WriteBatch};
@@ -197,6 +198,8 @@ pub struct Store {
     writes: AtomicU64,
     /// Started by the first [`Store::apply_unflushed`].
     flusher: std::sync::OnceLock<flusher::Flusher>,
+    /// The free space batches must leave on the disk ([`Store::keep_free`]).
+    reserve: space::Reserve,
 }
 
 /// Owned local graphs by (scope, mode), each stamped with its scope's revision.
@@ -262,6 +265,7 @@ impl Store {
             graphs: GraphCache::default(),
             writes: AtomicU64::new(0),
             flusher: std::sync::OnceLock::new(),
+            reserve: space::Reserve::default(),
         };
         if store.trees.meta.get(meta::REBUILDING)?.is_some() {
             tracing::warn!("a previous index rebuild did not finish; rebuilding again");
@@ -301,6 +305,13 @@ impl Store {
     pub fn flush(&self) -> Result<()> {
         self.raw.flush()?;
         self.raw.flush_cache()
+    }
+
+    /// Keeps `bytes` free on the store's disk: a batch that would leave less (its encoded size
+    /// three times over: its log record and the pages it rewrites) is refused with
+    /// [`Error::DiskFull`] before anything is written. 0, the default, keeps none.
+    pub fn keep_free(&self, bytes: u64) {
+        self.reserve.set(bytes);
     }
 
     /// The store's size on disk, bytes: its records and its cache.

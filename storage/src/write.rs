@@ -149,6 +149,7 @@ impl Store {
             );
             return Ok(None);
         }
+        self.reserve.check(self.path(), &prepared.writes)?;
         // Under the writer lock, so no other write can move these between here and the commit.
         let scopes_before = self.status_scopes_before(&prepared)?;
         self.commit_and_restamp(&prepared.writes)?;

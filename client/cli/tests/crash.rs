@@ -153,9 +153,14 @@ impl FullDisk {
 fn fill_the_disk() -> Option<FullDisk> {
     let disk = Tmpfs::mount("4m")?;
     let db = disk.path().join("store");
+    // The server keeps 1.5 MiB of the 4 MiB free (the default 64 MiB would refuse every write).
+    let config_dir = tempfile::tempdir().expect("a folder");
+    let config = config_dir.path().join("spade.toml");
+    std::fs::write(&config, "[limits]\nmin_free_disk_bytes = 1572864\n").expect("config");
+    let with_config = [std::ffi::OsStr::new("--config"), config.as_os_str()];
     let runtime = tokio::runtime::Runtime::new().expect("runtime");
     let full_disk = runtime.block_on(async {
-        let mut server = Server::start(spade(), &db).expect("start spade serve");
+        let mut server = Server::start_with(spade(), &db, &with_config).expect("start spade serve");
         let (addr, _) = server.wait_serving().await.expect("a fresh store opens");
         let client = Client::connect(&format!("http://{addr}"))
             .await
@@ -163,7 +168,8 @@ fn fill_the_disk() -> Option<FullDisk> {
         let (acknowledged, failed, answer) = write_until_refused(&client).await;
         server.kill().expect("kill");
 
-        let mut on_full_disk = Server::start(spade(), &db).expect("start spade serve");
+        let mut on_full_disk =
+            Server::start_with(spade(), &db, &with_config).expect("start spade serve");
         let reopened_full = match on_full_disk.wait_serving().await {
             Ok(_) => "serves".to_owned(),
             Err(error) => format!("does not open ({})", last_line(&error.to_string())),
@@ -171,7 +177,7 @@ fn fill_the_disk() -> Option<FullDisk> {
         on_full_disk.kill().expect("kill");
 
         disk.resize("64m");
-        let mut server = Server::start(spade(), &db).expect("start spade serve");
+        let mut server = Server::start_with(spade(), &db, &with_config).expect("start spade serve");
         let (addr, _) = server
             .wait_serving()
             .await
@@ -218,7 +224,10 @@ async fn write_until_refused(client: &Client) -> (Vec<Batch>, Batch, String) {
             Ok(Ok(_)) => acknowledged.push(batch),
             Ok(Err(status)) => {
                 assert!(
-                    matches!(status.code(), Code::Unavailable | Code::DataLoss),
+                    matches!(
+                        status.code(),
+                        Code::ResourceExhausted | Code::Unavailable | Code::DataLoss
+                    ),
                     "{status}"
                 );
                 return (acknowledged, batch, format!("{:?}", status.code()));
@@ -235,11 +244,10 @@ async fn write_until_refused(client: &Client) -> (Vec<Batch>, Batch, String) {
     panic!("2,000 batches fit on a 4 MiB disk");
 }
 
-/// A full disk: the write that meets it is answered UNAVAILABLE, or (sled 0.34.7 fails the log
-/// write on a pool thread that does not wake the flush waiting for it) never answered, which a
-/// kill ends; it is never acknowledged. Every acknowledged batch survives, and the store reopens
-/// once there is room (a store started on the full disk does not open: sled writes a snapshot
-/// at open, and the one it leaves half written is removed at the next open).
+/// A full disk: the batch that would leave less than `min_free_disk_bytes` free is refused
+/// RESOURCE_EXHAUSTED before anything is written (without the reserve, the write that met
+/// ENOSPC was answered UNAVAILABLE, or never answered); it is never acknowledged. Every
+/// acknowledged batch survives, and the store reopens once there is room.
 #[test]
 fn a_full_disk_loses_no_acknowledged_write_and_the_store_reopens_once_there_is_room() {
     let Some(full_disk) = fill_the_disk() else {
@@ -257,12 +265,10 @@ fn a_full_disk_loses_no_acknowledged_write_and_the_store_reopens_once_there_is_r
     );
 }
 
-/// What a full disk should also hold and does not yet: the batch it cut is found whole or not at
-/// all, and `spade check` is clean. sled 0.34.7 recovers a multi-tree transaction whose log
-/// write met ENOSPC in part (its nodes missing, some of its edges and index entries present)
-/// in about half the runs.
+/// The batch refused at the full disk is not found at all, and `spade check` is clean. Without
+/// the reserve, sled 0.34.7 recovered a multi-tree transaction whose log write met ENOSPC in
+/// part (its nodes missing, some of its edges and index entries present) in about half the runs.
 #[test]
-#[ignore = "fails in about half the runs: sled 0.34.7 recovers a transaction cut by ENOSPC in part (issue 15)"]
 fn a_full_disk_leaves_no_batch_in_part() {
     let Some(full_disk) = fill_the_disk() else {
         eprintln!(

@@ -155,7 +155,7 @@ fn wire_position(kind: &WireErrorKind) -> usize {
     }
 }
 
-const STORE_VARIANTS: usize = 30;
+const STORE_VARIANTS: usize = 31;
 
 fn store_position(error: &StoreError) -> usize {
     match error {
@@ -189,6 +189,7 @@ fn store_position(error: &StoreError) -> usize {
         StoreError::NodeNotFound { .. } => 27,
         StoreError::EdgeNotFound { .. } => 28,
         StoreError::NotTraversable { .. } => 29,
+        StoreError::DiskFull { .. } => 30,
     }
 }
 

@@ -69,6 +69,7 @@ impl State {
         shutdown: watch::Receiver<bool>,
         inline_plans: usize,
     ) -> Result<State, PlanError> {
+        store.keep_free(limits.min_free_disk_bytes);
         let (index, source) = load_or_build_index(&store)?;
         tracing::info!(?source, poses = index.pose_count(), "pose index ready");
         let index_loaded = match source {

@@ -34,12 +34,26 @@ impl Server {
     /// # Errors
     /// [`HarnessError::Io`] if the process does not start.
     pub fn start(spade: &Path, db: &Path) -> Result<Server, HarnessError> {
+        Server::start_with(spade, db, &[])
+    }
+
+    /// Starts `spade serve` on `db` as [`Server::start`], with `extra` arguments after the
+    /// harness's own (`--config FILE`).
+    ///
+    /// # Errors
+    /// [`HarnessError::Io`] if the process does not start.
+    pub fn start_with(
+        spade: &Path,
+        db: &Path,
+        extra: &[&std::ffi::OsStr],
+    ) -> Result<Server, HarnessError> {
         let started = Instant::now();
         let mut child = Command::new(spade)
             .arg("serve")
             .arg("--db")
             .arg(db)
             .args(["--addr", "127.0.0.1:0"])
+            .args(extra)
             .env_remove("SPADE_LOG")
             .stdin(Stdio::null())
             .stdout(Stdio::null())

@@ -494,6 +494,16 @@ pub(super) fn store_samples() -> Vec<Sample<StoreError>> {
             FailedPrecondition,
             "edge 9: is a symbolic edge",
         ),
+        of(
+            StoreError::DiskFull {
+                path: std::path::PathBuf::from("/srv/spade"),
+                free_bytes: 1_000,
+                reserve_bytes: 67_108_864,
+                batch_bytes: 300,
+            },
+            Code::ResourceExhausted,
+            "limits.min_free_disk_bytes",
+        ),
     ]
 }
 

@@ -295,7 +295,8 @@ fn is_refusal(error: &Error) -> bool {
         | Error::Encode { .. }
         | Error::SchemaTooNew { .. }
         | Error::SchemaOutdated { .. }
-        | Error::FormatMismatch { .. } => false,
+        | Error::FormatMismatch { .. }
+        | Error::DiskFull { .. } => false,
     }
 }
 
