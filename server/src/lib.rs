@@ -146,6 +146,13 @@ impl Services {
         self.scene_graph.state().peak_inflight_bytes()
     }
 
+    /// How many times the planner's index was brought up to date by applying a batch's
+    /// feature changes, and by a rebuild, for tests that check which.
+    #[doc(hidden)]
+    pub fn index_updates(&self) -> (u64, u64) {
+        self.scene_graph.state().index_updates()
+    }
+
     /// Ends the navigation streams, as shutdown does.
     #[doc(hidden)]
     pub fn shut_down(&self) {

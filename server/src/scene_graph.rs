@@ -232,7 +232,7 @@ impl SceneGraph for SceneGraphService {
                 .apply_before(&batch, deadline.at)?
                 .ok_or_else(|| deadline.write_timeout(MESSAGE))?;
             if nodes && commit.nodes_changed > 0 {
-                state.nodes_changed();
+                state.batch_changed_nodes();
             }
             let warnings = batch_warnings(&state, before, commit.revision);
             Ok((commit, warnings))

@@ -200,7 +200,12 @@ pub struct Store {
     flusher: std::sync::OnceLock<flusher::Flusher>,
     /// The free space batches must leave on the disk ([`Store::keep_free`]).
     reserve: space::Reserve,
+    /// Told of every commit that changed nodes ([`Store::on_node_changes`]).
+    node_listener: std::sync::OnceLock<NodeListener>,
 }
+
+/// What [`Store::on_node_changes`] is told: a revision and the nodes it changed.
+pub type NodeListener = Box<dyn Fn(u64, &[NodeChange]) + Send + Sync>;
 
 /// Owned local graphs by (scope, mode), each stamped with its scope's revision.
 type GraphCache = std::sync::RwLock<std::collections::HashMap<(Scope, TaskMode), CachedGraph>>;
@@ -266,6 +271,7 @@ impl Store {
             writes: AtomicU64::new(0),
             flusher: std::sync::OnceLock::new(),
             reserve: space::Reserve::default(),
+            node_listener: std::sync::OnceLock::new(),
         };
         if store.trees.meta.get(meta::REBUILDING)?.is_some() {
             tracing::warn!("a previous index rebuild did not finish; rebuilding again");
@@ -305,6 +311,16 @@ impl Store {
     pub fn flush(&self) -> Result<()> {
         self.raw.flush()?;
         self.raw.flush_cache()
+    }
+
+    /// Tells `listener` of every batch that changes nodes, with its revision and the nodes it
+    /// changed (before and after), right after it commits and before the next batch can: in
+    /// commit order, whoever the writers are. What derives from the nodes (the planner's index)
+    /// follows them this way without reading the store again. The listener runs under the
+    /// store's writer lock, so it must be quick (note what changed, work later). One listener
+    /// per store: a second is refused (`false`).
+    pub fn on_node_changes(&self, listener: NodeListener) -> bool {
+        self.node_listener.set(listener).is_ok()
     }
 
     /// Keeps `bytes` free on the store's disk: a batch that would leave less (its encoded size

@@ -154,6 +154,11 @@ impl Store {
         let scopes_before = self.status_scopes_before(&prepared)?;
         self.commit_and_restamp(&prepared.writes)?;
         let committed_at = Instant::now();
+        if !prepared.record.nodes.is_empty()
+            && let Some(listener) = self.node_listener.get()
+        {
+            listener(prepared.record.revision, &prepared.record.nodes);
+        }
         self.flush_records(prepared.record.revision, flush)?;
         let flushed_at = Instant::now();
         metrics::histogram!(crate::metric::VALIDATE_SECONDS)

@@ -28,7 +28,7 @@ use crate::overlay::{OverlaySource, load_or_build_overlay, save_overlay};
 use crate::pose_index::{IndexSource, load_or_build_index};
 use budget::Budget;
 pub(crate) use budget::BudgetHold;
-use index_cache::IndexCache;
+use index_cache::{IndexCache, NodeChanges};
 use inline_plans::InlinePlans;
 pub(crate) use navigations::NavigationSlot;
 use navigations::Navigations;
@@ -54,6 +54,9 @@ pub(crate) struct State {
     /// How the stored caches were found at open (cache, outcome), counted once the metrics
     /// recorder is installed.
     pub loaded: [(&'static str, &'static str); 2],
+    /// Whether the store tells the index of its node changes (else each batch that changes
+    /// nodes says so: [`State::batch_changed_nodes`]).
+    listening: bool,
 }
 
 impl State {
@@ -70,6 +73,17 @@ impl State {
         inline_plans: usize,
     ) -> Result<State, PlanError> {
         store.keep_free(limits.min_free_disk_bytes);
+        // Before the index is read: a batch that commits meanwhile is queued for it.
+        let changes = Arc::new(NodeChanges::default());
+        let listener = changes.clone();
+        let listening = store.on_node_changes(Box::new(move |_revision, nodes| {
+            listener.committed(nodes);
+        }));
+        if !listening {
+            tracing::error!(
+                "the store already tells another of its node changes; every batch that changes nodes rebuilds the planner's index"
+            );
+        }
         let (index, source) = load_or_build_index(&store)?;
         tracing::info!(?source, poses = index.pose_count(), "pose index ready");
         let index_loaded = match source {
@@ -93,7 +107,8 @@ impl State {
         Ok(State {
             store,
             limits,
-            index: IndexCache::new(index),
+            index: IndexCache::new(index, changes),
+            listening,
             overlay: OverlayCache::new(overlay),
             planners: Planners::default(),
             inline_plans: InlinePlans::new(inline_plans),
@@ -116,6 +131,20 @@ impl State {
     /// Records that nodes changed: the next plan rebuilds the index.
     pub fn nodes_changed(&self) {
         self.index.nodes_changed();
+    }
+
+    /// How many times the planner's index was brought up to date by applying feature changes,
+    /// and by a rebuild.
+    pub fn index_updates(&self) -> (u64, u64) {
+        self.index.updates()
+    }
+
+    /// A batch changed nodes: the index follows the store's own report of them, or, without
+    /// it, is rebuilt by the next plan.
+    pub fn batch_changed_nodes(&self) {
+        if !self.listening {
+            self.nodes_changed();
+        }
     }
 
     /// The index of the current nodes, rebuilt first if a batch changed nodes since it was

@@ -362,3 +362,89 @@ async fn navigate_rejects_obstructions_over_the_extent_or_voxel_limits_and_goes_
     let small = navigator.exchange(obstruction(cube(0.05))).await;
     assert!(matches!(small.last(), Some(Out::Feedback(_))), "{small:?}");
 }
+
+/// A batch that adds a feature does not make the next plan rebuild the planner's index: the
+/// feature is applied to it, and a goal naming its class finds it at once. A batch that adds a
+/// pose rebuilds it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_feature_batch_updates_the_index_in_place_and_a_pose_batch_rebuilds_it() {
+    use spade_proto::convert::node_to_wire;
+    use spade_proto::v1::{batch_op::Op, scene_graph_server::SceneGraph};
+
+    let fixture = Fixture::new();
+    let plan = |goal: &str| plan_request(&fixture, goal);
+    let far = &fixture.targets()[3];
+    answer(
+        fixture
+            .services
+            .planner
+            .plan(Request::new(plan(&format!("GoTo {}", far.name))))
+            .await,
+        "a first plan",
+    );
+    let before = fixture.services.index_updates();
+    let pose = fixture
+        .nodes_in(spade_model::Layer::Pose)
+        .into_iter()
+        .find(|pose| fixture.node(pose.parent.expect("a level")).parent == Some(far.id))
+        .expect("a pose of the far target")
+        .clone();
+    let feature = spade_model::Node::feature(
+        spade_model::NodeId(fixture.free_id()),
+        pose.id,
+        "the-new-crack",
+        "hairline-crack",
+        pose.position,
+    );
+    let batch = |node: &spade_model::Node| {
+        Request::new(v1::ApplyBatchRequest {
+            session: "mapping".to_owned(),
+            reason: String::new(),
+            ops: vec![v1::BatchOp {
+                op: Some(Op::UpsertNode(node_to_wire(node))),
+            }],
+        })
+    };
+    answer(
+        fixture
+            .services
+            .scene_graph
+            .apply_batch(batch(&feature))
+            .await,
+        "a feature",
+    );
+    let route = answer(
+        fixture
+            .services
+            .planner
+            .plan(Request::new(plan("Inspect hairline-crack")))
+            .await,
+        "a plan to the new feature's class",
+    );
+    let route = route.route.expect("a route");
+    assert_eq!(route.terminal_pose_id, pose.id.0, "{route:?}");
+    let (patched, rebuilt) = fixture.services.index_updates();
+    assert_eq!((patched - before.0, rebuilt - before.1), (1, 0));
+
+    let mut new_pose = pose.clone();
+    new_pose.id = spade_model::NodeId(fixture.free_id() + 1);
+    new_pose.name = "pose-new".to_owned();
+    answer(
+        fixture
+            .services
+            .scene_graph
+            .apply_batch(batch(&new_pose))
+            .await,
+        "a pose",
+    );
+    answer(
+        fixture
+            .services
+            .planner
+            .plan(Request::new(plan(&format!("GoTo {}", far.name))))
+            .await,
+        "a plan after the pose",
+    );
+    let (patched, rebuilt) = fixture.services.index_updates();
+    assert_eq!((patched - before.0, rebuilt - before.1), (1, 1));
+}

@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::num::NonZero;
+use std::sync::Arc;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 // Ids are not attacker-chosen keys here, and at 1M nodes the index's maps are a good part of
@@ -12,6 +13,7 @@ use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 use spade_model::read::SceneRead;
 use spade_model::{Layer, NodeId};
 
+mod features;
 mod parts;
 
 pub use parts::{
@@ -20,6 +22,7 @@ pub use parts::{
 };
 
 use crate::{PlanError, Result};
+use features::features_by_class;
 
 /// The attribute of a Level node that designates its transition pose (an `Int` pose id).
 pub const TRANSITION_POSE_ATTRIBUTE: &str = "transition_pose";
@@ -109,8 +112,18 @@ pub struct FeatureEntry {
 /// The planner's index of one map revision. Build it once per revision with
 /// [`PoseIndex::build`] (or [`PoseIndex::from_parts`] from a stored [`PoseIndexParts`]) and
 /// rebuild it when nodes are added or removed (edge status changes do not touch it).
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct PoseIndex {
+    /// Everything but the features: shared by the indexes that differ only in their features
+    /// ([`PoseIndex::with_node_changes`]).
+    places: Arc<Places>,
+    /// The features, by class; each class's list shared until a change touches it.
+    features_by_class: BTreeMap<String, Arc<Vec<FeatureEntry>>>,
+}
+
+/// The poses (and their k-d trees), levels and targets of an index.
+#[derive(Debug)]
+struct Places {
     tree: Option<ImmutableKdTree<f64, 3>>,
     /// The pose slot of each tree item.
     tree_slots: Vec<usize>,
@@ -120,7 +133,6 @@ pub struct PoseIndex {
     levels: HashMap<NodeId, LevelEntry>,
     targets: BTreeMap<NodeId, TargetEntry>,
     target_names: BTreeMap<String, Vec<NodeId>>,
-    features_by_class: BTreeMap<String, Vec<FeatureEntry>>,
     targets_by_class: BTreeMap<String, Vec<NodeId>>,
 }
 
@@ -129,7 +141,7 @@ const LOCALIZE_CANDIDATES: usize = 8;
 /// Distances closer than this count as a tie (metres).
 const TIE_M: f64 = 1e-9;
 
-fn finite(position: [f64; 3]) -> bool {
+pub(crate) fn finite(position: [f64; 3]) -> bool {
     position.iter().all(|value| value.is_finite())
 }
 
@@ -193,21 +205,23 @@ impl PoseIndex {
         let tree = (!points.is_empty()).then(|| ImmutableKdTree::new_from_slice(&points));
 
         Ok(PoseIndex {
-            tree,
-            tree_slots,
-            poses,
-            pose_slot,
-            levels,
-            targets: targets.entries,
-            target_names: targets.names,
+            places: Arc::new(Places {
+                tree,
+                tree_slots,
+                poses,
+                pose_slot,
+                levels,
+                targets: targets.entries,
+                target_names: targets.names,
+                targets_by_class: targets.by_class,
+            }),
             features_by_class,
-            targets_by_class: targets.by_class,
         })
     }
 
     /// Number of poses indexed.
     pub fn pose_count(&self) -> usize {
-        self.poses.len()
+        self.places.poses.len()
     }
 
     /// The nearest pose to the robot at `(x, y, z)` with heading `yaw_rad`, its level and its
@@ -233,17 +247,20 @@ impl PoseIndex {
         }
         let [x, y, z, yaw_rad] = start;
         let position = [x, y, z];
-        let Some(tree) = &self.tree else {
+        let Some(tree) = &self.places.tree else {
             return Err(PlanError::EmptyMap);
         };
-        let count = NonZero::new(LOCALIZE_CANDIDATES.min(self.tree_slots.len()))
+        let count = NonZero::new(LOCALIZE_CANDIDATES.min(self.places.tree_slots.len()))
             .ok_or(PlanError::EmptyMap)?;
         let near = tree.nearest_n::<SquaredEuclidean>(&position, count);
         let best = near
             .iter()
             .filter_map(|hit| {
-                let slot = *self.tree_slots.get(usize::try_from(hit.item).ok()?)?;
-                let pose = self.poses.get(slot)?;
+                let slot = *self
+                    .places
+                    .tree_slots
+                    .get(usize::try_from(hit.item).ok()?)?;
+                let pose = self.places.poses.get(slot)?;
                 Some((distance_sq(pose.position, position).sqrt(), pose))
             })
             .min_by(|(da, a), (db, b)| {
@@ -279,24 +296,26 @@ impl PoseIndex {
 
     /// A pose by id.
     pub fn pose(&self, pose_id: NodeId) -> Option<&PoseEntry> {
-        self.pose_slot
+        self.places
+            .pose_slot
             .get(&pose_id)
-            .and_then(|slot| self.poses.get(*slot))
+            .and_then(|slot| self.places.poses.get(*slot))
     }
 
     /// A level by id.
     pub fn level(&self, level_id: NodeId) -> Option<&LevelEntry> {
-        self.levels.get(&level_id)
+        self.places.levels.get(&level_id)
     }
 
     /// A target by id.
     pub fn target(&self, target_id: NodeId) -> Option<&TargetEntry> {
-        self.targets.get(&target_id)
+        self.places.targets.get(&target_id)
     }
 
     /// The targets of this exact name (one in a well-formed map), by id.
     pub fn targets_named(&self, name: &str) -> &[NodeId] {
-        self.target_names
+        self.places
+            .target_names
             .get(name)
             .map(Vec::as_slice)
             .unwrap_or(&[])
@@ -304,20 +323,20 @@ impl PoseIndex {
 
     /// Every target name, sorted.
     pub fn target_names(&self) -> impl Iterator<Item = &str> {
-        self.target_names.keys().map(String::as_str)
+        self.places.target_names.keys().map(String::as_str)
     }
 
     /// The features of a semantic class, by id.
     pub fn features_of_class(&self, class: &str) -> &[FeatureEntry] {
         self.features_by_class
             .get(class)
-            .map(Vec::as_slice)
-            .unwrap_or(&[])
+            .map_or(&[], |features| features.as_slice())
     }
 
     /// The targets of a semantic class, by id.
     pub fn targets_of_class(&self, class: &str) -> &[NodeId] {
-        self.targets_by_class
+        self.places
+            .targets_by_class
             .get(class)
             .map(Vec::as_slice)
             .unwrap_or(&[])
@@ -328,7 +347,7 @@ impl PoseIndex {
         let mut classes: Vec<&str> = self
             .features_by_class
             .keys()
-            .chain(self.targets_by_class.keys())
+            .chain(self.places.targets_by_class.keys())
             .map(String::as_str)
             .collect();
         classes.sort_unstable();
@@ -338,7 +357,7 @@ impl PoseIndex {
 
     /// Every target's id, sorted.
     pub fn target_ids(&self) -> Vec<NodeId> {
-        self.targets.keys().copied().collect()
+        self.places.targets.keys().copied().collect()
     }
 
     /// The nodes within `radius_m` of `point` (of `layer` only, if given), nearest first, ties
@@ -364,28 +383,32 @@ impl PoseIndex {
             }
         };
         if wants(Layer::Target) {
-            for target in self.targets.values() {
+            for target in self.places.targets.values() {
                 keep(target.position, target.id);
             }
         }
         if wants(Layer::Level) {
-            for level in self.levels.values() {
+            for level in self.places.levels.values() {
                 keep(level.position, level.id);
             }
         }
         if wants(Layer::Feature) {
-            for feature in self.features_by_class.values().flatten() {
+            for feature in self
+                .features_by_class
+                .values()
+                .flat_map(|features| features.iter())
+            {
                 keep(feature.position, feature.id);
             }
         }
         if wants(Layer::Pose)
-            && let Some(tree) = &self.tree
+            && let Some(tree) = &self.places.tree
         {
             for hit in tree.within_unsorted::<SquaredEuclidean>(&point, radius_sq) {
                 let slot = usize::try_from(hit.item).ok();
                 let pose = slot
-                    .and_then(|item| self.tree_slots.get(item))
-                    .and_then(|slot| self.poses.get(*slot));
+                    .and_then(|item| self.places.tree_slots.get(item))
+                    .and_then(|slot| self.places.poses.get(*slot));
                 if let Some(pose) = pose {
                     hits.push((hit.distance, pose.id));
                 }
@@ -401,7 +424,7 @@ impl PoseIndex {
     /// The poses of `level_id` nearest first to `point` (k-d tree over the level's poses), ties
     /// by id.
     pub fn level_poses_by_distance(&self, level_id: NodeId, point: [f64; 3]) -> Vec<NodeId> {
-        let Some(level) = self.levels.get(&level_id) else {
+        let Some(level) = self.places.levels.get(&level_id) else {
             return Vec::new();
         };
         let Some(count) = NonZero::new(level.poses.len()) else {
@@ -429,30 +452,6 @@ impl PoseIndex {
         ranked.sort_by(|(da, a), (db, b)| da.total_cmp(db).then(a.cmp(b)));
         ranked.into_iter().map(|(_, pose)| pose).collect()
     }
-}
-
-/// The features the index keeps (finite positions), by class; a class is listed once it has one.
-fn features_by_class(groups: Vec<FeatureClassPart>) -> BTreeMap<String, Vec<FeatureEntry>> {
-    let mut features_by_class: BTreeMap<String, Vec<FeatureEntry>> = BTreeMap::new();
-    for group in groups {
-        let mut entries = group
-            .features
-            .into_iter()
-            .filter(|feature| finite(feature.position))
-            .map(|feature| FeatureEntry {
-                id: feature.id,
-                pose: feature.pose,
-                position: feature.position,
-            })
-            .peekable();
-        if entries.peek().is_some() {
-            features_by_class
-                .entry(group.class)
-                .or_default()
-                .extend(entries);
-        }
-    }
-    features_by_class
 }
 
 /// The targets and their name and class tables, with the transition levels they designate.

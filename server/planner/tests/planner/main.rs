@@ -1,5 +1,6 @@
 //! The planner's integration tests: one binary, one module per concern.
 
+mod features;
 mod grammar;
 mod localize;
 mod overlay;

@@ -16,7 +16,7 @@ fn archived_round_trip(parts: &PoseIndexParts) -> PoseIndexParts {
 }
 
 /// Every entry table of the index, as its public accessors show it.
-fn tables(index: &PoseIndex, city: &City) -> String {
+pub fn tables(index: &PoseIndex, city: &City) -> String {
     let mut out = String::new();
     for node in &city.nodes {
         let id = node.id;
