@@ -6,10 +6,10 @@
 //! ```
 //!
 //! It prints one JSON document on stdout, `{"report": .., "replanning": .., "grpc": ..,
-//! "soak": ..}` (the keys of the suites that ran), and with `--out DIR` writes a results folder:
+//! "soak": .., "mapping": ..}` (the keys of the suites that ran), and with `--out DIR` writes a results folder:
 //! `report.json` and `summary.md` (the markdown tables) of the suites storage to cold, their SVG
 //! plots, `raw/` (per-step data of the mission, not for committing), `replanning.json`,
-//! `grpc.json` and `soak.json`. Each
+//! `grpc.json`, `soak.json` and `mapping.json`. Each
 //! JSON document starts with the same run header ([`meta::Meta`]: machine, commit, date,
 //! command).
 //!
@@ -33,6 +33,8 @@
 //! * **soak** ([`soak`]): 32 clients mixing plans, navigations, queries and writes for 10
 //!   minutes against `spade serve` in a process of its own: latency per rpc, errors by code,
 //!   the server's memory and file descriptors, its metrics endpoint's counts.
+//! * **mapping** ([`mapping`]): plan throughput of 8 clients while a writer adds a feature (or
+//!   a pose) every 100 ms, against none.
 //!
 //! Warm-up: every query runs once before it is timed. Timings are medians ([`stats`]) over
 //! repetitions in one process; ratios compare figures from the same run. Only `--release`
@@ -46,6 +48,7 @@ pub mod cold;
 pub mod files;
 pub mod grpc;
 pub mod kernel;
+pub mod mapping;
 pub mod meta;
 pub mod mission;
 pub mod peers;
@@ -113,6 +116,8 @@ pub enum Suite {
     Grpc,
     /// 32 clients mixing every kind of call for 10 minutes against `spade serve`.
     Soak,
+    /// Plan throughput while a writer adds a feature (or a pose) every 100 ms.
+    Mapping,
     /// Every suite, in the order above.
     All,
 }
@@ -140,6 +145,8 @@ struct Documents {
     grpc: Option<grpc::GrpcReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
     soak: Option<soak::SoakReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mapping: Option<mapping::MappingReport>,
 }
 
 /// Runs the suites `args` names (or, with `--cold-child`, one cold-start measurement), prints
@@ -192,6 +199,11 @@ pub fn run(args: &Args) -> Result<()> {
         let soak = soak::run(args.quick, &work)?;
         write_json(out, "soak.json", &soak)?;
         documents.soak = Some(soak);
+    }
+    if args.suite.runs(Suite::Mapping) {
+        let mapping = mapping::run(args.quick, &work)?;
+        write_json(out, "mapping.json", &mapping)?;
+        documents.mapping = Some(mapping);
     }
     println!("{}", serde_json::to_string_pretty(&documents)?);
     if let Some(out) = out {
