@@ -2,9 +2,10 @@
 //!
 //! The store tells the cache of every batch that changes nodes, in commit order
 //! ([`spade_storage::Store::on_node_changes`]); the next plan brings the index up to date. A
-//! batch that changed only features (a mapping session adding what it saw) is applied to the
-//! index before it ([`PoseIndex::with_node_changes`]: the poses, levels, targets and their
-//! k-d trees shared, only the touched classes copied); any other rebuilds it from the store.
+//! batch that changed only poses and features (a mapping session adding what it saw) is applied
+//! to the index before it ([`PoseIndex::with_node_changes`]: the map's k-d trees shared, the
+//! changed poses beside them, the touched levels and feature classes copied); a batch that
+//! changed a level or a target rebuilds it from the store, as does a delta grown too large.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError, RwLock};
@@ -13,7 +14,7 @@ use spade_model::Node;
 use spade_planner::{PlanError, PoseIndex};
 use spade_storage::NodeChange;
 
-/// Feature changes kept for the next plan past this many nodes make it rebuild instead: a bulk
+/// Pose and feature changes kept for the next plan past this many nodes make it rebuild instead: a bulk
 /// load would otherwise be held twice, as the change records and in the queue.
 const MAX_QUEUED_NODES: usize = 100_000;
 
@@ -31,7 +32,7 @@ struct IndexEntry {
 struct Queue {
     /// Bumped by every commit that changed nodes.
     generation: u64,
-    /// The feature changes of those commits, in commit order (before, after)...
+    /// The pose and feature changes of those commits, in commit order (before, after)...
     changes: Vec<Change>,
     /// ...unless one changed another layer or there were too many: then the index is rebuilt.
     rebuild: bool,
@@ -51,15 +52,19 @@ impl NodeChanges {
     pub fn committed(&self, changes: &[NodeChange]) {
         let mut queue = self.queue.lock().unwrap_or_else(PoisonError::into_inner);
         queue.generation += 1;
-        let features = |node: &Option<Node>| {
-            node.as_ref()
-                .is_none_or(|node| node.layer() == spade_model::Layer::Feature)
+        let patchable = |node: &Option<Node>| {
+            node.as_ref().is_none_or(|node| {
+                matches!(
+                    node.layer(),
+                    spade_model::Layer::Feature | spade_model::Layer::Pose
+                )
+            })
         };
         if !queue.rebuild
             && queue.changes.len() + changes.len() <= MAX_QUEUED_NODES
             && changes
                 .iter()
-                .all(|change| features(&change.before) && features(&change.after))
+                .all(|change| patchable(&change.before) && patchable(&change.after))
         {
             queue.changes.extend(
                 changes

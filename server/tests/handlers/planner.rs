@@ -363,11 +363,11 @@ async fn navigate_rejects_obstructions_over_the_extent_or_voxel_limits_and_goes_
     assert!(matches!(small.last(), Some(Out::Feedback(_))), "{small:?}");
 }
 
-/// A batch that adds a feature does not make the next plan rebuild the planner's index: the
-/// feature is applied to it, and a goal naming its class finds it at once. A batch that adds a
-/// pose rebuilds it.
+/// A batch that adds a feature or a pose does not make the next plan rebuild the planner's
+/// index: the change is applied to it, and a goal naming the feature's class finds it at once.
+/// A batch that adds a level rebuilds it.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_feature_batch_updates_the_index_in_place_and_a_pose_batch_rebuilds_it() {
+async fn feature_and_pose_batches_update_the_index_in_place_and_a_level_batch_rebuilds_it() {
     use spade_proto::convert::node_to_wire;
     use spade_proto::v1::{batch_op::Op, scene_graph_server::SceneGraph};
 
@@ -446,5 +446,29 @@ async fn a_feature_batch_updates_the_index_in_place_and_a_pose_batch_rebuilds_it
         "a plan after the pose",
     );
     let (patched, rebuilt) = fixture.services.index_updates();
-    assert_eq!((patched - before.0, rebuilt - before.1), (1, 1));
+    assert_eq!((patched - before.0, rebuilt - before.1), (2, 0));
+
+    let mut level = fixture.node(pose.parent.expect("a level")).clone();
+    level.id = spade_model::NodeId(fixture.free_id() + 2);
+    level.name = "level-new".to_owned();
+    level.fields = spade_model::LayerFields::Level { index: 7 };
+    level.attributes.clear();
+    answer(
+        fixture
+            .services
+            .scene_graph
+            .apply_batch(batch(&level))
+            .await,
+        "a level",
+    );
+    answer(
+        fixture
+            .services
+            .planner
+            .plan(Request::new(plan(&format!("GoTo {}", far.name))))
+            .await,
+        "a plan after the level",
+    );
+    let (patched, rebuilt) = fixture.services.index_updates();
+    assert_eq!((patched - before.0, rebuilt - before.1), (2, 1));
 }

@@ -59,22 +59,35 @@ fn kept(node: &Node) -> Option<(&str, FeatureEntry)> {
 
 impl PoseIndex {
     /// The index after nodes changed from `before` to `after` (`None`: absent), in commit
-    /// order, when every node changed is a Feature: the same as [`PoseIndex::build`] over the
-    /// changed scene, sharing everything but the classes the changes touch. `None` when a
-    /// change is of another layer: then the index must be built again.
+    /// order, when every node changed is a Feature or a Pose: the same as [`PoseIndex::build`]
+    /// over the changed scene, sharing what the changes leave alone (the k-d trees of the whole
+    /// map, the classes no feature change touches). `None` when a change is of a Level or a
+    /// Target, or the poses changed since the trees were built are too many: then the index
+    /// must be built again.
     ///
-    /// Each change sets its feature to its state after, whatever the index held of it: applying
+    /// Each change sets its node to its state after, whatever the index held of it: applying
     /// changes the index already reflects leaves it as it is.
     pub fn with_node_changes<'a>(
         &self,
         changes: impl IntoIterator<Item = (Option<&'a Node>, Option<&'a Node>)>,
     ) -> Option<PoseIndex> {
         let mut features_by_class = self.features_by_class.clone();
+        let mut poses = Vec::new();
         for (before, after) in changes {
-            let feature =
-                |node: Option<&Node>| node.is_none_or(|node| node.layer() == Layer::Feature);
-            if !(feature(before) && feature(after)) {
+            if before
+                .zip(after)
+                .is_some_and(|(before, after)| before.layer() != after.layer())
+            {
                 return None;
+            }
+            match before.or(after).map(Node::layer) {
+                None => continue,
+                Some(Layer::Pose) => {
+                    poses.push((before, after));
+                    continue;
+                }
+                Some(Layer::Feature) => {}
+                Some(Layer::Target | Layer::Level) => return None,
             }
             let Some(id) = before.or(after).map(|node| node.id) else {
                 continue;
@@ -96,6 +109,7 @@ impl PoseIndex {
         Some(PoseIndex {
             places: self.places.clone(),
             features_by_class,
+            delta: self.delta_after(&poses)?,
         })
     }
 }

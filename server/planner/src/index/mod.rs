@@ -13,6 +13,7 @@ use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 use spade_model::read::SceneRead;
 use spade_model::{Layer, NodeId};
 
+mod delta;
 mod features;
 mod parts;
 
@@ -57,6 +58,8 @@ pub struct PoseEntry {
     pub position: [f64; 3],
     /// Heading, radians.
     pub yaw_rad: f64,
+    /// Whether it is named [`DEFAULT_TRANSITION_POSE_NAME`].
+    pub default_name: bool,
 }
 
 /// One level of the index.
@@ -77,6 +80,8 @@ pub struct LevelEntry {
     pub transition_pose: Option<NodeId>,
     /// Its poses, by id.
     pub poses: Vec<NodeId>,
+    /// The pose its [`TRANSITION_POSE_ATTRIBUTE`] designates, if any.
+    designated_pose: Option<NodeId>,
     tree: Option<ImmutableKdTree<f64, 3>>,
 }
 
@@ -120,6 +125,8 @@ pub struct PoseIndex {
     places: Arc<Places>,
     /// The features, by class; each class's list shared until a change touches it.
     features_by_class: BTreeMap<String, Arc<Vec<FeatureEntry>>>,
+    /// The poses added, moved or removed since `places` was built, and the levels they changed.
+    delta: Arc<delta::PoseDelta>,
 }
 
 /// The poses (and their k-d trees), levels and targets of an index.
@@ -217,12 +224,13 @@ impl PoseIndex {
                 targets_by_class: targets.by_class,
             }),
             features_by_class,
+            delta: Arc::default(),
         })
     }
 
     /// Number of poses indexed.
     pub fn pose_count(&self) -> usize {
-        self.places.poses.len()
+        self.places.poses.len() - self.delta.stale.len() + self.delta.entries.len()
     }
 
     /// The nearest pose to the robot at `(x, y, z)` with heading `yaw_rad`, its level and its
@@ -248,22 +256,21 @@ impl PoseIndex {
         }
         let [x, y, z, yaw_rad] = start;
         let position = [x, y, z];
-        let Some(tree) = &self.places.tree else {
-            return Err(PlanError::EmptyMap);
+        // The nearest poses of the tree, past those the delta made stale, and every pose of the
+        // delta: among them are the nearest of the map as it is.
+        let wanted = LOCALIZE_CANDIDATES + self.delta.stale.len();
+        let near = match (
+            &self.places.tree,
+            NonZero::new(wanted.min(self.places.tree_slots.len())),
+        ) {
+            (Some(tree), Some(count)) => tree.nearest_n::<SquaredEuclidean>(&position, count),
+            (Some(_) | None, _) => Vec::new(),
         };
-        let count = NonZero::new(LOCALIZE_CANDIDATES.min(self.places.tree_slots.len()))
-            .ok_or(PlanError::EmptyMap)?;
-        let near = tree.nearest_n::<SquaredEuclidean>(&position, count);
         let best = near
             .iter()
-            .filter_map(|hit| {
-                let slot = *self
-                    .places
-                    .tree_slots
-                    .get(usize::try_from(hit.item).ok()?)?;
-                let pose = self.places.poses.get(slot)?;
-                Some((distance_sq(pose.position, position).sqrt(), pose))
-            })
+            .filter_map(|hit| self.tree_pose(hit.item))
+            .chain(self.delta.localisable())
+            .map(|pose| (distance_sq(pose.position, position).sqrt(), pose))
             .min_by(|(da, a), (db, b)| {
                 let by_distance = if (da - db).abs() <= TIE_M {
                     std::cmp::Ordering::Equal
@@ -297,15 +304,36 @@ impl PoseIndex {
 
     /// A pose by id.
     pub fn pose(&self, pose_id: NodeId) -> Option<&PoseEntry> {
+        if let Some(pose) = self.delta.entries.get(&pose_id) {
+            return Some(pose);
+        }
+        if self.delta.stale.contains(&pose_id) {
+            return None;
+        }
+        self.base_pose(pose_id)
+    }
+
+    /// A pose of `places`, stale or not.
+    fn base_pose(&self, pose_id: NodeId) -> Option<&PoseEntry> {
         self.places
             .pose_slot
             .get(&pose_id)
             .and_then(|slot| self.places.poses.get(*slot))
     }
 
+    /// The pose of item `item` of the tree of `places`, unless the delta made it stale.
+    fn tree_pose(&self, item: u64) -> Option<&PoseEntry> {
+        let slot = *self.places.tree_slots.get(usize::try_from(item).ok()?)?;
+        let pose = self.places.poses.get(slot)?;
+        (!self.delta.stale.contains(&pose.id)).then_some(pose)
+    }
+
     /// A level by id.
     pub fn level(&self, level_id: NodeId) -> Option<&LevelEntry> {
-        self.places.levels.get(&level_id)
+        match self.delta.levels.get(&level_id) {
+            Some(level) => Some(level),
+            None => self.places.levels.get(&level_id),
+        }
     }
 
     /// A target by id.
@@ -402,16 +430,15 @@ impl PoseIndex {
                 keep(feature.position, feature.id);
             }
         }
-        if wants(Layer::Pose)
-            && let Some(tree) = &self.places.tree
-        {
-            for hit in tree.within_unsorted::<SquaredEuclidean>(&point, radius_sq) {
-                let slot = usize::try_from(hit.item).ok();
-                let pose = slot
-                    .and_then(|item| self.places.tree_slots.get(item))
-                    .and_then(|slot| self.places.poses.get(*slot));
-                if let Some(pose) = pose {
-                    hits.push((hit.distance, pose.id));
+        if wants(Layer::Pose) {
+            for pose in self.delta.localisable() {
+                keep(pose.position, pose.id);
+            }
+            if let Some(tree) = &self.places.tree {
+                for hit in tree.within_unsorted::<SquaredEuclidean>(&point, radius_sq) {
+                    if let Some(pose) = self.tree_pose(hit.item) {
+                        hits.push((hit.distance, pose.id));
+                    }
                 }
             }
         }
@@ -425,7 +452,7 @@ impl PoseIndex {
     /// The poses of `level_id` nearest first to `point` (k-d tree over the level's poses), ties
     /// by id.
     pub fn level_poses_by_distance(&self, level_id: NodeId, point: [f64; 3]) -> Vec<NodeId> {
-        let Some(level) = self.places.levels.get(&level_id) else {
+        let Some(level) = self.level(level_id) else {
             return Vec::new();
         };
         let Some(count) = NonZero::new(level.poses.len()) else {
@@ -532,6 +559,7 @@ fn levels_of(
                 position: part.position,
                 transition_pose: None,
                 poses: Vec::new(),
+                designated_pose: part.designated_pose,
                 tree: None,
             },
         );
@@ -563,6 +591,7 @@ fn poses_of(
             target: level.target,
             position: part.position,
             yaw_rad: part.yaw_rad,
+            default_name: part.default_name,
         });
     }
     Ok((poses, default_named))
@@ -578,30 +607,43 @@ fn transition_poses(
     let positions: HashMap<NodeId, [f64; 3]> =
         poses.iter().map(|pose| (pose.id, pose.position)).collect();
     for level in levels.values_mut() {
-        level.poses.sort_unstable();
-        let designated = designated
-            .get(&level.id)
-            .copied()
-            .flatten()
-            .filter(|pose| level.poses.binary_search(pose).is_ok());
-        let by_name = level
-            .poses
-            .iter()
-            .copied()
-            .find(|pose| default_named.contains(pose));
-        level.transition_pose = designated
-            .or(by_name)
-            .or_else(|| level.poses.first().copied());
-        let points: Vec<[f64; 3]> = level
-            .poses
-            .iter()
-            .filter_map(|pose| positions.get(pose).copied())
-            .filter(|position| finite(*position))
-            .collect();
-        if points.len() == level.poses.len() && !points.is_empty() {
-            level.tree = Some(ImmutableKdTree::new_from_slice(&points));
-        }
+        level.designated_pose = designated.get(&level.id).copied().flatten();
+        finish_level(
+            level,
+            |pose| positions.get(&pose).copied(),
+            |pose| default_named.contains(&pose),
+        );
     }
+}
+
+/// Sorts `level`'s poses and sets its transition pose (designated, else the first named
+/// [`DEFAULT_TRANSITION_POSE_NAME`], else the lowest id) and its k-d tree (when every pose has a
+/// finite position).
+fn finish_level(
+    level: &mut LevelEntry,
+    position_of: impl Fn(NodeId) -> Option<[f64; 3]>,
+    default_named: impl Fn(NodeId) -> bool,
+) {
+    level.poses.sort_unstable();
+    let designated = level
+        .designated_pose
+        .filter(|pose| level.poses.binary_search(pose).is_ok());
+    let by_name = level
+        .poses
+        .iter()
+        .copied()
+        .find(|pose| default_named(*pose));
+    level.transition_pose = designated
+        .or(by_name)
+        .or_else(|| level.poses.first().copied());
+    let points: Vec<[f64; 3]> = level
+        .poses
+        .iter()
+        .filter_map(|pose| position_of(*pose))
+        .filter(|position| finite(*position))
+        .collect();
+    level.tree = (points.len() == level.poses.len() && !points.is_empty())
+        .then(|| ImmutableKdTree::new_from_slice(&points));
 }
 
 /// Each target's transition level: its designated one if it is a level of the target, else its

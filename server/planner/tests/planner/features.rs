@@ -1,6 +1,6 @@
-//! The index after feature changes (a mapping session adding, moving, reclassifying and removing
-//! what it saw) answers exactly as the index built again from the changed scene, and a change
-//! of any other layer asks for that rebuild.
+//! The index after pose and feature changes (a mapping session adding, moving, reclassifying
+//! and removing what it saw) answers exactly as the index built again from the changed scene,
+//! and a change of a level or a target asks for that rebuild.
 
 use proptest::prelude::*;
 use proptest::test_runner::Config;
@@ -32,15 +32,31 @@ enum Step {
     Reclassify { feature: usize, class: usize },
     /// The `feature`th feature gone.
     Remove { feature: usize },
+    /// A new pose in the `level`th level, somewhere, maybe named `pose-0`.
+    AddPose {
+        level: usize,
+        at: [f64; 3],
+        yaw_rad: f64,
+        default_name: bool,
+    },
+    /// The `pose`th pose moved (and turned), maybe into another level.
+    MovePose {
+        pose: usize,
+        level: Option<usize>,
+        at: [f64; 3],
+        yaw_rad: f64,
+    },
+    /// The `pose`th pose gone, with its features and its edges.
+    RemovePose { pose: usize },
 }
 
 fn step() -> impl Strategy<Value = Step> {
-    let at = prop::array::uniform3(-50.0..250.0_f64);
+    let at = || prop::array::uniform3(-50.0..250.0_f64);
     prop_oneof![
         (
             any::<usize>(),
             0..CLASSES.len(),
-            at.clone(),
+            at(),
             prop::bool::weighted(0.9)
         )
             .prop_map(|(pose, class, at, finite)| Step::Add {
@@ -49,7 +65,7 @@ fn step() -> impl Strategy<Value = Step> {
                 at,
                 finite
             }),
-        (any::<usize>(), any::<usize>(), at).prop_map(|(feature, pose, at)| Step::Move {
+        (any::<usize>(), any::<usize>(), at()).prop_map(|(feature, pose, at)| Step::Move {
             feature,
             pose,
             at
@@ -57,6 +73,31 @@ fn step() -> impl Strategy<Value = Step> {
         (any::<usize>(), 0..CLASSES.len())
             .prop_map(|(feature, class)| Step::Reclassify { feature, class }),
         any::<usize>().prop_map(|feature| Step::Remove { feature }),
+        (
+            any::<usize>(),
+            at(),
+            -3.0..3.0_f64,
+            prop::bool::weighted(0.2)
+        )
+            .prop_map(|(level, at, yaw_rad, default_name)| Step::AddPose {
+                level,
+                at,
+                yaw_rad,
+                default_name
+            }),
+        (
+            any::<usize>(),
+            prop::option::weighted(0.3, any::<usize>()),
+            at(),
+            -3.0..3.0_f64
+        )
+            .prop_map(|(pose, level, at, yaw_rad)| Step::MovePose {
+                pose,
+                level,
+                at,
+                yaw_rad
+            }),
+        any::<usize>().prop_map(|pose| Step::RemovePose { pose }),
     ]
 }
 
@@ -80,8 +121,112 @@ impl Model {
         self.nodes.iter_mut().find(|node| node.id == id)
     }
 
-    /// Applies `step`; the change it made (before, after), if any.
-    fn apply(&mut self, step: &Step) -> Option<(Option<Node>, Option<Node>)> {
+    /// Applies `step`; the changes it made (before, after).
+    fn apply(&mut self, step: &Step) -> Vec<(Option<Node>, Option<Node>)> {
+        match step {
+            Step::AddPose { .. } | Step::MovePose { .. } | Step::RemovePose { .. } => {
+                self.apply_to_poses(step)
+            }
+            Step::Add { .. }
+            | Step::Move { .. }
+            | Step::Reclassify { .. }
+            | Step::Remove { .. } => self.apply_to_features(step).into_iter().collect(),
+        }
+    }
+
+    fn apply_to_poses(&mut self, step: &Step) -> Vec<(Option<Node>, Option<Node>)> {
+        let poses = self.ids(Layer::Pose);
+        let levels = self.ids(Layer::Level);
+        let pick = |ids: &[NodeId], at: usize| ids.get(at % ids.len().max(1)).copied();
+        let pose_fields = |yaw_rad: f64| spade_model::LayerFields::Pose { yaw_rad };
+        match step {
+            Step::AddPose {
+                level,
+                at,
+                yaw_rad,
+                default_name,
+            } => {
+                let Some(level) = pick(&levels, *level) else {
+                    return Vec::new();
+                };
+                let id = NodeId(self.next_id);
+                self.next_id += 1;
+                let mut node = self
+                    .nodes
+                    .iter()
+                    .find(|node| node.layer() == Layer::Pose)
+                    .cloned()
+                    .expect("a pose");
+                node.id = id;
+                node.parent = Some(level);
+                node.name = if *default_name {
+                    "pose-0".to_owned()
+                } else {
+                    format!("pose-new-{}", id.0)
+                };
+                node.position = *at;
+                node.fields = pose_fields(*yaw_rad);
+                if self
+                    .nodes
+                    .iter()
+                    .any(|other| other.parent == Some(level) && other.name == node.name)
+                {
+                    node.name = format!("pose-new-{}", id.0);
+                }
+                self.nodes.push(node.clone());
+                vec![(None, Some(node))]
+            }
+            Step::MovePose {
+                pose,
+                level,
+                at,
+                yaw_rad,
+            } => {
+                let Some(id) = pick(&poses, *pose) else {
+                    return Vec::new();
+                };
+                let into = level.and_then(|level| pick(&levels, level));
+                let Some(node) = self.node_mut(id) else {
+                    return Vec::new();
+                };
+                let before = node.clone();
+                if let Some(into) = into {
+                    node.parent = Some(into);
+                    node.name = format!("pose-moved-{}", id.0);
+                }
+                node.position = *at;
+                node.fields = pose_fields(*yaw_rad);
+                vec![(Some(before), Some(node.clone()))]
+            }
+            Step::RemovePose { pose } => {
+                let Some(id) = pick(&poses, *pose) else {
+                    return Vec::new();
+                };
+                let gone: Vec<NodeId> = self
+                    .nodes
+                    .iter()
+                    .filter(|node| node.id == id || node.parent == Some(id))
+                    .map(|node| node.id)
+                    .collect();
+                self.edges
+                    .retain(|edge| !gone.contains(&edge.src) && !gone.contains(&edge.dst));
+                let mut changes = Vec::new();
+                // The features first, then the pose: a batch deletes children before parents.
+                for node_id in gone.iter().rev() {
+                    if let Some(at) = self.nodes.iter().position(|node| node.id == *node_id) {
+                        changes.push((Some(self.nodes.remove(at)), None));
+                    }
+                }
+                changes
+            }
+            Step::Add { .. }
+            | Step::Move { .. }
+            | Step::Reclassify { .. }
+            | Step::Remove { .. } => Vec::new(),
+        }
+    }
+
+    fn apply_to_features(&mut self, step: &Step) -> Option<(Option<Node>, Option<Node>)> {
         let poses = self.ids(Layer::Pose);
         let features = self.ids(Layer::Feature);
         let pick = |ids: &[NodeId], at: usize| ids.get(at % ids.len().max(1)).copied();
@@ -121,6 +266,7 @@ impl Model {
                 self.edges.retain(|edge| edge.src != id && edge.dst != id);
                 Some((Some(self.nodes.remove(at)), None))
             }
+            Step::AddPose { .. } | Step::MovePose { .. } | Step::RemovePose { .. } => None,
         }
     }
 
@@ -149,13 +295,14 @@ proptest! {
         };
         let mut index = PoseIndex::build(&scene).expect("the index");
         for batch in &batches {
-            let changes: Vec<_> = batch.iter().filter_map(|step| model.apply(step)).collect();
+            let changes: Vec<_> = batch.iter().flat_map(|step| model.apply(step)).collect();
             let pairs = || changes.iter().map(|(before, after)| (before.as_ref(), after.as_ref()));
             let patched = index.with_node_changes(pairs()).expect("feature changes only");
             let expected = model.built();
             let mut everything = city.clone();
             everything.nodes.clone_from(&model.nodes);
             prop_assert_eq!(tables(&patched, &everything), tables(&expected, &everything));
+            prop_assert_eq!(answers(&patched, &everything), answers(&expected, &everything));
             let again = patched.with_node_changes(pairs()).expect("feature changes only");
             prop_assert_eq!(tables(&again, &everything), tables(&expected, &everything));
             index = patched;
@@ -163,11 +310,46 @@ proptest! {
     }
 }
 
+/// Localisation, the nodes near a point and each level's poses by distance, from points
+/// around the city.
+fn answers(index: &PoseIndex, city: &spade_sim::City) -> String {
+    let mut out = String::new();
+    for (step, node) in city.nodes.iter().enumerate().step_by(7) {
+        let [x, y, z] = node.position;
+        let point = [x + 0.37, y - 0.61, z];
+        out += &format!(
+            "{:?} {:?}\n",
+            index.localize([point[0], point[1], point[2], step as f64 * 0.1], 1e6),
+            index.nodes_within(point, 6.0, None, 50),
+        );
+    }
+    for level in city
+        .nodes
+        .iter()
+        .filter(|node| node.layer() == Layer::Level)
+    {
+        out += &format!(
+            "{}: {:?}\n",
+            level.id,
+            index.level_poses_by_distance(level.id, level.position)
+        );
+    }
+    out
+}
+
 #[test]
-fn a_change_of_a_pose_level_or_target_asks_for_a_rebuild() {
+fn a_change_of_a_level_or_target_or_a_pose_of_an_unknown_level_asks_for_a_rebuild() {
     let (city, scene) = city(3, 1, 0);
     let index = PoseIndex::build(&scene).expect("the index");
-    for layer in [Layer::Target, Layer::Level, Layer::Pose] {
+    let mut lost = city
+        .nodes
+        .iter()
+        .find(|node| node.layer() == Layer::Pose)
+        .expect("a pose")
+        .clone();
+    lost.parent = Some(NodeId(999_999));
+    assert!(index.with_node_changes([(None, Some(&lost))]).is_none());
+    for layer in [Layer::Target, Layer::Level] {
         let node = city
             .nodes
             .iter()
