@@ -1,7 +1,7 @@
-//! The index's features by class, and the index after a batch that changed only features: the
-//! poses, levels and targets (and their k-d trees) are shared with the index before, and only
-//! the classes the batch touched are copied, so that a mapping session adding features does
-//! not make the next plan rebuild the whole index.
+//! The index's features by class, and the index after a batch that changed only poses and
+//! features: the levels, targets and k-d trees are shared with the index before, the poses go
+//! to its delta ([`super::delta`]) and only the feature classes the batch touched are copied,
+//! so that a mapping session does not make the next plan rebuild the whole index.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;

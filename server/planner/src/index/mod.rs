@@ -116,8 +116,8 @@ pub struct FeatureEntry {
 
 /// The planner's index of one map revision. Build it with [`PoseIndex::build`] (or
 /// [`PoseIndex::from_parts`] from a stored [`PoseIndexParts`]); after a batch that changed only
-/// features, [`PoseIndex::with_node_changes`] gives the next one; after any other node change,
-/// build it again (edge status changes do not touch it).
+/// poses and features, [`PoseIndex::with_node_changes`] gives the next one; after a level or
+/// target change, build it again (edge status changes do not touch it).
 #[derive(Clone, Debug)]
 pub struct PoseIndex {
     /// Everything but the features: shared by the indexes that differ only in their features
