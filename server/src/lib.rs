@@ -208,6 +208,19 @@ fn spawn_metrics(listener: TcpListener, state: &Arc<state::State>) -> Result<()>
     let stopped = async move {
         let _ = stopping.wait_for(|stopping| *stopping).await;
     };
+    // Histograms keep their samples until upkeep folds them in: without it, a port nobody
+    // scrapes would grow with every call.
+    let upkeep = handle.clone();
+    let mut upkeep_stopping = state.shutdown.clone();
+    tokio::spawn(async move {
+        let mut every = tokio::time::interval(std::time::Duration::from_secs(5));
+        loop {
+            tokio::select! {
+                _ = every.tick() => upkeep.run_upkeep(),
+                _ = upkeep_stopping.wait_for(|stopping| *stopping) => return,
+            }
+        }
+    });
     let served = telemetry::serve_metrics(listener, handle, state.clone(), stopped);
     tokio::spawn(async move {
         if let Err(error) = served.await {

@@ -31,6 +31,9 @@ const LISTED: usize = 50;
 /// How often a paced scrub checks its pace, bytes.
 const PACE_STEP_BYTES: u64 = 1024 * 1024;
 
+/// The longest a paced scrub sleeps before it asks whether to stop.
+const SLEEP_SLICE: Duration = Duration::from_millis(100);
+
 /// One damaged record, or a tree the engine could not read to its end.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Damage {
@@ -156,7 +159,7 @@ impl Store {
                 records += 1;
                 let read = (key.len() + value.len()) as u64;
                 report.bytes += read;
-                pacer.read(read);
+                pacer.read(read, pace.stop);
                 if let Some(problem) = problem_of(check, &key, &value) {
                     report.damaged(name, &key, problem);
                 }
@@ -164,14 +167,24 @@ impl Store {
             }
             report.records.push((name, records));
         }
-        self.scrub_lineage(&mut report)?;
+        self.scrub_lineage(&mut report, pace, &mut pacer)?;
         Ok(report)
     }
 
-    /// Checks each lineage digest against the one before it and its revision's change record.
-    fn scrub_lineage(&self, report: &mut ScrubReport) -> Result<()> {
+    /// Checks each lineage digest against the one before it and its revision's change record,
+    /// at `pace` (the change records are read again).
+    fn scrub_lineage(
+        &self,
+        report: &mut ScrubReport,
+        pace: &ScrubPace<'_>,
+        pacer: &mut Pacer,
+    ) -> Result<()> {
         let mut previous: Option<(u64, Digest)> = None;
         for entry in self.trees().lineage.iter() {
+            if (pace.stop)() {
+                report.stopped = true;
+                return Ok(());
+            }
             let Ok((key, value)) = entry else {
                 // Reported by the tree's own pass.
                 return Ok(());
@@ -187,6 +200,7 @@ impl Store {
                 && before + 1 == revision
                 && let Some(record) = self.stored_change(revision)?
             {
+                pacer.read(record.len() as u64, pace.stop);
                 report.digests_checked += 1;
                 if before_digest.next(revision, &record) != digest {
                     report.damaged(
@@ -258,7 +272,9 @@ impl Pacer {
         }
     }
 
-    fn read(&mut self, bytes: u64) {
+    /// Counts `bytes` read, and sleeps (in slices, asking `stop` between them) while the scrub
+    /// is ahead of its pace.
+    fn read(&mut self, bytes: u64, stop: &dyn Fn() -> bool) {
         self.read += bytes;
         let Some(pace) = self.bytes_per_s.filter(|&pace| pace > 0) else {
             return;
@@ -268,8 +284,11 @@ impl Pacer {
         }
         self.checked = self.read;
         let due = Duration::from_secs_f64(self.read as f64 / pace as f64);
-        if let Some(early) = due.checked_sub(self.started.elapsed()) {
-            std::thread::sleep(early);
+        while let Some(early) = due.checked_sub(self.started.elapsed()) {
+            if stop() {
+                return;
+            }
+            std::thread::sleep(early.min(SLEEP_SLICE));
         }
     }
 }

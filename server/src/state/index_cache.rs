@@ -108,14 +108,15 @@ pub(crate) struct IndexCache {
 }
 
 impl IndexCache {
-    /// The cache of `index`, current for the nodes as they are; `changes` is what the store's
-    /// listener fills.
+    /// The cache of `index`, read after the store's listener started filling `changes`.
     pub fn new(index: PoseIndex, changes: Arc<NodeChanges>) -> IndexCache {
-        let generation = changes.generation.load(Ordering::SeqCst);
         IndexCache {
             changes,
+            // Generation 0: changes committed while `index` was read (queued since the listener
+            // was installed, before it) are applied again by the first plan, which leaves what
+            // the index already holds as it is.
             entry: RwLock::new(Arc::new(IndexEntry {
-                generation,
+                generation: 0,
                 index: Arc::new(index),
             })),
             updating: Mutex::new(()),
@@ -168,7 +169,14 @@ impl IndexCache {
         // feature to its state after).
         let (index, outcome) = match patched {
             Some(index) => (index, "patched"),
-            None => (build()?, "rebuilt"),
+            None => match build() {
+                Ok(index) => (index, "rebuilt"),
+                Err(error) => {
+                    // The changes taken are not in the index: the next plan must rebuild it.
+                    self.changes.rebuild();
+                    return Err(error);
+                }
+            },
         };
         let count = if outcome == "patched" {
             &self.patched

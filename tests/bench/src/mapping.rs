@@ -6,10 +6,12 @@
 //! [`spade_server::serve`] in a runtime of its own; the clients (each on a connection of its
 //! own) and the writer run in another. Each phase runs [`Sizes::seconds`] after a warm-up plan
 //! per client: every client plans back to back from a random pose to a random target (`GoTo`),
-//! and the writer, when there is one, sends its batch every 100 ms. The goal is the feature
-//! phase's plans per second at least 80 % of the phase without a writer's: a feature batch must
-//! not make the next plans rebuild the planner's index. The pose phase shows what a batch that
-//! does rebuild it still costs.
+//! and the writer, when there is one, sends its batch every 100 ms. The phases run in the order
+//! none, feature, pose, none: the phase without a writer is measured first and last, and the
+//! shares are against the mean of the two, so that a server warming up (or a machine whose load
+//! drifts) does not pass for a writer's cost. The goal is the feature phase's plans per second
+//! at least 80 % of that: a feature batch must not make the next plans rebuild the planner's
+//! index. Pose batches are not rebuilds either since the index keeps a delta of poses.
 
 use std::net::SocketAddr;
 use std::path::Path;
@@ -88,7 +90,7 @@ pub struct Phase {
     pub p99_us: u64,
     /// Batches the writer committed.
     pub batches: usize,
-    /// Plans per second as a share of the same city's phase without a writer.
+    /// Plans per second as a share of the mean of the same city's two phases without a writer.
     pub share_of_no_writer: f64,
 }
 
@@ -101,8 +103,8 @@ pub struct MappingReport {
     pub clients: usize,
     /// Seconds per phase.
     pub seconds: u64,
-    /// Per city size, the phases without a writer, with the feature writer, with the pose
-    /// writer.
+    /// Per city size, the phases in the order run: no writer, the feature writer, the pose
+    /// writer, no writer again.
     pub phases: Vec<Phase>,
     /// Whether every feature phase kept [`GOAL_SHARE`] of its city's plans per second.
     pub goal_met: bool,
@@ -132,7 +134,12 @@ pub fn run(quick: bool, work: &Path) -> Result<MappingReport> {
             store.close()?;
         }
         let measured = serve_and_measure(&dir, &Arc::new(city), sizes.seconds)?;
-        let base = measured.first().map_or(f64::NAN, |phase| phase.plans_per_s);
+        let without: Vec<f64> = measured
+            .iter()
+            .filter(|phase| phase.writer == Writer::None)
+            .map(|phase| phase.plans_per_s)
+            .collect();
+        let base = without.iter().sum::<f64>() / without.len() as f64;
         for mut phase in measured {
             phase.targets = targets;
             phase.share_of_no_writer = phase.plans_per_s / base;
@@ -181,7 +188,7 @@ fn serve_and_measure(dir: &Path, city: &Arc<City>, seconds: u64) -> Result<Vec<P
     let phases = client_runtime.block_on(async {
         let mut phases = Vec::new();
         let mut next_id = city.nodes.len() as u64 + 1;
-        for writer in [Writer::None, Writer::Feature, Writer::Pose] {
+        for writer in [Writer::None, Writer::Feature, Writer::Pose, Writer::None] {
             phases.push(phase(&url, city, writer, seconds, &mut next_id).await?);
         }
         anyhow::Ok(phases)

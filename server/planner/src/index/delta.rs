@@ -57,6 +57,9 @@ impl PoseIndex {
                 delta.stale.insert(id);
             }
             delta.entries.remove(&id);
+            // The level the index holds it in, which a change it already reflects may have
+            // moved it to, and the level it leaves.
+            levels.extend(self.pose(id).map(|pose| pose.level));
             levels.extend(before.and_then(|node| node.parent));
             let Some(node) = after else {
                 continue;

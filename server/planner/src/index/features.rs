@@ -92,13 +92,9 @@ impl PoseIndex {
             let Some(id) = before.or(after).map(|node| node.id) else {
                 continue;
             };
-            for class in before
-                .iter()
-                .chain(after.iter())
-                .map(|node| node.class.as_str())
-            {
-                remove(&mut features_by_class, class, id);
-            }
+            // From whichever class the index holds it in (a change it already reflects may have
+            // moved it): the classes are few, each searched by id.
+            remove(&mut features_by_class, id);
             if let Some((class, entry)) = after.and_then(kept) {
                 let features =
                     Arc::make_mut(features_by_class.entry(class.to_owned()).or_default());
@@ -114,20 +110,19 @@ impl PoseIndex {
     }
 }
 
-/// Removes feature `id` from `class`, and the class once it has none.
+/// Removes feature `id` from the class that holds it, and the class once it has none.
 fn remove(
     features_by_class: &mut BTreeMap<String, Arc<Vec<FeatureEntry>>>,
-    class: &str,
     id: spade_model::NodeId,
 ) {
-    let Some(features) = features_by_class.get_mut(class) else {
-        return;
-    };
-    let Ok(at) = features.binary_search_by_key(&id, |feature| feature.id) else {
-        return;
-    };
-    Arc::make_mut(features).remove(at);
-    if features.is_empty() {
-        features_by_class.remove(class);
+    let emptied = features_by_class.iter_mut().find_map(|(class, features)| {
+        let at = features
+            .binary_search_by_key(&id, |feature| feature.id)
+            .ok()?;
+        Arc::make_mut(features).remove(at);
+        Some(features.is_empty().then(|| class.clone()))
+    });
+    if let Some(Some(class)) = emptied {
+        features_by_class.remove(&class);
     }
 }

@@ -294,6 +294,7 @@ proptest! {
             next_id: city.nodes.len() as u64 + 1,
         };
         let mut index = PoseIndex::build(&scene).expect("the index");
+        let mut earlier: Vec<(Option<Node>, Option<Node>)> = Vec::new();
         for batch in &batches {
             let changes: Vec<_> = batch.iter().flat_map(|step| model.apply(step)).collect();
             let pairs = || changes.iter().map(|(before, after)| (before.as_ref(), after.as_ref()));
@@ -305,6 +306,15 @@ proptest! {
             prop_assert_eq!(answers(&patched, &everything), answers(&expected, &everything));
             let again = patched.with_node_changes(pairs()).expect("feature changes only");
             prop_assert_eq!(tables(&again, &everything), tables(&expected, &everything));
+            // An index rebuilt from the store after this batch, given the batch before and this
+            // one again (the queue a plan takes after a rebuild that read past it).
+            let replayed = expected
+                .with_node_changes(earlier.iter().map(|(before, after)| (before.as_ref(), after.as_ref())))
+                .and_then(|index| index.with_node_changes(pairs()))
+                .expect("feature changes only");
+            prop_assert_eq!(tables(&replayed, &everything), tables(&expected, &everything));
+            prop_assert_eq!(answers(&replayed, &everything), answers(&expected, &everything));
+            earlier = changes;
             index = patched;
         }
     }

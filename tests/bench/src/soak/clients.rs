@@ -12,8 +12,11 @@
 //! Every route must stay possible, so that any error but the deliberate ones is the server's:
 //! a client writes only edges of its own levels (level `i` is client `i mod clients`'s), one
 //! write at a time, each undone before its next call, and only edges off a level's bridges
-//! (an edge whose level still joins its two ends without it). So at any moment at most one
-//! edge of a level is Blocked, and no pose is cut off.
+//! (an edge whose level still joins its two ends without it). A status write blocks its one
+//! edge; an obstacle report (a 0.1 m box for a 0.1 m robot on the edge's midpoint) blocks the
+//! edges it meets, which is that edge unless another passes within about 0.2 m of its middle.
+//! So a Blocked edge cuts a pose off only in that case, which the runs have not met (a plan
+//! would then be answered `NO_VALID_PATH`, counted as an error).
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
