@@ -92,6 +92,11 @@ pub struct Phase {
     pub batches: usize,
     /// Plans per second as a share of the mean of the same city's two phases without a writer.
     pub share_of_no_writer: f64,
+    /// Times the server brought the planner's index up to date by applying a batch's changes
+    /// (its metric `spade_cache_total{cache="pose_index",outcome="patched"}`), and by a rebuild.
+    pub index_patched: f64,
+    /// See `index_patched`.
+    pub index_rebuilt: f64,
 }
 
 /// The suite's JSON document (`mapping.json`).
@@ -144,12 +149,14 @@ pub fn run(quick: bool, work: &Path) -> Result<MappingReport> {
             phase.targets = targets;
             phase.share_of_no_writer = phase.plans_per_s / base;
             eprintln!(
-                "mapping {targets} targets, writer {:?}: {:.0} plans/s ({:.2} of none), p50 {} us, {} batches",
+                "mapping {targets} targets, writer {:?}: {:.0} plans/s ({:.2} of none), p50 {} us, {} batches, index patched {} rebuilt {}",
                 phase.writer,
                 phase.plans_per_s,
                 phase.share_of_no_writer,
                 phase.p50_us,
-                phase.batches
+                phase.batches,
+                phase.index_patched,
+                phase.index_rebuilt
             );
             phases.push(phase);
         }
@@ -179,17 +186,35 @@ fn serve_and_measure(dir: &Path, city: &Arc<City>, seconds: u64) -> Result<Vec<P
         ))))
         .context("cannot listen on 127.0.0.1")?;
     let addr = listener.local_addr()?;
+    let metrics = server_runtime
+        .block_on(tokio::net::TcpListener::bind(SocketAddr::from((
+            [127, 0, 0, 1],
+            0,
+        ))))
+        .context("cannot listen on 127.0.0.1")?;
+    let metrics_addr = metrics.local_addr()?;
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let config = spade_server::Config::new(dir);
-    let server = server_runtime.spawn(spade_server::serve(config, listener, async {
-        let _ = stopped.await;
-    }));
+    let server = server_runtime.spawn(async move {
+        spade_server::Server::open(config)
+            .await?
+            .with_metrics(metrics)
+            .serve(listener, async {
+                let _ = stopped.await;
+            })
+            .await
+    });
     let url = format!("http://{addr}");
     let phases = client_runtime.block_on(async {
         let mut phases = Vec::new();
         let mut next_id = city.nodes.len() as u64 + 1;
         for writer in [Writer::None, Writer::Feature, Writer::Pose, Writer::None] {
-            phases.push(phase(&url, city, writer, seconds, &mut next_id).await?);
+            let before = index_updates(metrics_addr).await?;
+            let mut measured = phase(&url, city, writer, seconds, &mut next_id).await?;
+            let after = index_updates(metrics_addr).await?;
+            (measured.index_patched, measured.index_rebuilt) =
+                (after.0 - before.0, after.1 - before.1);
+            phases.push(measured);
         }
         anyhow::Ok(phases)
     });
@@ -250,7 +275,28 @@ async fn phase(
         p99_us: sorted.percentile(99).unwrap_or(0),
         batches,
         share_of_no_writer: f64::NAN,
+        index_patched: 0.0,
+        index_rebuilt: 0.0,
     })
+}
+
+/// The server's count of index updates so far, patched and rebuilt, from its metrics at `addr`.
+async fn index_updates(addr: SocketAddr) -> Result<(f64, f64)> {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut stream = tokio::net::TcpStream::connect(addr).await?;
+    stream
+        .write_all(b"GET /metrics HTTP/1.1\r\nHost: spade\r\nConnection: close\r\n\r\n")
+        .await?;
+    let mut text = String::new();
+    stream.read_to_string(&mut text).await?;
+    let count = |outcome: &str| {
+        let series = format!("spade_cache_total{{cache=\"pose_index\",outcome=\"{outcome}\"}} ");
+        text.lines()
+            .find_map(|line| line.strip_prefix(series.as_str()))
+            .and_then(|value| value.trim().parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    Ok((count("patched"), count("rebuilt")))
 }
 
 /// A plan from a random pose to a random target.
