@@ -3,7 +3,6 @@
 //! background scrub. A binary of its own: the metrics recorder is the process's, so the counts
 //! here are of this test's calls alone.
 
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use spade_client::{Client, v1};
@@ -14,31 +13,7 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 #[allow(dead_code)]
 mod support;
 
-/// A `tracing` writer into a shared buffer.
-#[derive(Clone, Default)]
-struct Captured(Arc<Mutex<Vec<u8>>>);
-
-impl std::io::Write for Captured {
-    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
-        if let Ok(mut buffer) = self.0.lock() {
-            buffer.extend_from_slice(bytes);
-        }
-        Ok(bytes.len())
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-impl Captured {
-    fn text(&self) -> String {
-        self.0
-            .lock()
-            .map(|buffer| String::from_utf8_lossy(&buffer).into_owned())
-            .unwrap_or_default()
-    }
-}
+use support::Captured;
 
 /// The body of `GET /metrics` from `addr`.
 async fn scrape(addr: std::net::SocketAddr) -> String {

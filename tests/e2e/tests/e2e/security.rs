@@ -6,7 +6,6 @@
 //! Certificates are made here, at test time (rcgen): no key is committed.
 
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use rcgen::{
@@ -18,7 +17,7 @@ use spade_server::{Limits, Security};
 use tonic::Code;
 use tonic_health::pb::{HealthCheckRequest, health_check_response::ServingStatus, health_client};
 
-use crate::support::Server;
+use crate::support::{Captured, Server};
 
 const READ: &str = "read-token-e2e-5a1f0c9d7b3e2a64";
 const NAVIGATE: &str = "navigate-token-e2e-91c4e7a2d0b6f358";
@@ -621,32 +620,6 @@ async fn every_address_but_loopback_needs_tls_and_tokens_or_insecure() {
     let served = first_call(&server.url(), &pki.trusting().with_token(READ)).await;
     assert!(served.is_ok(), "{served:?}");
     server.stop().await;
-}
-
-/// A `tracing` writer into a shared buffer.
-#[derive(Clone, Default)]
-struct Captured(Arc<Mutex<Vec<u8>>>);
-
-impl std::io::Write for Captured {
-    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
-        if let Ok(mut buffer) = self.0.lock() {
-            buffer.extend_from_slice(bytes);
-        }
-        Ok(bytes.len())
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-impl Captured {
-    fn text(&self) -> String {
-        self.0
-            .lock()
-            .map(|buffer| String::from_utf8_lossy(&buffer).into_owned())
-            .unwrap_or_default()
-    }
 }
 
 /// Every event of every crate at TRACE, server's and client's, on this test's thread: the test
