@@ -282,19 +282,10 @@ async fn phase(
 
 /// The server's count of index updates so far, patched and rebuilt, from its metrics at `addr`.
 async fn index_updates(addr: SocketAddr) -> Result<(f64, f64)> {
-    use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    let mut stream = tokio::net::TcpStream::connect(addr).await?;
-    stream
-        .write_all(b"GET /metrics HTTP/1.1\r\nHost: spade\r\nConnection: close\r\n\r\n")
-        .await?;
-    let mut text = String::new();
-    stream.read_to_string(&mut text).await?;
+    let scrape = crate::soak::scrape(addr).await?;
     let count = |outcome: &str| {
-        let series = format!("spade_cache_total{{cache=\"pose_index\",outcome=\"{outcome}\"}} ");
-        text.lines()
-            .find_map(|line| line.strip_prefix(series.as_str()))
-            .and_then(|value| value.trim().parse::<f64>().ok())
-            .unwrap_or(0.0)
+        let series = format!("spade_cache_total{{cache=\"pose_index\",outcome=\"{outcome}\"}}");
+        scrape.samples.get(&series).copied().unwrap_or(0.0)
     };
     Ok((count("patched"), count("rebuilt")))
 }

@@ -28,8 +28,9 @@ use spade_sim::{City, CityConfig};
 use crate::meta::Meta;
 use crate::stats::Sorted;
 use clients::{ClientLog, MapView, run_client};
+pub(crate) use server::scrape;
 pub use server::{Resources, serve_child};
-use server::{Scrape, ServerProcess, scrape};
+use server::{Scrape, ServerProcess};
 
 /// Concurrent clients.
 pub const CLIENTS: u64 = 32;

@@ -210,18 +210,20 @@ fn tail(lines: &Mutex<Vec<String>>) -> String {
 /// `spade_rpc_requests_total` by (method, code), and `spade_rpc_duration_seconds`'s sum by
 /// (method, code), from the metrics endpoint at `addr`.
 #[derive(Clone, Debug, Default)]
-pub(super) struct Scrape {
+pub(crate) struct Scrape {
     pub(super) calls: BTreeMap<(String, String), f64>,
     pub(super) seconds: BTreeMap<(String, String), f64>,
     /// Every other sample without labels (gauges), by name.
     pub(super) plain: BTreeMap<String, f64>,
+    /// Every sample, by its series as the text spells it (`name{label="value",...}`).
+    pub(crate) samples: BTreeMap<String, f64>,
 }
 
 /// Reads the metrics endpoint at `addr`.
 ///
 /// # Errors
 /// If it cannot be reached or does not answer 200.
-pub(super) async fn scrape(addr: SocketAddr) -> Result<Scrape> {
+pub(crate) async fn scrape(addr: SocketAddr) -> Result<Scrape> {
     let mut stream = tokio::net::TcpStream::connect(addr)
         .await
         .with_context(|| format!("cannot reach the metrics endpoint at {addr}"))?;
@@ -252,6 +254,7 @@ fn parse(body: &str) -> Scrape {
         let Ok(value) = value.parse::<f64>() else {
             continue;
         };
+        scrape.samples.insert(series.to_owned(), value);
         let (name, labels) = series.split_once('{').unwrap_or((series, ""));
         let label = |key: &str| {
             let start = labels.find(&format!("{key}=\""))? + key.len() + 2;
