@@ -63,7 +63,6 @@ fn report_scrub(report: &ScrubReport, took: Duration) {
         tracing::info!(records, "scrub stopped: the server is shutting down");
         return;
     }
-    #[allow(clippy::cast_precision_loss)]
     metrics::gauge!(SCRUB_DAMAGED).set(report.damaged as f64);
     if report.is_clean() {
         metrics::counter!(SCRUBS, "outcome" => "clean").increment(1);

@@ -105,25 +105,14 @@ pub(crate) async fn serve_metrics(
 
 /// Sets the gauges read at a scrape.
 fn gauges(state: &State) {
-    metrics::gauge!(NAVIGATIONS_OPEN).set(count(state.navigations_open()));
-    metrics::gauge!(INFLIGHT_BYTES).set(count(state.inflight_bytes()));
+    metrics::gauge!(NAVIGATIONS_OPEN).set(state.navigations_open() as f64);
+    metrics::gauge!(INFLIGHT_BYTES).set(state.inflight_bytes() as f64);
     if let Ok(bytes) = state.store.size_on_disk() {
-        metrics::gauge!(STORE_BYTES).set(count_u64(bytes));
+        metrics::gauge!(STORE_BYTES).set(bytes as f64);
     }
     if let Ok(revision) = state.store.revision() {
-        metrics::gauge!(STORE_REVISION).set(count_u64(revision));
+        metrics::gauge!(STORE_REVISION).set(revision as f64);
     }
-}
-
-/// A count as a gauge's value (exact up to 2^53).
-#[allow(clippy::cast_precision_loss)]
-fn count(value: usize) -> f64 {
-    value as f64
-}
-
-#[allow(clippy::cast_precision_loss)]
-fn count_u64(value: u64) -> f64 {
-    value as f64
 }
 
 /// Counts a plan of `planner` (its wire name), `ok` or refused with `code`.
