@@ -56,6 +56,42 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Import a scene graph file (Hydra's spark-dsg JSON, either encoding) into a store, as one
+    /// session in durable batches; prints what became of every layer, the pose graph's pieces
+    /// and the map's warnings.
+    Import {
+        /// Folder of the store (created if missing; it may already hold a map).
+        #[arg(long)]
+        db: PathBuf,
+        /// The file's format.
+        #[arg(long, value_enum, default_value_t = Format::SparkDsg)]
+        format: Format,
+        /// The session the batches are written in (default: `import <file name>`).
+        #[arg(long)]
+        session: Option<String>,
+        /// Records (nodes and edges) per write batch; each batch is one revision and one flush.
+        #[arg(long, default_value_t = ingest::DEFAULT_BATCH_RECORDS)]
+        batch_records: usize,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// The file.
+        file: PathBuf,
+    },
+    /// Export a store as a scene graph file (spark-dsg 1.1.3 JSON).
+    Export {
+        /// Folder of the store.
+        #[arg(long)]
+        db: PathBuf,
+        /// The file's format.
+        #[arg(long, value_enum, default_value_t = Format::SparkDsg)]
+        format: Format,
+        /// Print the report as one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// The file to write (replaced if it exists; written beside it first).
+        out: PathBuf,
+    },
     /// Print a store's statistics (of a running server's store with --addr).
     Stats {
         /// Folder of the store.
@@ -161,6 +197,13 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// A scene graph file format of `import` and `export`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// MIT-SPARK's spark-dsg JSON, as Hydra saves it.
+    SparkDsg,
 }
 
 /// The subcommands of a running server (`spade serve`) and of the demo.

@@ -21,6 +21,7 @@ pub mod demo;
 pub mod generate;
 pub mod ingest;
 pub mod inspect;
+pub mod interop;
 pub mod plan;
 pub mod remote;
 pub mod serve;
@@ -73,6 +74,20 @@ fn run_store(command: Command) -> Result<()> {
             batch_records,
             json,
         ),
+        Command::Import {
+            db,
+            format: _,
+            session,
+            batch_records,
+            json,
+            file,
+        } => interop::import(&db, &file, session.as_deref(), batch_records, json),
+        Command::Export {
+            db,
+            format: _,
+            json,
+            out,
+        } => interop::export(&open_existing(&db)?, &out, json),
         Command::Stats {
             db,
             addr,

@@ -1,0 +1,696 @@
+//! A spark-dsg graph mapped onto the 3DLSG. The README's "Importing a Hydra scene graph" is
+//! the user's account of these rules; the tests hold them to it.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+
+use serde_json::{Map, Value};
+use spade_model::{
+    AttrValue, Edge, EdgeId, InspectionStatus, LayerFields, Node, NodeId, Relation, SymbolicKind,
+};
+
+use super::attrs::{self, Sink};
+use super::floors::{self, Floor};
+use super::{DsgEdge, DsgGraph, DsgKind, DsgNode, ROOM_ATTR, SYNTHETIC_ATTR, symbol};
+use crate::{ImportError, ImportReport, Imported};
+
+/// Under a grouped room's fields: the symbols of the rooms it is adjacent to.
+pub(super) const ADJACENT_KEY: &str = "adjacent";
+
+/// The structural rank of a kind: an interlayer edge's parent is its higher-ranked end.
+fn rank(kind: DsgKind) -> Option<u8> {
+    match kind {
+        DsgKind::Object => Some(0),
+        DsgKind::Place => Some(1),
+        DsgKind::Room => Some(2),
+        DsgKind::Building => Some(3),
+        DsgKind::Agent | DsgKind::Other => None,
+    }
+}
+
+/// Maps `graph` onto the 3DLSG: nodes parents first (targets, levels, poses, features), then
+/// edges. Ids are the file's (an edge's id is derived from its ends and relation), so mapping
+/// the same file twice gives the same scene.
+///
+/// # Errors
+/// [`ImportError::Graph`] when a place or an object has no finite position.
+pub fn to_scene(graph: &DsgGraph) -> Result<Imported, ImportError> {
+    Mapper::new(graph)?.run()
+}
+
+struct Mapper<'g> {
+    graph: &'g DsgGraph,
+    kinds: HashMap<u64, DsgKind>,
+    nodes: HashMap<u64, &'g DsgNode>,
+    /// Each mapped node's structural parent in the file (the nearest layer above wins).
+    parents: HashMap<u64, (u8, u64)>,
+    /// Interlayer links that were not a node's parent: (child, parent).
+    other_links: Vec<(u64, u64)>,
+    report: ImportReport,
+    used_ids: HashSet<u64>,
+    names: HashMap<(Option<u64>, String), u64>,
+    out_nodes: Vec<Node>,
+    out_edges: Vec<Edge>,
+    /// The Level each room became or was grouped into, and whether it is the room itself.
+    room_level: HashMap<u64, (u64, bool)>,
+    /// The Level and Target of each mapped place.
+    place_level: HashMap<u64, (u64, u64)>,
+    /// Each written node's parent in the store.
+    spade_parent: HashMap<u64, u64>,
+    /// Each written node's position.
+    positions: HashMap<u64, [f64; 3]>,
+    /// Each written node's place in `out_nodes`.
+    written: HashMap<u64, usize>,
+    /// The rooms each grouped room is adjacent to.
+    room_adjacency: BTreeMap<u64, BTreeSet<u64>>,
+}
+
+impl<'g> Mapper<'g> {
+    fn new(graph: &'g DsgGraph) -> Result<Mapper<'g>, ImportError> {
+        let mut mapper = Mapper {
+            graph,
+            kinds: HashMap::with_capacity(graph.nodes.len()),
+            nodes: HashMap::with_capacity(graph.nodes.len()),
+            parents: HashMap::new(),
+            other_links: Vec::new(),
+            report: ImportReport::new(graph),
+            used_ids: graph.nodes.iter().map(|node| node.id).collect(),
+            names: HashMap::new(),
+            out_nodes: Vec::new(),
+            out_edges: Vec::new(),
+            room_level: HashMap::new(),
+            place_level: HashMap::new(),
+            spade_parent: HashMap::new(),
+            positions: HashMap::new(),
+            written: HashMap::new(),
+            room_adjacency: BTreeMap::new(),
+        };
+        for (index, node) in graph.nodes.iter().enumerate() {
+            let kind = graph.kind(node);
+            if matches!(kind, DsgKind::Place | DsgKind::Object) && node.position().is_none() {
+                return Err(ImportError::Graph {
+                    message: format!(
+                        "nodes[{index}]: {} has no position of three finite numbers",
+                        symbol(node.id)
+                    ),
+                });
+            }
+            match kind {
+                DsgKind::Agent => mapper.report.skipped.agents += 1,
+                DsgKind::Other => mapper.report.skipped.other_layer_nodes += 1,
+                DsgKind::Object | DsgKind::Place | DsgKind::Room | DsgKind::Building => {}
+            }
+            mapper.kinds.insert(node.id, kind);
+            mapper.nodes.insert(node.id, node);
+        }
+        for edge in &graph.edges {
+            let (a, b) = (mapper.kinds[&edge.source], mapper.kinds[&edge.target]);
+            let (Some(rank_a), Some(rank_b)) = (rank(a), rank(b)) else {
+                mapper.report.skipped.edges_of_skipped_nodes += 1;
+                continue;
+            };
+            if rank_a == rank_b {
+                continue;
+            }
+            let (child, parent, parent_rank) = if rank_a < rank_b {
+                (edge.source, edge.target, rank_b)
+            } else {
+                (edge.target, edge.source, rank_a)
+            };
+            match mapper.parents.get(&child) {
+                Some(&(rank, _)) if rank <= parent_rank => {
+                    mapper.other_links.push((child, parent));
+                }
+                Some(&(_, other)) => {
+                    mapper.other_links.push((child, other));
+                    mapper.parents.insert(child, (parent_rank, parent));
+                }
+                None => {
+                    mapper.parents.insert(child, (parent_rank, parent));
+                }
+            }
+        }
+        Ok(mapper)
+    }
+
+    fn of_kind(&self, kind: DsgKind) -> impl Iterator<Item = &'g DsgNode> + '_ {
+        self.graph
+            .nodes
+            .iter()
+            .filter(move |node| self.kinds[&node.id] == kind)
+    }
+
+    fn parent_of(&self, child: u64, kind: DsgKind) -> Option<u64> {
+        self.parents
+            .get(&child)
+            .map(|&(_, parent)| parent)
+            .filter(|parent| self.kinds[parent] == kind)
+    }
+
+    fn fresh_id(&mut self, category: u8) -> u64 {
+        let mut id = (u64::from(category) << 56) | (1 << 55);
+        while !self.used_ids.insert(id) {
+            id += 1;
+        }
+        id
+    }
+
+    /// A name for a node under `parent`: the file's, else its symbol; made unique among its
+    /// siblings by its symbol.
+    fn name(&mut self, parent: Option<u64>, id: u64, given: Option<&str>) -> String {
+        let base = match given {
+            Some(name) => name.to_owned(),
+            None => {
+                self.report.names.generated += 1;
+                symbol(id)
+            }
+        };
+        let mut name = base.clone();
+        let mut attempt = 1;
+        while self.names.contains_key(&(parent, name.clone())) {
+            name = if attempt == 1 {
+                format!("{base} ({})", symbol(id))
+            } else {
+                format!("{base} ({}, {attempt})", symbol(id))
+            };
+            attempt += 1;
+        }
+        if name != base {
+            self.report.names.made_unique += 1;
+        }
+        self.names.insert((parent, name.clone()), id);
+        name
+    }
+
+    fn attributes(&mut self, node: &DsgNode) -> BTreeMap<String, AttrValue> {
+        let mut fields = node.attributes.clone();
+        attrs::normalise_legacy(&mut fields);
+        let mut attributes = BTreeMap::new();
+        attrs::flatten(
+            &fields,
+            "",
+            &["position"],
+            &mut Sink {
+                attributes: &mut attributes,
+                dropped: &mut self.report.dropped_fields,
+            },
+        );
+        attributes
+    }
+
+    fn run(mut self) -> Result<Imported, ImportError> {
+        let targets = self.targets();
+        self.keep_graph_metadata();
+        let floors = self.floors(&targets);
+        self.levels(&targets, &floors);
+        self.places(&targets, &floors);
+        self.objects();
+        self.edges();
+        self.report.count(&self.out_nodes, &self.out_edges);
+        Ok(Imported {
+            nodes: self.out_nodes,
+            edges: self.out_edges,
+            report: self.report,
+        })
+    }
+
+    /// The Targets: every building, or one synthetic Target for a map without buildings.
+    /// Returns (id, position) of each, in file order.
+    fn targets(&mut self) -> Vec<(u64, [f64; 3])> {
+        let buildings: Vec<&DsgNode> = self.of_kind(DsgKind::Building).collect();
+        let mut targets = Vec::new();
+        for building in buildings {
+            let position = building
+                .position()
+                .unwrap_or_else(|| self.centroid(DsgKind::Place));
+            let name = self.name(None, building.id, building.name());
+            let mut node = Node::target(NodeId(building.id), &name, "building", position);
+            node.attributes = self.attributes(building);
+            self.push_node(node);
+            targets.push((building.id, position));
+        }
+        let has_content = self.of_kind(DsgKind::Place).next().is_some()
+            || self.of_kind(DsgKind::Room).next().is_some();
+        if targets.is_empty() && has_content {
+            let id = self.fresh_id(b'B');
+            let position = self.centroid(DsgKind::Place);
+            let name = self.name(None, id, Some("building"));
+            let node = Node::target(NodeId(id), &name, "building", position)
+                .with_attribute(SYNTHETIC_ATTR, AttrValue::Bool(true));
+            self.push_node(node);
+            self.report.synthetic.targets += 1;
+            targets.push((id, position));
+        }
+        targets
+    }
+
+    /// The file's graph metadata, on the first Target.
+    fn keep_graph_metadata(&mut self) {
+        if self.graph.metadata.is_empty() {
+            return;
+        }
+        let text = Value::Object(self.graph.metadata.clone()).to_string();
+        match self.out_nodes.first_mut() {
+            Some(target) if text.len() <= spade_storage::MAX_TEXT_BYTES => {
+                target
+                    .attributes
+                    .insert(super::GRAPH_METADATA_ATTR.to_owned(), AttrValue::Text(text));
+            }
+            _ => {
+                *self
+                    .report
+                    .dropped_fields
+                    .entry(String::from("(graph metadata)"))
+                    .or_default() += 1;
+            }
+        }
+    }
+
+    fn centroid(&self, kind: DsgKind) -> [f64; 3] {
+        let mut sum = [0.0; 3];
+        let mut count = 0.0;
+        for point in self.of_kind(kind).filter_map(DsgNode::position) {
+            for axis in 0..3 {
+                sum[axis] += point[axis];
+            }
+            count += 1.0;
+        }
+        if count == 0.0 {
+            return [0.0; 3];
+        }
+        sum.map(|value| value / count)
+    }
+
+    /// The target a node with no structural parent there belongs to: the nearest in the plane.
+    fn nearest_target(targets: &[(u64, [f64; 3])], position: Option<[f64; 3]>) -> u64 {
+        let Some(point) = position else {
+            return targets[0].0;
+        };
+        targets
+            .iter()
+            .min_by(|a, b| planar(a.1, point).total_cmp(&planar(b.1, point)))
+            .map_or(targets[0].0, |target| target.0)
+    }
+
+    /// Each target's floors, lowest first, from its rooms' heights.
+    fn floors(&mut self, targets: &[(u64, [f64; 3])]) -> HashMap<u64, Vec<Floor>> {
+        let mut rooms_of: HashMap<u64, Vec<(u64, f64)>> = HashMap::new();
+        let rooms: Vec<&DsgNode> = self.of_kind(DsgKind::Room).collect();
+        for room in rooms {
+            let target = match self.parent_of(room.id, DsgKind::Building) {
+                Some(building) => building,
+                None => Self::nearest_target(targets, room.position()),
+            };
+            let height = room.position().map_or(0.0, |point| point[2]);
+            rooms_of.entry(target).or_default().push((room.id, height));
+        }
+        targets
+            .iter()
+            .map(|&(target, position)| {
+                let floors = match rooms_of.remove(&target) {
+                    Some(rooms) => floors::floors(rooms),
+                    None => vec![Floor {
+                        rooms: Vec::new(),
+                        height: position[2],
+                    }],
+                };
+                (target, floors)
+            })
+            .collect()
+    }
+
+    /// The Levels: a floor of one room is that room; any other floor is a synthetic Level
+    /// holding its rooms' fields. Each target's Level-0 is its transition level.
+    fn levels(&mut self, targets: &[(u64, [f64; 3])], floors: &HashMap<u64, Vec<Floor>>) {
+        for &(target, target_position) in targets {
+            let mut level_ids = Vec::new();
+            for (index, floor) in floors[&target].iter().enumerate() {
+                let index = i32::try_from(index).unwrap_or(i32::MAX);
+                let node = match floor.rooms.as_slice() {
+                    [room_id] => {
+                        let room = self.nodes[room_id];
+                        let position = room.position().unwrap_or(target_position);
+                        let name = self.name(Some(target), room.id, room.name());
+                        let mut node =
+                            Node::level(NodeId(room.id), NodeId(target), &name, index, position);
+                        node.class = String::from("room");
+                        node.attributes = self.attributes(room);
+                        self.room_level.insert(room.id, (room.id, true));
+                        self.report.rooms.as_levels += 1;
+                        node
+                    }
+                    rooms => {
+                        let id = self.fresh_id(b'L');
+                        let name = self.name(Some(target), id, Some(&format!("floor-{index}")));
+                        let position = [target_position[0], target_position[1], floor.height];
+                        let mut node =
+                            Node::level(NodeId(id), NodeId(target), &name, index, position)
+                                .with_attribute(SYNTHETIC_ATTR, AttrValue::Bool(true));
+                        node.class = String::from("floor");
+                        for &room_id in rooms {
+                            self.keep_room(&mut node.attributes, room_id);
+                            self.room_level.insert(room_id, (id, false));
+                            self.report.rooms.grouped += 1;
+                        }
+                        self.report.synthetic.levels += 1;
+                        node
+                    }
+                };
+                level_ids.push(node.id);
+                self.push_node(node);
+            }
+            if let Some(&level_zero) = level_ids.first()
+                && let Some(&at) = self.written.get(&target)
+            {
+                let target_node = &mut self.out_nodes[at];
+                target_node.fields = LayerFields::Target {
+                    inspection: InspectionStatus::Pending,
+                    transition_level: Some(level_zero),
+                };
+            }
+        }
+    }
+
+    /// A room of a floor of several, kept as fields of that floor's Level under its symbol.
+    fn keep_room(&mut self, attributes: &mut BTreeMap<String, AttrValue>, room_id: u64) {
+        let room = self.nodes[&room_id];
+        let mut fields = room.attributes.clone();
+        attrs::normalise_legacy(&mut fields);
+        let root = format!("{}{}.", super::ROOMS_PREFIX, symbol(room_id));
+        attrs::flatten(
+            &fields,
+            &root,
+            &[],
+            &mut Sink {
+                attributes,
+                dropped: &mut self.report.dropped_fields,
+            },
+        );
+    }
+
+    /// The Poses: each place under the Level of its room's floor; a place without a room goes
+    /// to the floor nearest its height of its building (or of the nearest target).
+    fn places(&mut self, targets: &[(u64, [f64; 3])], floors: &HashMap<u64, Vec<Floor>>) {
+        let places: Vec<&DsgNode> = self.of_kind(DsgKind::Place).collect();
+        let level_of_floor: HashMap<(u64, usize), u64> = self
+            .out_nodes
+            .iter()
+            .filter_map(|node| match (node.fields.clone(), node.parent) {
+                (LayerFields::Level { index }, Some(target)) => {
+                    Some(((target.0, usize::try_from(index).ok()?), node.id.0))
+                }
+                _ => None,
+            })
+            .collect();
+        for place in places {
+            let position = place.position().unwrap_or_default();
+            let room = self.parent_of(place.id, DsgKind::Room);
+            let (level, grouped_room) = match room.and_then(|room| self.room_level.get(&room)) {
+                Some(&(level, is_room)) => (level, (!is_room).then_some(room).flatten()),
+                None => {
+                    self.report.places_without_room += 1;
+                    let target = self
+                        .parent_of(place.id, DsgKind::Building)
+                        .unwrap_or_else(|| Self::nearest_target(targets, Some(position)));
+                    let floor = floors::nearest(&floors[&target], position[2]);
+                    let level = level_of_floor[&(target, floor)];
+                    if !self.synthetic(level) {
+                        // The room the place was put in, as a link of the file would say.
+                        self.push_edge(place.id, level, parent_child());
+                    }
+                    (level, None)
+                }
+            };
+            let target = self.spade_parent[&level];
+            let name = self.name(Some(level), place.id, place.name());
+            let mut node = Node::pose(
+                NodeId(place.id),
+                NodeId(level),
+                &name,
+                position,
+                yaw(&place.attributes).unwrap_or(0.0),
+            );
+            node.class = String::from("place");
+            node.attributes = self.attributes(place);
+            if let Some(room) = grouped_room {
+                node.attributes
+                    .insert(ROOM_ATTR.to_owned(), AttrValue::Text(symbol(room)));
+            }
+            self.place_level.insert(place.id, (level, target));
+            self.push_node(node);
+        }
+    }
+
+    /// The Features: each object under its place (a place-object link), else under the place
+    /// nearest it, observed from that place.
+    fn objects(&mut self) {
+        let objects: Vec<&DsgNode> = self.of_kind(DsgKind::Object).collect();
+        let places: Vec<(u64, [f64; 3])> = self
+            .of_kind(DsgKind::Place)
+            .filter_map(|place| Some((place.id, place.position()?)))
+            .collect();
+        for object in objects {
+            let position = object.position().unwrap_or_default();
+            let place = match self.parent_of(object.id, DsgKind::Place) {
+                Some(place) => place,
+                None => {
+                    let nearest = places
+                        .iter()
+                        .min_by(|a, b| distance(a.1, position).total_cmp(&distance(b.1, position)));
+                    let Some(&(place, _)) = nearest else {
+                        self.report.skipped.objects_without_places += 1;
+                        continue;
+                    };
+                    self.report.objects_without_place += 1;
+                    place
+                }
+            };
+            let name = self.name(Some(place), object.id, object.name());
+            let class = self.object_class(object);
+            let mut node = Node::feature(NodeId(object.id), NodeId(place), &name, &class, position);
+            node.attributes = self.attributes(object);
+            let observation = Relation::Observational {
+                confidence: confidence(&object.attributes).unwrap_or(1.0),
+                distance: distance(self.position_of(place), position),
+            };
+            self.push_edge(place, object.id, observation);
+            self.push_node(node);
+        }
+    }
+
+    /// An object's class: its label's name from the graph's `labelspace` metadata, else
+    /// `label-<n>`, else `object`.
+    fn object_class(&self, object: &DsgNode) -> String {
+        let Some(label) = object
+            .attributes
+            .get("semantic_label")
+            .and_then(Value::as_u64)
+        else {
+            return String::from("object");
+        };
+        let named = self
+            .graph
+            .metadata
+            .get("labelspace")
+            .and_then(|space| match space {
+                Value::Object(names) => names.get(&label.to_string()),
+                Value::Array(names) => usize::try_from(label).ok().and_then(|i| names.get(i)),
+                _ => None,
+            })
+            .and_then(Value::as_str)
+            .filter(|name| !name.is_empty());
+        named.map_or_else(|| format!("label-{label}"), str::to_owned)
+    }
+
+    fn position_of(&self, id: u64) -> [f64; 3] {
+        self.nodes[&id].position().unwrap_or_default()
+    }
+
+    fn push_edge(&mut self, a: u64, b: u64, relation: Relation) {
+        let id = edge_id(relation_tag(&relation), a, b);
+        self.out_edges
+            .push(Edge::new(EdgeId(id), NodeId(a), NodeId(b), relation));
+    }
+
+    /// The file's edges among mapped nodes, then the Target-Target and Level-Level traversable
+    /// edges derived from the place edges that cross between them.
+    fn edges(&mut self) {
+        let mut crossings: BTreeSet<(u64, u64, bool)> = BTreeSet::new();
+        let graph = self.graph;
+        for edge in &graph.edges {
+            self.edge(edge, &mut crossings);
+        }
+        for (child, parent) in std::mem::take(&mut self.other_links) {
+            let (Some(a), Some(b)) = (self.stored(child), self.stored(parent)) else {
+                self.report.skipped.links += 1;
+                continue;
+            };
+            self.push_edge(a, b, parent_child());
+        }
+        for (room, others) in std::mem::take(&mut self.room_adjacency) {
+            let level = self.room_level[&room].0;
+            let symbols: Vec<String> = others.into_iter().map(symbol).collect();
+            let key = format!("{}{}.{}", super::ROOMS_PREFIX, symbol(room), ADJACENT_KEY);
+            let text = symbols.join(" ");
+            match self.written.get(&level) {
+                Some(&at) if text.len() <= spade_storage::MAX_TEXT_BYTES => {
+                    self.out_nodes[at]
+                        .attributes
+                        .insert(key, AttrValue::Text(text));
+                }
+                _ => *self.report.dropped_fields.entry(key).or_default() += 1,
+            }
+        }
+        for (a, b, between_targets) in crossings {
+            let cost = distance(self.stored_position(a), self.stored_position(b));
+            self.push_edge(a, b, Relation::traversable(cost));
+            if between_targets {
+                self.report.derived.target_edges += 1;
+            } else {
+                self.report.derived.level_edges += 1;
+            }
+        }
+    }
+
+    fn edge(&mut self, edge: &DsgEdge, crossings: &mut BTreeSet<(u64, u64, bool)>) {
+        let (source, target) = (edge.source, edge.target);
+        let (a, b) = (self.kinds[&source], self.kinds[&target]);
+        if rank(a).is_none() || rank(b).is_none() {
+            return;
+        }
+        match (a, b) {
+            (DsgKind::Place, DsgKind::Place) => {
+                let cost = distance(self.position_of(source), self.position_of(target));
+                self.push_edge(source, target, Relation::traversable(cost));
+                let (level_a, target_a) = self.place_level[&source];
+                let (level_b, target_b) = self.place_level[&target];
+                if target_a != target_b {
+                    crossings.insert((target_a.min(target_b), target_a.max(target_b), true));
+                } else if level_a != level_b {
+                    crossings.insert((level_a.min(level_b), level_a.max(level_b), false));
+                }
+            }
+            _ if a == b => match (self.stored(source), self.stored(target)) {
+                (Some(x), Some(y)) if !self.synthetic(x) && !self.synthetic(y) => {
+                    self.push_edge(x, y, adjacent());
+                }
+                (Some(_), Some(_)) if a == DsgKind::Room => {
+                    let (low, high) = (source.min(target), source.max(target));
+                    let grouped = if self.synthetic(self.room_level[&low].0) {
+                        low
+                    } else {
+                        high
+                    };
+                    let other = if grouped == low { high } else { low };
+                    self.room_adjacency
+                        .entry(grouped)
+                        .or_default()
+                        .insert(other);
+                }
+                _ => self.report.skipped.links += 1,
+            },
+            _ => {
+                let (child, parent) = if rank(a) < rank(b) {
+                    (source, target)
+                } else {
+                    (target, source)
+                };
+                if self.parents.get(&child).map(|&(_, p)| p) != Some(parent) {
+                    return; // an extra link, written with the others
+                }
+                if self.kinds[&child] == DsgKind::Object && self.kinds[&parent] == DsgKind::Place {
+                    return; // its observation, written with the feature
+                }
+                match (self.stored(child), self.stored(parent)) {
+                    (Some(x), Some(y)) if !self.synthetic(x) && !self.synthetic(y) => {
+                        self.push_edge(x, y, parent_child());
+                    }
+                    _ => self.report.rooms.links_as_grouping += 1,
+                }
+            }
+        }
+    }
+
+    /// The store node a file node is: itself, or for a grouped room the floor's Level.
+    fn stored(&self, id: u64) -> Option<u64> {
+        match self.kinds.get(&id) {
+            Some(DsgKind::Room) => self.room_level.get(&id).map(|&(level, _)| level),
+            Some(DsgKind::Object) => self.spade_parent.contains_key(&id).then_some(id),
+            Some(DsgKind::Place | DsgKind::Building) => Some(id),
+            _ => None,
+        }
+    }
+
+    /// A node the import made (not in the file).
+    fn synthetic(&self, id: u64) -> bool {
+        !self.kinds.contains_key(&id)
+    }
+
+    fn stored_position(&self, id: u64) -> [f64; 3] {
+        self.positions.get(&id).copied().unwrap_or_default()
+    }
+
+    fn push_node(&mut self, node: Node) {
+        self.positions.insert(node.id.0, node.position);
+        self.written.insert(node.id.0, self.out_nodes.len());
+        if let Some(parent) = node.parent {
+            self.spade_parent.insert(node.id.0, parent.0);
+        }
+        self.out_nodes.push(node);
+    }
+}
+
+fn parent_child() -> Relation {
+    Relation::Symbolic {
+        kind: SymbolicKind::ParentChild,
+    }
+}
+
+fn adjacent() -> Relation {
+    Relation::Symbolic {
+        kind: SymbolicKind::Adjacent,
+    }
+}
+
+fn relation_tag(relation: &Relation) -> u8 {
+    relation.kind().code()
+}
+
+/// An edge's id: a hash of its relation and its ends (in either order), never 0.
+pub(super) fn edge_id(tag: u8, a: u64, b: u64) -> u64 {
+    let (low, high) = (a.min(b), a.max(b));
+    let mut hasher = blake3::Hasher::new();
+    hasher.update(b"spade spark-dsg edge");
+    hasher.update(&[tag]);
+    hasher.update(&low.to_le_bytes());
+    hasher.update(&high.to_le_bytes());
+    let digest = hasher.finalize();
+    let mut bytes = [0; 8];
+    bytes.copy_from_slice(&digest.as_bytes()[..8]);
+    u64::from_le_bytes(bytes).max(1)
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn planar(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// The heading about +z of a place's `orientation` quaternion.
+fn yaw(fields: &Map<String, Value>) -> Option<f64> {
+    let q = fields.get("orientation")?.as_object()?;
+    let part = |key: &str| q.get(key).and_then(Value::as_f64);
+    let (w, x, y, z) = (part("w")?, part("x")?, part("y")?, part("z")?);
+    let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+    yaw.is_finite().then_some(yaw)
+}
+
+/// A detection confidence in `metadata.confidence`, when it is in [0, 1].
+fn confidence(fields: &Map<String, Value>) -> Option<f64> {
+    fields
+        .get("metadata")?
+        .get("confidence")?
+        .as_f64()
+        .filter(|value| (0.0..=1.0).contains(value))
+}
