@@ -145,7 +145,7 @@ fn typed_json(value: &AttrValue) -> Value {
     match value {
         AttrValue::Bool(flag) => Value::Bool(*flag),
         AttrValue::Int(int) => Value::from(*int),
-        AttrValue::Float(real) => real_json(*real),
+        AttrValue::Float(real) => Number::from_f64(*real).map_or(Value::Null, Value::Number),
         AttrValue::Text(text) => Value::String(text.clone()),
         AttrValue::Vector(reals) => {
             Value::Array(reals.iter().map(|real| real_json(*real)).collect())

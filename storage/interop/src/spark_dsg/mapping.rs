@@ -494,7 +494,7 @@ impl<'g> Mapper<'g> {
             .and_then(|space| match space {
                 Value::Object(names) => names.get(&label.to_string()),
                 Value::Array(names) => usize::try_from(label).ok().and_then(|i| names.get(i)),
-                _ => None,
+                Value::Null | Value::Bool(_) | Value::Number(_) | Value::String(_) => None,
             })
             .and_then(Value::as_str)
             .filter(|name| !name.is_empty());

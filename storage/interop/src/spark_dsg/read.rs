@@ -186,7 +186,7 @@ impl DsgLayers {
             let layer = match key {
                 Value::Number(number) => number.as_u64(),
                 Value::Object(key) => key.get("layer").and_then(Value::as_u64),
-                _ => None,
+                Value::Null | Value::Bool(_) | Value::String(_) | Value::Array(_) => None,
             };
             let Some(layer) = layer else {
                 return Err(graph_error(format!(
