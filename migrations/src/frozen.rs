@@ -546,3 +546,91 @@ pub mod v2 {
         }
     }
 }
+
+/// The value types of schema version 6, as far as step 7 reads them (versions 3 to 6 wrote the
+/// same): edges without attributes, and change records with a reason whose edges have none.
+pub mod v6 {
+    use rkyv::{Archive, Deserialize, Serialize, rancor};
+
+    pub use super::v2::{Edge, EdgeChange, NodeChange};
+
+    /// `ChangeRecord` of versions 3 to 6.
+    #[derive(Archive, Serialize, Deserialize, Debug, Clone, PartialEq)]
+    pub struct ChangeRecord {
+        /// Revision.
+        pub revision: u64,
+        /// Session.
+        pub session: String,
+        /// Reason.
+        pub reason: Option<String>,
+        /// Commit time, ms since the epoch.
+        pub wall_time_ms: u64,
+        /// Node changes.
+        pub nodes: Vec<NodeChange>,
+        /// Edge changes.
+        pub edges: Vec<EdgeChange>,
+    }
+
+    fn aligned(bytes: &[u8]) -> rkyv::util::AlignedVec<16> {
+        let mut buffer = rkyv::util::AlignedVec::<16>::with_capacity(bytes.len());
+        buffer.extend_from_slice(bytes);
+        buffer
+    }
+
+    /// Reads a version-6 edge, if `bytes` are exactly one: decoded and encoded again, it gives
+    /// the same bytes (so that a value of another version, which might happen to validate, is
+    /// never taken for one).
+    pub fn decode_edge(bytes: &[u8]) -> Option<Edge> {
+        let edge = rkyv::from_bytes::<Edge, rancor::Error>(&aligned(bytes)).ok()?;
+        let again = rkyv::to_bytes::<rancor::Error>(&edge).ok()?;
+        (again.as_slice() == bytes).then_some(edge)
+    }
+
+    /// Reads a version-6 change record, if `bytes` are exactly one (as [`decode_edge`]).
+    pub fn decode_change(bytes: &[u8]) -> Option<ChangeRecord> {
+        let record = rkyv::from_bytes::<ChangeRecord, rancor::Error>(&aligned(bytes)).ok()?;
+        let again = rkyv::to_bytes::<rancor::Error>(&record).ok()?;
+        (again.as_slice() == bytes).then_some(record)
+    }
+
+    /// The version-6 encoding of today's edge (dropping its attributes): what a version-6
+    /// store held, for tests.
+    pub fn encode_edge(edge: spade_model::Edge) -> Vec<u8> {
+        let old = Edge::from(edge);
+        rkyv::to_bytes::<rancor::Error>(&old)
+            .map(|bytes| bytes.to_vec())
+            .unwrap_or_default()
+    }
+
+    impl ChangeRecord {
+        /// Today's record of the same revision, its edges without attributes.
+        pub fn into_current(self) -> spade_storage::ChangeRecord {
+            let reason = self.reason;
+            let without_reason = super::v2::ChangeRecord {
+                revision: self.revision,
+                session: self.session,
+                wall_time_ms: self.wall_time_ms,
+                nodes: self.nodes,
+                edges: self.edges,
+            };
+            spade_storage::ChangeRecord {
+                reason,
+                ..without_reason.into_current()
+            }
+        }
+
+        /// The version-6 record of today's (dropping edge attributes), for tests.
+        pub fn from_current(record: spade_storage::ChangeRecord) -> ChangeRecord {
+            let reason = record.reason.clone();
+            let old = super::v2::ChangeRecord::from_current(record);
+            ChangeRecord {
+                revision: old.revision,
+                session: old.session,
+                reason,
+                wall_time_ms: old.wall_time_ms,
+                nodes: old.nodes,
+                edges: old.edges,
+            }
+        }
+    }
+}

@@ -27,6 +27,7 @@ mod step_0003_change_reasons;
 mod step_0004_nodes_revision;
 mod step_0005_cache_database;
 mod step_0006_store_lineage;
+mod step_0007_edge_attributes;
 
 /// One schema step.
 pub struct Step {
@@ -69,6 +70,11 @@ pub const STEPS: &[Step] = &[
         version: 6,
         name: step_0006_store_lineage::NAME,
         apply: step_0006_store_lineage::apply,
+    },
+    Step {
+        version: 7,
+        name: step_0007_edge_attributes::NAME,
+        apply: step_0007_edge_attributes::apply,
     },
 ];
 

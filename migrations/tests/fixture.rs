@@ -258,3 +258,16 @@ fn the_schema_6_fixture_opens_as_the_same_history_written_today() {
     let (nodes, edges, changes) = state(&migrated);
     assert_eq!((nodes.len(), edges.len(), changes.len()), (15, 16, 5));
 }
+
+#[test]
+fn step_7_run_again_changes_nothing() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    copy_dir(&fixture("schema-6"), dir.path());
+    let raw = spade_storage::RawStore::open(dir.path()).expect("raw open");
+    spade_migrations::migrate_to(&raw, 7).expect("migrated");
+    let once = raw.dump().expect("dump");
+    // As after a crash before the version was recorded: the step runs again.
+    raw.set_schema_version(6).expect("set version");
+    assert_eq!(spade_migrations::migrate_to(&raw, 7).expect("again"), [7]);
+    assert_eq!(raw.dump().expect("dump"), once);
+}

@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use spade_migrations::frozen::v2;
+use spade_migrations::frozen::{v2, v6};
 use spade_model::{Edge, EdgeId, Node, NodeId, Relation, Scope, SymbolicKind, TaskMode};
 use spade_storage::keys::{meta, tree};
 use spade_storage::{Digest, Error, Lineage, RawStore, RawTree, Store, WriteBatch};
@@ -121,9 +121,9 @@ fn downgrade_changes_to_v2(raw: &RawStore) {
             rewritten.push((key, None));
             continue;
         }
-        let bytes = spade_storage::codec::aligned(&value);
-        let record: spade_storage::ChangeRecord =
-            rkyv::from_bytes::<_, rkyv::rancor::Error>(&bytes).expect("current record");
+        let record = v6::decode_change(&value)
+            .expect("a version-6 record")
+            .into_current();
         let old = v2::ChangeRecord::from_current(record);
         let encoded = rkyv::to_bytes::<rkyv::rancor::Error>(&old).expect("encode v2");
         rewritten.push((key, Some(encoded.to_vec())));
@@ -142,9 +142,44 @@ fn move_entries(from: &RawTree, to: &RawTree) {
     from.clear().expect("clear");
 }
 
-/// Turns a current store into what schema version 5 wrote: no store id, no lineage, and cache
-/// values without a lineage stamp.
+/// Turns a current store into what schema version 6 wrote: edges (in `edges`, in the
+/// projection index, in the change records) without attributes. The lineage digests are left
+/// as they were (of the version-7 records): step 7 computes them again.
+fn downgrade_to_v6(raw: &RawStore) {
+    for name in [tree::EDGES, tree::PROJECTION] {
+        let records = raw.tree(name).expect("tree");
+        let old: Vec<_> = records
+            .iter()
+            .map(|entry| {
+                let (key, value) = entry.expect("entry");
+                let edge: Edge = spade_storage::codec::decode(&value, &String::new).expect("edge");
+                (key, Some(v6::encode_edge(edge)))
+            })
+            .collect();
+        records.apply(old).expect("rewrite");
+    }
+    for name in [tree::CHANGES, tree::LARGE_CHANGES] {
+        let changes = raw.tree(name).expect("tree");
+        let old: Vec<_> = changes
+            .iter()
+            .filter_map(|entry| {
+                let (key, value) = entry.expect("entry");
+                let record: spade_storage::ChangeRecord =
+                    spade_storage::codec::decode(&value, &String::new).ok()?;
+                let old = v6::ChangeRecord::from_current(record);
+                let bytes = rkyv::to_bytes::<rkyv::rancor::Error>(&old).expect("encode v6");
+                Some((key, Some(bytes.to_vec())))
+            })
+            .collect();
+        changes.apply(old).expect("rewrite");
+    }
+    raw.set_schema_version(6).expect("set version");
+}
+
+/// Turns a current store into what schema version 5 wrote: as version 6, and no store id, no
+/// lineage, and cache values without a lineage stamp.
 fn downgrade_to_v5(raw: &RawStore) {
+    downgrade_to_v6(raw);
     for name in [tree::SNAPSHOTS, tree::DERIVED] {
         let cache = raw.cache_tree(name).expect("cache tree");
         let unstamped: Vec<_> = cache
@@ -223,7 +258,7 @@ fn a_new_store_runs_every_step() {
     let raw = RawStore::open(dir.path()).expect("open");
     let applied =
         spade_migrations::migrate_to(&raw, spade_migrations::latest_version()).expect("migrate");
-    assert_eq!(applied, [1, 2, 3, 4, 5, 6]);
+    assert_eq!(applied, [1, 2, 3, 4, 5, 6, 7]);
     assert_eq!(
         raw.schema_version().expect("version"),
         Some(spade_storage::SCHEMA_VERSION)
@@ -325,9 +360,9 @@ fn a_store_from_newer_code_is_left_untouched() {
 }
 
 #[test]
-fn frozen_v1_edges_read_todays_encoding() {
-    // Version 2 did not change the edge encoding; this guards that the frozen copy still
-    // matches it byte for byte, for every relation.
+fn frozen_v1_edges_read_the_version_6_encoding() {
+    // Versions 2 to 6 did not change the edge encoding; this guards that the frozen copies
+    // still match each other byte for byte, for every relation.
     for (relation, kind) in [
         (
             Relation::traversable(2.0),
@@ -348,7 +383,7 @@ fn frozen_v1_edges_read_todays_encoding() {
         ),
     ] {
         let edge = Edge::new(EdgeId(5), NodeId(6), NodeId(7), relation);
-        let bytes = spade_storage::codec::encode(&edge).expect("encode");
+        let bytes = v6::encode_edge(edge);
         let read = spade_migrations::frozen::v1::decode_edge(&bytes[..]).expect("decode");
         assert_eq!(
             (read.id, read.src, read.dst, read.relation_kind()),

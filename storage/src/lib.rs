@@ -99,7 +99,7 @@ pub use write::Commit;
 use crate::keys::{meta, tree};
 
 /// The schema version this build reads and writes.
-pub const SCHEMA_VERSION: u32 = 6;
+pub const SCHEMA_VERSION: u32 = 7;
 
 /// What `spade stats` prints.
 #[derive(Debug, Clone, PartialEq, Eq)]

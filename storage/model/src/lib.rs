@@ -578,17 +578,28 @@ pub struct Edge {
     pub dst: NodeId,
     /// The relation and its attributes.
     pub relation: Relation,
+    /// Free-form typed attributes, sorted by key (an imported map's edge metadata: Hydra's
+    /// obstacle clearance, a way type, the source system's ids). Added in schema version 7.
+    #[serde(default)]
+    pub attributes: BTreeMap<String, AttrValue>,
 }
 
 impl Edge {
-    /// An edge.
+    /// An edge without attributes.
     pub fn new(id: EdgeId, src: NodeId, dst: NodeId, relation: Relation) -> Edge {
         Edge {
             id,
             src,
             dst,
             relation,
+            attributes: BTreeMap::new(),
         }
+    }
+
+    /// Adds a free-form attribute.
+    pub fn with_attribute(mut self, key: &str, value: AttrValue) -> Edge {
+        self.attributes.insert(key.to_owned(), value);
+        self
     }
 
     /// The end that is not `node`, if `node` is an end.

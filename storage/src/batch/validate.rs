@@ -1,7 +1,7 @@
 //! Validation: the checks of each item by itself, as it is staged, and of the state the whole
 //! batch leaves behind, before anything is written.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 use spade_model::{AttrValue, Edge, EdgeId, Layer, LayerFields, Node, NodeId, Relation, Scope};
 
@@ -225,7 +225,24 @@ pub(super) fn check_node_fields(node: &Node) -> Result<()> {
     if let LayerFields::Pose { yaw_rad } = node.fields {
         check_finite(entity, "yaw_rad", yaw_rad)?;
     }
-    for (key, value) in &node.attributes {
+    check_attributes(entity, &node.attributes)?;
+    match (node.layer(), node.parent) {
+        (Layer::Target, Some(parent_id)) => Err(Error::UnexpectedParent {
+            node_id: node.id,
+            parent_id,
+        }),
+        (Layer::Level | Layer::Pose | Layer::Feature, None) => Err(Error::MissingParent {
+            node_id: node.id,
+            parent_id: None,
+        }),
+        (Layer::Target, None) | (Layer::Level | Layer::Pose | Layer::Feature, Some(_)) => Ok(()),
+    }
+}
+
+/// The checks of a node's or an edge's attributes: keys and texts within the length limit,
+/// reals finite.
+fn check_attributes(entity: Entity, attributes: &BTreeMap<String, AttrValue>) -> Result<()> {
+    for (key, value) in attributes {
         check_text(entity, "attributes key", key)?;
         match value {
             AttrValue::Float(value) => check_finite(entity, &format!("attributes.{key}"), *value)?,
@@ -238,17 +255,7 @@ pub(super) fn check_node_fields(node: &Node) -> Result<()> {
             AttrValue::Bool(_) | AttrValue::Int(_) => {}
         }
     }
-    match (node.layer(), node.parent) {
-        (Layer::Target, Some(parent_id)) => Err(Error::UnexpectedParent {
-            node_id: node.id,
-            parent_id,
-        }),
-        (Layer::Level | Layer::Pose | Layer::Feature, None) => Err(Error::MissingParent {
-            node_id: node.id,
-            parent_id: None,
-        }),
-        (Layer::Target, None) | (Layer::Level | Layer::Pose | Layer::Feature, Some(_)) => Ok(()),
-    }
+    Ok(())
 }
 
 /// The checks of an edge that need nothing but the edge.
@@ -263,6 +270,7 @@ pub(super) fn check_edge_fields(edge: &Edge) -> Result<()> {
             node_id: edge.src,
         });
     }
+    check_attributes(entity, &edge.attributes)?;
     let non_negative = |field: &'static str, value: f64| -> Result<()> {
         check_finite(entity, field, value)?;
         if value < 0.0 {
