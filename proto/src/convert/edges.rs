@@ -86,12 +86,14 @@ pub fn edge_from_wire(edge: &v1::Edge, path: &str) -> WireResult<m::Edge> {
             distance: observational.distance_m,
         },
     };
-    Ok(m::Edge::new(
+    let mut converted = m::Edge::new(
         m::EdgeId(edge.id),
         m::NodeId(edge.src_id),
         m::NodeId(edge.dst_id),
         relation,
-    ))
+    );
+    converted.attributes = super::nodes::attributes_from_wire(&edge.attributes, path)?;
+    Ok(converted)
 }
 
 /// A wire edge.
@@ -117,5 +119,6 @@ pub fn edge_to_wire(edge: &m::Edge) -> v1::Edge {
         src_id: edge.src.0,
         dst_id: edge.dst.0,
         relation: Some(relation),
+        attributes: super::nodes::attributes_to_wire(&edge.attributes),
     }
 }

@@ -61,11 +61,7 @@ pub fn node_from_wire(node: &v1::Node, path: &str) -> WireResult<m::Node> {
         },
         v1::node::Fields::Feature(_) => m::LayerFields::Feature,
     };
-    let mut attributes = BTreeMap::new();
-    for (key, value) in &node.attributes {
-        let value = attr_from_wire(value, &format!("{path}.attributes[{:?}]", shown(key)))?;
-        attributes.insert(key.clone(), value);
-    }
+    let attributes = attributes_from_wire(&node.attributes, path)?;
     Ok(m::Node {
         id: m::NodeId(node.id),
         parent: optional_id(node.parent_id),
@@ -102,10 +98,29 @@ pub fn node_to_wire(node: &m::Node) -> v1::Node {
         semantic_class: node.class.clone(),
         position: Some(point_to_wire(node.position)),
         fields: Some(fields),
-        attributes: node
-            .attributes
-            .iter()
-            .map(|(key, value)| (key.clone(), attr_to_wire(value)))
-            .collect(),
+        attributes: attributes_to_wire(&node.attributes),
     }
+}
+
+/// A node's or an edge's attributes from the wire; `path` names the node or edge.
+pub(crate) fn attributes_from_wire(
+    attributes: &std::collections::HashMap<String, v1::AttrValue>,
+    path: &str,
+) -> WireResult<BTreeMap<String, m::AttrValue>> {
+    let mut converted = BTreeMap::new();
+    for (key, value) in attributes {
+        let value = attr_from_wire(value, &format!("{path}.attributes[{:?}]", shown(key)))?;
+        converted.insert(key.clone(), value);
+    }
+    Ok(converted)
+}
+
+/// A node's or an edge's attributes for the wire.
+pub(crate) fn attributes_to_wire(
+    attributes: &BTreeMap<String, m::AttrValue>,
+) -> std::collections::HashMap<String, v1::AttrValue> {
+    attributes
+        .iter()
+        .map(|(key, value)| (key.clone(), attr_to_wire(value)))
+        .collect()
 }

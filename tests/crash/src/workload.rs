@@ -197,6 +197,7 @@ impl Snapshot {
             src_id,
             dst_id,
             relation: Some(relation),
+            ..Default::default()
         };
         self.edges.insert(id, edge);
     }
@@ -315,6 +316,7 @@ pub fn refused_ops(key: BatchKey, content: &Snapshot) -> Vec<v1::BatchOp> {
             kind: v1::SymbolicKind::Adjacent.into(),
             custom: String::new(),
         })),
+        ..Default::default()
     };
     ops.push(v1::BatchOp {
         op: Some(v1::batch_op::Op::UpsertEdge(dangling)),

@@ -1,6 +1,6 @@
 //! A store written out as a spark-dsg 1.1.x JSON file.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 
 use serde::Serialize;
@@ -95,13 +95,7 @@ pub fn export_json(store: &Store, out: impl Write) -> Result<ExportReport, Impor
                "BUILDINGS": {"layer": layers.buildings, "partition": 0}}),
         metadata,
     )?;
-    let mut edges: Vec<(u64, u64)> = Vec::new();
-    let mut pairs: HashSet<(u64, u64)> = HashSet::new();
-    let mut link = |a: u64, b: u64, edges: &mut Vec<(u64, u64)>| {
-        if pairs.insert((a.min(b), a.max(b))) {
-            edges.push((a, b));
-        }
-    };
+    let mut edges = Links::default();
     let mut first = true;
     let mut emit = |record: Value, out: &mut dyn Write| -> std::io::Result<()> {
         if !first {
@@ -120,10 +114,10 @@ pub fn export_json(store: &Store, out: impl Write) -> Result<ExportReport, Impor
                     emit(record, &mut out)?;
                     report.nodes += 1;
                     if let Some(target) = node.parent.filter(|&target| !synthetic(target)) {
-                        link(target.0, room, &mut edges);
+                        edges.link(target.0, room, None);
                     }
                     for other in adjacent {
-                        link(room, other, &mut edges);
+                        edges.link(room, other, None);
                     }
                 }
             }
@@ -140,10 +134,10 @@ pub fn export_json(store: &Store, out: impl Write) -> Result<ExportReport, Impor
         emit(record, &mut out)?;
         report.nodes += 1;
         match (node.parent, node.attributes.get(ROOM_ATTR)) {
-            (Some(parent), _) if !synthetic(parent) => link(parent.0, node.id.0, &mut edges),
+            (Some(parent), _) if !synthetic(parent) => edges.link(parent.0, node.id.0, None),
             (_, Some(AttrValue::Text(room))) => {
                 if let Some(room) = parse_symbol(room) {
-                    link(room, node.id.0, &mut edges);
+                    edges.link(room, node.id.0, None);
                 }
             }
             _ => {}
@@ -155,31 +149,60 @@ pub fn export_json(store: &Store, out: impl Write) -> Result<ExportReport, Impor
             continue;
         };
         let exported = !synthetic(src.id) && !synthetic(dst.id);
+        let info = Some(&edge.attributes);
         match (&edge.relation, src.layer()) {
-            (Relation::Traversable { .. }, Layer::Pose) => link(src.id.0, dst.id.0, &mut edges),
+            (Relation::Traversable { .. }, Layer::Pose) => edges.link(src.id.0, dst.id.0, info),
             (Relation::Traversable { .. }, _) => report.summary_edges += 1,
             (Relation::Observational { .. }, _) => {
-                if dst.parent != Some(src.id) && src.parent != Some(dst.id) {
+                if dst.parent == Some(src.id) || src.parent == Some(dst.id) {
+                    edges.link(src.id.0, dst.id.0, info);
+                } else {
                     report.other_observations += 1;
                 }
             }
-            (Relation::Symbolic { .. }, _) if exported => link(src.id.0, dst.id.0, &mut edges),
+            (Relation::Symbolic { .. }, _) if exported => edges.link(src.id.0, dst.id.0, info),
             (Relation::Symbolic { .. }, _) => {}
         }
     }
     out.write_all(b"],\"edges\":[")?;
-    for (index, (source, target)) in edges.iter().enumerate() {
+    for (index, (source, target, info)) in edges.edges.iter().enumerate() {
         if index > 0 {
             out.write_all(b",")?;
         }
-        let record = json!({"source": source, "target": target, "info":
-            {"type": "EdgeAttributes", "weighted": false, "weight": 1.0, "metadata": {}}});
+        let record = json!({"source": source, "target": target, "info": info});
         serde_json::to_writer(&mut out, &record).map_err(std::io::Error::other)?;
     }
-    report.edges = edges.len();
+    report.edges = edges.edges.len();
     out.write_all(b"]}")?;
     out.flush()?;
     Ok(report)
+}
+
+/// The file's edges: at most one per node pair, each with its fields (those an edge of the
+/// store kept, else spark-dsg's defaults).
+#[derive(Default)]
+struct Links {
+    edges: Vec<(u64, u64, Map<String, Value>)>,
+    at: HashMap<(u64, u64), usize>,
+}
+
+impl Links {
+    /// The edge `a`-`b`; `attributes`, when an edge of the store had the pair, give its fields.
+    fn link(&mut self, a: u64, b: u64, attributes: Option<&BTreeMap<String, AttrValue>>) {
+        let fields = attributes
+            .map(|attributes| unflatten(attributes, ""))
+            .filter(|fields| fields.contains_key("type"));
+        let pair = (a.min(b), a.max(b));
+        match (self.at.get(&pair), fields) {
+            (Some(&index), Some(fields)) => self.edges[index].2 = fields,
+            (Some(_), None) => {}
+            (None, fields) => {
+                self.at.insert(pair, self.edges.len());
+                let fields = fields.unwrap_or_else(super::default_edge_info);
+                self.edges.push((a, b, fields));
+            }
+        }
+    }
 }
 
 /// The rooms a synthetic floor Level holds: id, fields, adjacent rooms.

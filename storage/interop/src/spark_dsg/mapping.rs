@@ -16,6 +16,9 @@ use crate::{ImportError, ImportReport, Imported};
 /// Under a grouped room's fields: the symbols of the rooms it is adjacent to.
 pub(super) const ADJACENT_KEY: &str = "adjacent";
 
+/// On a Target-Target or Level-Level edge the import derived from the place edges.
+pub const DERIVED_ATTR: &str = "import.derived";
+
 /// The structural rank of a kind: an interlayer edge's parent is its higher-ranked end.
 fn rank(kind: DsgKind) -> Option<u8> {
     match kind {
@@ -60,6 +63,8 @@ struct Mapper<'g> {
     positions: HashMap<u64, [f64; 3]>,
     /// Each written node's place in `out_nodes`.
     written: HashMap<u64, usize>,
+    /// Each file edge's place in the file, by its ends (lower id first).
+    edge_index: HashMap<(u64, u64), usize>,
     /// The rooms each grouped room is adjacent to.
     room_adjacency: BTreeMap<u64, BTreeSet<u64>>,
 }
@@ -83,6 +88,15 @@ impl<'g> Mapper<'g> {
             positions: HashMap::new(),
             written: HashMap::new(),
             room_adjacency: BTreeMap::new(),
+            edge_index: graph
+                .edges
+                .iter()
+                .enumerate()
+                .map(|(index, edge)| {
+                    let (a, b) = (edge.source, edge.target);
+                    ((a.min(b), a.max(b)), index)
+                })
+                .collect(),
         };
         for (index, node) in graph.nodes.iter().enumerate() {
             let kind = graph.kind(node);
@@ -415,7 +429,7 @@ impl<'g> Mapper<'g> {
                     let level = level_of_floor[&(target, floor)];
                     if !self.synthetic(level) {
                         // The room the place was put in, as a link of the file would say.
-                        self.push_edge(place.id, level, parent_child());
+                        self.push_edge(place.id, level, parent_child(), None);
                     }
                     (level, None)
                 }
@@ -472,7 +486,7 @@ impl<'g> Mapper<'g> {
                 confidence: confidence(&object.attributes).unwrap_or(1.0),
                 distance: distance(self.position_of(place), position),
             };
-            self.push_edge(place, object.id, observation);
+            self.push_edge(place, object.id, observation, Some((place, object.id)));
             self.push_node(node);
         }
     }
@@ -505,10 +519,30 @@ impl<'g> Mapper<'g> {
         self.nodes[&id].position().unwrap_or_default()
     }
 
-    fn push_edge(&mut self, a: u64, b: u64, relation: Relation) {
+    /// An edge between store nodes `a` and `b`, with the fields of the file's edge between
+    /// `from_file` (spark-dsg's defaults for a link the import made).
+    fn push_edge(&mut self, a: u64, b: u64, relation: Relation, from_file: Option<(u64, u64)>) {
         let id = edge_id(relation_tag(&relation), a, b);
-        self.out_edges
-            .push(Edge::new(EdgeId(id), NodeId(a), NodeId(b), relation));
+        let mut edge = Edge::new(EdgeId(id), NodeId(a), NodeId(b), relation);
+        let file_edge = from_file.and_then(|(x, y)| self.edge_index.get(&(x.min(y), x.max(y))));
+        let defaults;
+        let info = match file_edge {
+            Some(&index) => &self.graph.edges[index].info,
+            None => {
+                defaults = super::default_edge_info();
+                &defaults
+            }
+        };
+        attrs::flatten(
+            info,
+            "",
+            &[],
+            &mut Sink {
+                attributes: &mut edge.attributes,
+                dropped: &mut self.report.dropped_fields,
+            },
+        );
+        self.out_edges.push(edge);
     }
 
     /// The file's edges among mapped nodes, then the Target-Target and Level-Level traversable
@@ -524,7 +558,7 @@ impl<'g> Mapper<'g> {
                 self.report.skipped.links += 1;
                 continue;
             };
-            self.push_edge(a, b, parent_child());
+            self.push_edge(a, b, parent_child(), Some((child, parent)));
         }
         for (room, others) in std::mem::take(&mut self.room_adjacency) {
             let level = self.room_level[&room].0;
@@ -542,7 +576,11 @@ impl<'g> Mapper<'g> {
         }
         for (a, b, between_targets) in crossings {
             let cost = distance(self.stored_position(a), self.stored_position(b));
-            self.push_edge(a, b, Relation::traversable(cost));
+            self.push_edge(a, b, Relation::traversable(cost), None);
+            if let Some(edge) = self.out_edges.last_mut() {
+                edge.attributes =
+                    BTreeMap::from([(DERIVED_ATTR.to_owned(), AttrValue::Bool(true))]);
+            }
             if between_targets {
                 self.report.derived.target_edges += 1;
             } else {
@@ -560,7 +598,7 @@ impl<'g> Mapper<'g> {
         match (a, b) {
             (DsgKind::Place, DsgKind::Place) => {
                 let cost = distance(self.position_of(source), self.position_of(target));
-                self.push_edge(source, target, Relation::traversable(cost));
+                self.push_edge(source, target, Relation::traversable(cost), Some((source, target)));
                 let (level_a, target_a) = self.place_level[&source];
                 let (level_b, target_b) = self.place_level[&target];
                 if target_a != target_b {
@@ -571,7 +609,7 @@ impl<'g> Mapper<'g> {
             }
             _ if a == b => match (self.stored(source), self.stored(target)) {
                 (Some(x), Some(y)) if !self.synthetic(x) && !self.synthetic(y) => {
-                    self.push_edge(x, y, adjacent());
+                    self.push_edge(x, y, adjacent(), Some((source, target)));
                 }
                 (Some(_), Some(_)) if a == DsgKind::Room => {
                     let (low, high) = (source.min(target), source.max(target));
@@ -602,7 +640,7 @@ impl<'g> Mapper<'g> {
                 }
                 match (self.stored(child), self.stored(parent)) {
                     (Some(x), Some(y)) if !self.synthetic(x) && !self.synthetic(y) => {
-                        self.push_edge(x, y, parent_child());
+                        self.push_edge(x, y, parent_child(), Some((child, parent)));
                     }
                     _ => self.report.rooms.links_as_grouping += 1,
                 }

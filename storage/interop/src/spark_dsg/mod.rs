@@ -192,6 +192,16 @@ pub struct DsgEdge {
     pub info: Map<String, Value>,
 }
 
+/// The fields spark-dsg gives an edge it was told nothing about.
+pub(crate) fn default_edge_info() -> Map<String, Value> {
+    let mut info = Map::new();
+    info.insert(String::from("type"), Value::from("EdgeAttributes"));
+    info.insert(String::from("weighted"), Value::from(false));
+    info.insert(String::from("weight"), Value::from(1.0));
+    info.insert(String::from("metadata"), Value::Object(Map::new()));
+    info
+}
+
 /// spark-dsg's name of an id: its top byte as a letter, then the index below it (`p1920`).
 pub fn symbol(id: u64) -> String {
     let category = (id >> 56) as u8;

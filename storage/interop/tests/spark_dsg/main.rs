@@ -222,6 +222,20 @@ fn the_apartment_imports_as_the_mapping_says_in_both_encodings() {
             .expect("p6 is there, its id above 2^53 kept exactly");
         assert_eq!(place.name, "p6");
         assert_eq!(place.class, "place");
+        // A place edge keeps Hydra's clearance (its `weight`) as an attribute; its cost is the
+        // distance.
+        let edge = edges
+            .iter()
+            .find(|edge| {
+                let ends = [edge.src.0, edge.dst.0];
+                ends.contains(&8070450532247928838) && ends.contains(&8070450532247928850)
+            })
+            .expect("the file's first edge, p6-p18");
+        assert_eq!(
+            edge.attributes.get("dsg.weight"),
+            Some(&spade_model::AttrValue::Float(0.7280110120773315))
+        );
+        assert!(matches!(edge.relation, spade_model::Relation::Traversable { .. }));
     }
 }
 

@@ -209,6 +209,7 @@ fn invalid_argument(map: &Map) -> Vec<Case> {
             cost: 1.0,
             status: 0,
         })),
+        ..Default::default()
     });
     let alternatives = v1::PlanRequest {
         start: Some(pose(map.start)),
@@ -366,6 +367,7 @@ fn symbolic(id: u64, kind: v1::SymbolicKind, custom: String) -> v1::BatchOp {
             kind: kind.into(),
             custom,
         })),
+        ..Default::default()
     }))
 }
 
@@ -627,6 +629,7 @@ fn custom_edge(id: u64, src_id: u64, dst_id: u64, custom: String) -> v1::BatchOp
             kind: v1::SymbolicKind::Custom.into(),
             custom,
         })),
+        ..Default::default()
     }))
 }
 

@@ -97,6 +97,7 @@ fn edge() -> BoxedStrategy<v1::Edge> {
             src_id,
             dst_id,
             relation,
+            ..Default::default()
         })
         .boxed()
 }
