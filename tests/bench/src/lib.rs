@@ -6,10 +6,11 @@
 //! ```
 //!
 //! It prints one JSON document on stdout, `{"report": .., "replanning": .., "grpc": ..,
-//! "soak": .., "mapping": ..}` (the keys of the suites that ran), and with `--out DIR` writes a results folder:
+//! "soak": .., "mapping": .., "import": ..}` (the keys of the suites that ran), and with `--out DIR`
+//! writes a results folder:
 //! `report.json` and `summary.md` (the markdown tables) of the suites storage to cold, their SVG
 //! plots, `raw/` (per-step data of the mission, not for committing), `replanning.json`,
-//! `grpc.json`, `soak.json` and `mapping.json`. Each
+//! `grpc.json`, `soak.json`, `mapping.json` and `import.json`. Each
 //! JSON document starts with the same run header ([`meta::Meta`]: machine, commit, date,
 //! command).
 //!
@@ -35,6 +36,8 @@
 //!   the server's memory and file descriptors, its metrics endpoint's counts.
 //! * **mapping** ([`mapping`]): plan throughput of 8 clients while a writer adds a feature (or
 //!   a pose) every 100 ms, against none.
+//! * **import** ([`import`]): a generated spark-dsg file of about a million elements imported,
+//!   file to durable, and the share of parsing, mapping and the store.
 //!
 //! Warm-up: every query runs once before it is timed. Timings are medians ([`stats`]) over
 //! repetitions in one process; ratios compare figures from the same run. Only `--release`
@@ -47,6 +50,7 @@
 pub mod cold;
 pub mod files;
 pub mod grpc;
+pub mod import;
 pub mod kernel;
 pub mod mapping;
 pub mod meta;
@@ -118,6 +122,8 @@ pub enum Suite {
     Soak,
     /// Plan throughput while a writer adds a feature (or a pose) every 100 ms.
     Mapping,
+    /// A generated spark-dsg file of about a million elements imported, file to durable.
+    Import,
     /// Every suite, in the order above.
     All,
 }
@@ -147,6 +153,8 @@ struct Documents {
     soak: Option<soak::SoakReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
     mapping: Option<mapping::MappingReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    import: Option<import::ImportBench>,
 }
 
 /// Runs the suites `args` names (or, with `--cold-child`, one cold-start measurement), prints
@@ -204,6 +212,11 @@ pub fn run(args: &Args) -> Result<()> {
         let mapping = mapping::run(args.quick, &work)?;
         write_json(out, "mapping.json", &mapping)?;
         documents.mapping = Some(mapping);
+    }
+    if args.suite.runs(Suite::Import) {
+        let import = import::run(args.quick, &work)?;
+        write_json(out, "import.json", &import)?;
+        documents.import = Some(import);
     }
     println!("{}", serde_json::to_string_pretty(&documents)?);
     if let Some(out) = out {

@@ -179,7 +179,12 @@ pub fn run(quick: bool, suite: Suite, work: &Path, out: Option<&Path>) -> Result
             Suite::Mission => mission_suite(&sizes, out, &mut report)?,
             Suite::Peers => peers_suite(&sizes, work, out, &mut report)?,
             Suite::Cold => report.cold_start = Some(cold::run(&sizes, work)?),
-            Suite::Replanning | Suite::Grpc | Suite::Soak | Suite::Mapping | Suite::All => {}
+            Suite::Replanning
+            | Suite::Grpc
+            | Suite::Soak
+            | Suite::Mapping
+            | Suite::Import
+            | Suite::All => {}
         }
         if let Some(out) = out {
             write_results(out, &report)?;

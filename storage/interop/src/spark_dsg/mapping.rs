@@ -598,7 +598,12 @@ impl<'g> Mapper<'g> {
         match (a, b) {
             (DsgKind::Place, DsgKind::Place) => {
                 let cost = distance(self.position_of(source), self.position_of(target));
-                self.push_edge(source, target, Relation::traversable(cost), Some((source, target)));
+                self.push_edge(
+                    source,
+                    target,
+                    Relation::traversable(cost),
+                    Some((source, target)),
+                );
                 let (level_a, target_a) = self.place_level[&source];
                 let (level_b, target_b) = self.place_level[&target];
                 if target_a != target_b {

@@ -235,7 +235,10 @@ fn the_apartment_imports_as_the_mapping_says_in_both_encodings() {
             edge.attributes.get("dsg.weight"),
             Some(&spade_model::AttrValue::Float(0.7280110120773315))
         );
-        assert!(matches!(edge.relation, spade_model::Relation::Traversable { .. }));
+        assert!(matches!(
+            edge.relation,
+            spade_model::Relation::Traversable { .. }
+        ));
     }
 }
 
