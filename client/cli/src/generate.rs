@@ -6,6 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use spade_sim::{City, CityConfig, IrregularConfig};
 
+use crate::progress::Progress;
 use crate::{ingest, inspect};
 
 /// Generates the city of `config` (a street grid, or `irregular` streets) into the empty store
@@ -55,12 +56,17 @@ pub fn run(
             city.counts()
         );
     }
-    let report = ingest::load_city(&store, &city, batch_records, &mut |done, total| {
-        if !json && (done == total || done % (batch_records * 20) < batch_records) {
-            eprintln!("  ingested {done} / {total} records");
-        }
+    let progress = Progress::bar(
+        "ingesting",
+        "records",
+        (city.nodes.len() + city.edges.len()) as u64,
+        json,
+    );
+    let report = ingest::load_city(&store, &city, batch_records, &mut |done, _| {
+        progress.set(done as u64);
     })
     .with_context(|| format!("ingest into {} failed", db.display()))?;
+    progress.finish();
     if !json {
         eprintln!(
             "ingested {} records in {} batches: {:.2} s, {:.0} records/s (durable)",

@@ -306,7 +306,9 @@ pub fn check(store: &Store, scrub_first: bool, json: bool) -> Result<()> {
         scrub_view = Some(view);
     }
     let started = Instant::now();
+    let checking = crate::progress::Progress::spinner("checking every index", json);
     let report = store.check_consistency()?;
+    checking.finish();
     // Warnings are read only from a consistent store: an inconsistent one may not read.
     let warnings = if report.is_consistent() {
         spade_planner::map_warnings(store).context("working out the map's warnings")?

@@ -1,6 +1,5 @@
 //! `spade import` and `spade export`: Hydra's spark-dsg files in and out of a store.
 
-use std::io::IsTerminal;
 use std::path::Path;
 use std::time::Instant;
 
@@ -10,6 +9,7 @@ use spade_planner::MapWarning;
 use spade_storage::Store;
 
 use crate::inspect;
+use crate::progress::Progress;
 
 /// Reads `file`, maps it onto the 3DLSG and writes it into the store at `db` (made if missing)
 /// as `session`, then prints what the import did, the pose graph's pieces and the map's
@@ -34,9 +34,11 @@ pub fn import(
     let started = Instant::now();
     let reader =
         std::fs::File::open(file).with_context(|| format!("cannot open {}", file.display()))?;
+    let reading = Progress::spinner("reading the file", json);
     let scene = spark_dsg::read_json(reader)
         .and_then(|graph| spark_dsg::to_scene(&graph))
         .with_context(|| format!("cannot import {}", file.display()))?;
+    reading.finish();
     let read_s = started.elapsed().as_secs_f64();
     let store = spade_migrations::open(db)
         .with_context(|| format!("cannot open store {}", db.display()))?;
@@ -45,22 +47,13 @@ pub fn import(
         |name| name.to_string_lossy().into_owned(),
     );
     let session = session.map_or_else(|| format!("import {name}"), str::to_owned);
-    let show_progress = !json && std::io::stderr().is_terminal();
-    let written = spade_interop::write(
-        &store,
-        &scene,
-        &session,
-        batch_records,
-        &mut |done, total| {
-            if show_progress {
-                eprint!("\r  wrote {done} / {total} records");
-            }
-        },
-    )
+    let total = scene.nodes.len() + scene.edges.len();
+    let progress = Progress::bar("importing", "records", total as u64, json);
+    let written = spade_interop::write(&store, &scene, &session, batch_records, &mut |done, _| {
+        progress.set(done as u64);
+    })
     .with_context(|| format!("cannot import {} into {}", file.display(), db.display()))?;
-    if show_progress {
-        eprintln!();
-    }
+    progress.finish();
     let warnings = spade_planner::map_warnings(&store).context("working out the map's warnings")?;
     let seconds = started.elapsed().as_secs_f64();
     let report = &scene.report;
@@ -170,6 +163,7 @@ fn print_import(
 /// If the store cannot be read or the file written.
 pub fn export(store: &Store, out: &Path, json: bool) -> Result<()> {
     let started = Instant::now();
+    let exporting = Progress::spinner("exporting", json);
     let partial = out.with_extension("json.partial");
     let file = std::fs::File::create(&partial)
         .with_context(|| format!("cannot create {}", partial.display()))?;
@@ -178,6 +172,7 @@ pub fn export(store: &Store, out: &Path, json: bool) -> Result<()> {
     file.sync_all()
         .with_context(|| format!("cannot write {}", partial.display()))?;
     std::fs::rename(&partial, out).with_context(|| format!("cannot write {}", out.display()))?;
+    exporting.finish();
     let seconds = started.elapsed().as_secs_f64();
     if json {
         let view = serde_json::json!({"export": report, "seconds": seconds});

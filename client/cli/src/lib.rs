@@ -23,6 +23,7 @@ pub mod ingest;
 pub mod inspect;
 pub mod interop;
 pub mod plan;
+pub mod progress;
 pub mod remote;
 pub mod serve;
 pub mod simulate;
