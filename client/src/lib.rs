@@ -76,6 +76,9 @@ pub enum ClientError {
         /// What is wrong.
         reason: String,
     },
+    /// The file to send could not be read.
+    #[error("cannot read the file to import")]
+    File(#[source] std::io::Error),
 }
 
 impl From<Status> for ClientError {
@@ -96,9 +99,40 @@ impl ClientError {
         match self {
             ClientError::Connect { .. } => Code::Unavailable,
             ClientError::Config { .. } => Code::InvalidArgument,
+            ClientError::File(_) => Code::Cancelled,
             ClientError::Plan { code, .. } => *code,
             ClientError::Rpc(status) => status.code(),
         }
+    }
+}
+
+/// The size of the chunks [`Client::import`] sends a file in.
+pub const IMPORT_CHUNK_BYTES: usize = 1024 * 1024;
+
+/// Sends `file` in chunks, the first of which is `first` with the file's first bytes; stops
+/// at the first read error (or when the call is gone).
+fn send_file(
+    mut file: impl std::io::Read,
+    first: v1::ImportChunk,
+    sender: &mpsc::Sender<v1::ImportChunk>,
+) -> std::io::Result<()> {
+    let mut chunk = first;
+    loop {
+        let mut data = vec![0; IMPORT_CHUNK_BYTES];
+        let mut filled = 0;
+        while filled < data.len() {
+            match file.read(&mut data[filled..])? {
+                0 => break,
+                read => filled += read,
+            }
+        }
+        data.truncate(filled);
+        let last = filled < IMPORT_CHUNK_BYTES;
+        chunk.data = data;
+        if sender.blocking_send(chunk).is_err() || last {
+            return Ok(());
+        }
+        chunk = v1::ImportChunk::default();
     }
 }
 
@@ -224,6 +258,34 @@ impl Client {
         request: v1::ApplyBatchRequest,
     ) -> Result<v1::ApplyBatchResponse> {
         Ok(self.scene_graph.apply_batch(request).await?.into_inner())
+    }
+
+    /// Imports a scene graph file of `format` (`spark-dsg`) read from `file` and sent in
+    /// chunks of [`IMPORT_CHUNK_BYTES`] as it is read, written in `session` (`Store.Import`).
+    ///
+    /// # Errors
+    /// [`ClientError::File`] if `file` fails (the server then sees the file end short and writes
+    /// nothing); [`ClientError::Rpc`]: INVALID_ARGUMENT naming the bad field and where it is,
+    /// FAILED_PRECONDITION for a conflict with the store, RESOURCE_EXHAUSTED for a file over
+    /// the server's limit, PERMISSION_DENIED without the write role.
+    pub async fn import(
+        &mut self,
+        format: &str,
+        session: &str,
+        file: impl std::io::Read + Send + 'static,
+    ) -> Result<v1::ImportResponse> {
+        let (sender, receiver) = mpsc::channel(4);
+        let first = v1::ImportChunk {
+            format: format.to_owned(),
+            session: session.to_owned(),
+            data: Vec::new(),
+        };
+        let reading = tokio::task::spawn_blocking(move || send_file(file, first, &sender));
+        let response = self.store.import(ReceiverStream::new(receiver)).await;
+        if let Ok(Err(error)) = reading.await {
+            return Err(ClientError::File(error));
+        }
+        Ok(response?.into_inner())
     }
 
     /// Opens a navigation stream: send requests on the returned [`Navigator`], read responses

@@ -149,6 +149,9 @@ pub struct Limits {
     /// counted as used): a write that would leave less is refused `RESOURCE_EXHAUSTED` before
     /// anything is written. 0 keeps none.
     pub min_free_disk_bytes: u64,
+    /// The largest file `Store.Import` takes, bytes (over it: RESOURCE_EXHAUSTED, nothing
+    /// written). The parsed graph takes several times the file in memory while it is mapped.
+    pub max_import_bytes: u64,
     /// The most spade plans that run at once on the async workers that took them rather than
     /// on the blocking pool (two thread hand-offs fewer per plan). Unset: one fewer than the
     /// workers, and never more than that, so one worker always stays free for I/O; 0 sends
@@ -179,6 +182,7 @@ impl Default for Limits {
             navigation_idle_timeout_ms: 60_000,
             max_inflight_bytes: 256 * 1024 * 1024,
             min_free_disk_bytes: 64 * 1024 * 1024,
+            max_import_bytes: 1024 * 1024 * 1024,
             plans_on_workers: None,
         }
     }
@@ -302,6 +306,7 @@ impl Limits {
         positive("max_yen_work", self.max_yen_work)?;
         positive("max_radius_results", as_u64(self.max_radius_results))?;
         positive("max_nodes_scanned", as_u64(self.max_nodes_scanned))?;
+        positive("max_import_bytes", self.max_import_bytes)?;
         positive(
             "navigation_idle_timeout_ms",
             self.navigation_idle_timeout_ms,
@@ -499,7 +504,8 @@ mod tests {
             &file,
             "[limits]\nmax_obstacle_voxels = 7\nmax_yen_work = 8\nmax_radius_results = 9\n\
              max_nodes_scanned = 10\nnavigation_idle_timeout_ms = 11\n\
-             max_message_bytes = 12\nmax_inflight_bytes = 13\nmin_free_disk_bytes = 14\n",
+             max_message_bytes = 12\nmax_inflight_bytes = 13\nmin_free_disk_bytes = 14\n\
+             max_import_bytes = 15\n",
         )
         .expect("written");
         let limits = Config::load(Some(&file), Some(Path::new("db")), None)
@@ -514,8 +520,9 @@ mod tests {
                 limits.navigation_idle_timeout_ms,
                 limits.max_inflight_bytes,
                 limits.min_free_disk_bytes,
+                limits.max_import_bytes,
             ),
-            (7, 8, 9, 10, 11, 13, 14)
+            (7, 8, 9, 10, 11, 13, 14, 15)
         );
 
         for (name, text) in [
@@ -528,6 +535,7 @@ mod tests {
                 "navigation_idle_timeout_ms = 0",
             ),
             ("max_inflight_bytes", "max_inflight_bytes = 1024"),
+            ("max_import_bytes", "max_import_bytes = 0"),
         ] {
             std::fs::write(&file, format!("[limits]\n{text}\n")).expect("written");
             let error = Config::load(Some(&file), Some(Path::new("db")), None)

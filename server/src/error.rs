@@ -205,6 +205,23 @@ pub(crate) enum RpcError {
         /// The deadline.
         limit: Duration,
     },
+    /// A file to import larger than the server takes: RESOURCE_EXHAUSTED.
+    #[error(
+        "spade.v1.ImportChunk.data: more than {limit} bytes (limits.max_import_bytes; {received} \
+         received so far): nothing was written"
+    )]
+    ImportTooLarge {
+        /// Bytes received when the limit was passed.
+        received: u64,
+        /// [`crate::Limits::max_import_bytes`].
+        limit: u64,
+    },
+    /// A file that could not be imported ([`import_code`]); nothing was written.
+    #[error("spade.v1.ImportChunk.data: {0}")]
+    Import(spade_interop::ImportError),
+    /// The client's stream failed: its status, as the transport gave it.
+    #[error("the request stream failed: {}", .0.message())]
+    Stream(Status),
     /// The server is shutting down (a navigation stream ends): UNAVAILABLE.
     #[error("the server is shutting down")]
     ShuttingDown,
@@ -272,7 +289,10 @@ impl From<RpcError> for Status {
             | RpcError::TooManyNavigations { .. }
             | RpcError::OverLimit { .. }
             | RpcError::OverBudget { .. }
-            | RpcError::NavigationIdle { .. } => (Code::ResourceExhausted, None),
+            | RpcError::NavigationIdle { .. }
+            | RpcError::ImportTooLarge { .. } => (Code::ResourceExhausted, None),
+            RpcError::Import(import) => (import_code(import), None),
+            RpcError::Stream(status) => (status.code(), None),
             RpcError::WriteTimeout { .. } => (Code::DeadlineExceeded, None),
             RpcError::Timeout { .. } => {
                 let failure = v1::PlanFailure {
@@ -332,6 +352,20 @@ fn wire_code(kind: &WireErrorKind) -> Code {
         | WireErrorKind::UnknownValue { .. }
         | WireErrorKind::ZeroId
         | WireErrorKind::InvertedBox { .. } => Code::InvalidArgument,
+    }
+}
+
+/// An import's errors: a malformed file INVALID_ARGUMENT, a conflict with the store
+/// FAILED_PRECONDITION, a file that stopped short CANCELLED, the store's own by [`store_code`].
+pub(crate) fn import_code(error: &spade_interop::ImportError) -> Code {
+    use spade_interop::ImportError;
+    match error {
+        ImportError::Json { .. } | ImportError::Graph { .. } | ImportError::Version { .. } => {
+            Code::InvalidArgument
+        }
+        ImportError::Conflict(_) => Code::FailedPrecondition,
+        ImportError::Io(_) => Code::Cancelled,
+        ImportError::Store(store) => store_code(store),
     }
 }
 

@@ -55,6 +55,7 @@ pub mod auth;
 pub mod config;
 mod deadline;
 mod error;
+mod import;
 mod navigate;
 mod obstructions;
 pub mod overlay;

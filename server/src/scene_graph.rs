@@ -190,7 +190,7 @@ fn page(
 /// The warnings about what the revisions after `before` up to `after` touched (a batch's, and
 /// any that committed meanwhile); none when nothing changed. The batch is committed already: a
 /// failure to work them out is logged, not returned.
-fn batch_warnings(state: &State, before: u64, after: u64) -> Vec<MapWarning> {
+pub(crate) fn batch_warnings(state: &State, before: u64, after: u64) -> Vec<MapWarning> {
     if after <= before {
         return Vec::new();
     }

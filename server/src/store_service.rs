@@ -23,6 +23,14 @@ impl StoreService {
 
 #[tonic::async_trait]
 impl StoreRpc for StoreService {
+    async fn import(
+        &self,
+        request: Request<tonic::Streaming<v1::ImportChunk>>,
+    ) -> Result<Response<v1::ImportResponse>, Status> {
+        let response = crate::import::import(self.state.clone(), request.into_inner()).await?;
+        Ok(Response::new(response))
+    }
+
     async fn get_stats(
         &self,
         _request: Request<v1::GetStatsRequest>,

@@ -61,8 +61,14 @@ pub enum Command {
     /// and the map's warnings.
     Import {
         /// Folder of the store (created if missing; it may already hold a map).
+        #[arg(long, required_unless_present = "addr", conflicts_with = "addr")]
+        db: Option<PathBuf>,
+        /// Send the file to the server at this address instead (`Store.Import`); prints JSON.
         #[arg(long)]
-        db: PathBuf,
+        addr: Option<String>,
+        /// How to reach the server (with --addr).
+        #[command(flatten)]
+        connect: Connect,
         /// The file's format.
         #[arg(long, value_enum, default_value_t = Format::SparkDsg)]
         format: Format,

@@ -77,12 +77,20 @@ fn run_store(command: Command) -> Result<()> {
         ),
         Command::Import {
             db,
+            addr,
+            connect,
             format: _,
             session,
             batch_records,
             json,
             file,
-        } => interop::import(&db, &file, session.as_deref(), batch_records, json),
+        } => match (addr, db) {
+            (Some(addr), _) => remote::import(&connect.remote(addr)?, &file, session.as_deref()),
+            (None, Some(db)) => {
+                interop::import(&db, &file, session.as_deref(), batch_records, json)
+            }
+            (None, None) => bail!("give --db DIR or --addr HOST:PORT"),
+        },
         Command::Export {
             db,
             format: _,

@@ -21,9 +21,12 @@ impl Progress {
         );
         let style = ProgressStyle::with_template(&template)
             .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .with_key("rate", |state: &ProgressState, out: &mut dyn std::fmt::Write| {
-                let _ = write!(out, "{}", HumanCount(state.per_sec() as u64));
-            })
+            .with_key(
+                "rate",
+                |state: &ProgressState, out: &mut dyn std::fmt::Write| {
+                    let _ = write!(out, "{}", HumanCount(state.per_sec() as u64));
+                },
+            )
             .progress_chars("=> ");
         let bar = ProgressBar::new(total)
             .with_style(style)

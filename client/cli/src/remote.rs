@@ -148,6 +148,28 @@ pub fn stats(remote: &Remote) -> Result<()> {
     block_on(async move { print_json(&connect(remote).await?.stats().await?) })
 }
 
+/// `spade import --addr`: the file sent to the server in chunks as it is read (`Store.Import`);
+/// prints the server's answer.
+///
+/// # Errors
+/// A file that cannot be opened or read; the server's refusal.
+pub fn import(remote: &Remote, file: &std::path::Path, session: Option<&str>) -> Result<()> {
+    let reader = std::fs::File::open(file)
+        .map_err(|error| anyhow::anyhow!("cannot open {}: {error}", file.display()))?;
+    let name = file.file_name().map_or_else(
+        || file.display().to_string(),
+        |name| name.to_string_lossy().into_owned(),
+    );
+    let session = session.map_or_else(|| format!("import {name}"), str::to_owned);
+    block_on(async move {
+        let response = connect(remote)
+            .await?
+            .import("spark-dsg", &session, reader)
+            .await?;
+        print_json(&response)
+    })
+}
+
 /// `spade obstruct --addr`: an obstacle box (the edges it meets become Blocked), or one edge
 /// marked Blocked.
 ///

@@ -49,6 +49,7 @@ pub const RPCS: &[(&str, Access)] = &[
     ("/spade.v1.Store/GetStats", Access::Roles(&[Read])),
     ("/spade.v1.Store/GetRevision", Access::Roles(&[Read])),
     ("/spade.v1.Store/GetChange", Access::Roles(&[Read])),
+    ("/spade.v1.Store/Import", Access::Roles(&[Write])),
     // Plans: a reader's and a robot's.
     ("/spade.v1.Planner/Plan", Access::Roles(&[Read, Navigate])),
     // A navigation writes the statuses its robot finds: navigate.

@@ -114,7 +114,7 @@ fn covers<T>(samples: &[T], position: impl Fn(&T) -> usize, count: usize) -> Res
     }
 }
 
-const RPC_VARIANTS: usize = 18;
+const RPC_VARIANTS: usize = 21;
 
 fn rpc_position(error: &RpcError) -> usize {
     match error {
@@ -136,6 +136,9 @@ fn rpc_position(error: &RpcError) -> usize {
         RpcError::OverBudget { .. } => 15,
         RpcError::NavigationIdle { .. } => 16,
         RpcError::WriteTimeout { .. } => 17,
+        RpcError::ImportTooLarge { .. } => 18,
+        RpcError::Import(_) => 19,
+        RpcError::Stream(_) => 20,
     }
 }
 

@@ -238,6 +238,36 @@ pub(super) async fn rpc_samples() -> Vec<Sample> {
         },
         sample(RpcError::ShuttingDown, Code::Unavailable, "shutting down"),
         sample(
+            RpcError::ImportTooLarge {
+                received: 2_000,
+                limit: 1_024,
+            },
+            Code::ResourceExhausted,
+            "ImportChunk.data: more than 1024 bytes (limits.max_import_bytes",
+        ),
+        sample(
+            RpcError::Import(spade_interop::ImportError::Json {
+                path: String::from("nodes[3].id"),
+                line: 1,
+                column: 912,
+                message: String::from("invalid type: floating point"),
+            }),
+            Code::InvalidArgument,
+            "at nodes[3].id (line 1, column 912)",
+        ),
+        sample(
+            RpcError::Import(spade_interop::ImportError::Conflict(String::from(
+                "a node 7 named \"B\" in global",
+            ))),
+            Code::FailedPrecondition,
+            "already holds a node 7 named",
+        ),
+        sample(
+            RpcError::Stream(Status::cancelled("the client went away")),
+            Code::Cancelled,
+            "request stream failed: the client went away",
+        ),
+        sample(
             StoreError::NodeNotFound {
                 node_id: NodeId(79),
             },

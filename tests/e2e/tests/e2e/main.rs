@@ -2,6 +2,7 @@
 
 mod bad_input;
 mod grpcurl;
+mod import;
 mod limits;
 mod navigate;
 mod security;

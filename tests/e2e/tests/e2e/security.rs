@@ -453,7 +453,7 @@ fn transport_failure(error: &ClientError) -> bool {
         ClientError::Connect { .. } => true,
         ClientError::Rpc(status) => std::error::Error::source(status)
             .is_some_and(|source| source.is::<tonic::transport::Error>()),
-        ClientError::Plan { .. } | ClientError::Config { .. } => false,
+        ClientError::Plan { .. } | ClientError::Config { .. } | ClientError::File(_) => false,
     }
 }
 

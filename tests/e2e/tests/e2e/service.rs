@@ -452,7 +452,8 @@ async fn a_plan_past_its_deadline_fails_with_timeout_on_a_worker_and_on_the_bloc
             }
             other @ (spade_client::ClientError::Rpc(_)
             | spade_client::ClientError::Connect { .. }
-            | spade_client::ClientError::Config { .. }) => {
+            | spade_client::ClientError::Config { .. }
+            | spade_client::ClientError::File(_)) => {
                 assert_eq!(other.code(), tonic::Code::Cancelled, "{other:?}");
                 assert!(other.to_string().contains("Timeout expired"), "{other:?}");
             }
