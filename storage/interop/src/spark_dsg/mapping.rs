@@ -196,11 +196,9 @@ impl<'g> Mapper<'g> {
     }
 
     fn attributes(&mut self, node: &DsgNode) -> BTreeMap<String, AttrValue> {
-        let mut fields = node.attributes.clone();
-        attrs::normalise_legacy(&mut fields);
         let mut attributes = BTreeMap::new();
         attrs::flatten(
-            &fields,
+            &node.attributes,
             "",
             &["position"],
             &mut Sink {
@@ -387,11 +385,9 @@ impl<'g> Mapper<'g> {
     /// A room of a floor of several, kept as fields of that floor's Level under its symbol.
     fn keep_room(&mut self, attributes: &mut BTreeMap<String, AttrValue>, room_id: u64) {
         let room = self.nodes[&room_id];
-        let mut fields = room.attributes.clone();
-        attrs::normalise_legacy(&mut fields);
         let root = format!("{}{}.", super::ROOMS_PREFIX, symbol(room_id));
         attrs::flatten(
-            &fields,
+            &room.attributes,
             &root,
             &[],
             &mut Sink {

@@ -155,7 +155,8 @@ pub struct DsgNode {
     pub layer: u64,
     /// Its partition (0 but for agents).
     pub partition: u64,
-    /// Its attributes, as in the file.
+    /// Its attributes, as in the file (the legacy encodings of a colour and a bounding box
+    /// rewritten to the current ones).
     pub attributes: Map<String, Value>,
 }
 

@@ -127,11 +127,13 @@ fn from_raw(raw: RawFile) -> Result<DsgGraph, ImportError> {
             None if legacy && node.timestamp.is_some() => node.id >> 56,
             None => 0,
         };
+        let mut attributes = node.attributes;
+        super::attrs::normalise_legacy(&mut attributes);
         graph.nodes.push(DsgNode {
             id: node.id,
             layer: node.layer,
             partition,
-            attributes: node.attributes,
+            attributes,
         });
     }
     let mut pairs: HashMap<(u64, u64), usize> = HashMap::with_capacity(raw.edges.len());
