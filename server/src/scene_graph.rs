@@ -321,6 +321,45 @@ impl SceneGraph for SceneGraphService {
         Ok(Response::new(node_to_wire(&node)))
     }
 
+    async fn find_all_by_name(
+        &self,
+        request: Request<v1::FindAllByNameRequest>,
+    ) -> Result<Response<v1::NodeList>, Status> {
+        const MESSAGE: &str = "FindAllByNameRequest";
+        let request = request.into_inner();
+        bounded(&request.name, "name").in_request(MESSAGE)?;
+        let limit = page_size(request.limit, MESSAGE)?;
+        let parent = optional_id(request.parent_id);
+        let state = self.state.clone();
+        let list = blocking(move || {
+            if let Some(parent) = parent
+                && state.store.node(parent)?.is_none()
+            {
+                return Err(RpcError::node_not_found(parent));
+            }
+            let scope = parent.map_or(Scope::Global, Scope::Within);
+            let children = state.store.children(scope)?;
+            scanned_within(MESSAGE, children.len(), state.limits.max_nodes_scanned)?;
+            let mut list = v1::NodeList::default();
+            for id in children.into_iter().filter(|id| id.0 > request.after_id) {
+                let Some(node) = state.store.node(id)? else {
+                    continue; // deleted since the children were read
+                };
+                if !spade_interop::answers_to(&node, &request.name) {
+                    continue;
+                }
+                if list.nodes.len() == limit {
+                    list.next_after_id = list.nodes.last().map_or(0, |last| last.id);
+                    break;
+                }
+                list.nodes.push(node_to_wire(&node));
+            }
+            Ok(list)
+        })
+        .await?;
+        Ok(Response::new(list))
+    }
+
     async fn find_by_class(
         &self,
         request: Request<v1::FindByClassRequest>,

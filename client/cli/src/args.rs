@@ -124,7 +124,8 @@ pub enum Command {
         /// Only children of this node id.
         #[arg(long)]
         parent: Option<u64>,
-        /// Only nodes with this exact name.
+        /// Only nodes with this exact name, or this original name (an imported node's name in
+        /// its file, which the import made unique among its siblings).
         #[arg(long)]
         name: Option<String>,
         /// Print one JSON array.

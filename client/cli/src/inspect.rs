@@ -162,7 +162,7 @@ pub fn find_nodes(
 ) -> Result<Vec<Node>> {
     let matches = |node: &Node| {
         layer.is_none_or(|layer| node.layer() == layer)
-            && name.is_none_or(|name| node.name == name)
+            && name.is_none_or(|name| spade_interop::answers_to(node, name))
             && parent.is_none_or(|parent| node.parent == Some(parent))
     };
     let Some(parent) = parent else {
@@ -179,10 +179,8 @@ pub fn find_nodes(
         bail!("--parent {parent}: no such node");
     }
     let scope = Scope::Within(parent);
-    let ids = match name {
-        Some(name) => store.child_by_name(scope, name)?.into_iter().collect(),
-        None => store.children(scope)?,
-    };
+    // An imported node also answers to its original name, which the name index does not hold.
+    let ids = store.children(scope)?;
     let mut found = Vec::new();
     for id in ids {
         let node = store.node(id)?.with_context(|| {

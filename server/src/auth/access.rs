@@ -37,6 +37,7 @@ pub const RPCS: &[(&str, Access)] = &[
     ("/spade.v1.SceneGraph/GetEdge", Access::Roles(&[Read])),
     ("/spade.v1.SceneGraph/ListChildren", Access::Roles(&[Read])),
     ("/spade.v1.SceneGraph/FindByName", Access::Roles(&[Read])),
+    ("/spade.v1.SceneGraph/FindAllByName", Access::Roles(&[Read])),
     ("/spade.v1.SceneGraph/FindByClass", Access::Roles(&[Read])),
     ("/spade.v1.SceneGraph/FindByLayer", Access::Roles(&[Read])),
     (

@@ -35,6 +35,19 @@ use spade_storage::{Store, WriteBatch};
 
 pub mod spark_dsg;
 
+/// Where an imported node keeps the name it had in its file (spark-dsg's `name` field).
+pub const ORIGINAL_NAME_ATTR: &str = "dsg.name";
+
+/// Whether `node` answers to `name`: its name, or the name it had in the file it was imported
+/// from ([`ORIGINAL_NAME_ATTR`]), which the import made unique among its siblings.
+pub fn answers_to(node: &Node, name: &str) -> bool {
+    node.name == name
+        || matches!(
+            node.attributes.get(ORIGINAL_NAME_ATTR),
+            Some(spade_model::AttrValue::Text(original)) if original == name
+        )
+}
+
 /// Why a file could not be imported or exported. Nothing was written.
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {

@@ -140,3 +140,82 @@ async fn a_file_over_the_import_limit_is_refused_and_nothing_is_written() {
     assert_eq!(client.stats().await.expect("stats").revision, 0);
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_node_of_a_repeated_name_is_found_by_it() {
+    let server = Server::start(Limits::default()).await;
+    let mut client = server.client().await;
+    let place = 8070450532247928832_u64;
+    let object = |index: u64, x: f64| {
+        format!(
+            r#"{{"id": {}, "layer": 2, "attributes": {{"type": "ObjectNodeAttributes",
+               "position": [{x}, 0.5, 1.0], "name": "chair"}}}}"#,
+            (u64::from(b'O') << 56) | index
+        )
+    };
+    let file = format!(
+        r#"{{"nodes": [{{"id": {place}, "layer": 3, "attributes": {{"type": "PlaceNodeAttributes",
+            "position": [0.0, 0.0, 1.0], "name": ""}}}}, {}, {}],
+           "edges": [{{"source": {place}, "target": {}}}, {{"source": {}, "target": {place}}}]}}"#,
+        object(0, 0.1),
+        object(1, 0.2),
+        (u64::from(b'O') << 56),
+        (u64::from(b'O') << 56) | 1,
+    );
+    client
+        .import(
+            "spark-dsg",
+            "chairs",
+            std::io::Cursor::new(file.into_bytes()),
+        )
+        .await
+        .expect("imported");
+    let unique = client
+        .scene_graph
+        .find_by_name(v1::FindByNameRequest {
+            parent_id: place,
+            name: String::from("chair (O1)"),
+        })
+        .await
+        .expect("the second chair by its unique name")
+        .into_inner();
+    assert_eq!(unique.id, (u64::from(b'O') << 56) | 1);
+    let all = client
+        .scene_graph
+        .find_all_by_name(v1::FindAllByNameRequest {
+            parent_id: place,
+            name: String::from("chair"),
+            ..v1::FindAllByNameRequest::default()
+        })
+        .await
+        .expect("listed")
+        .into_inner();
+    let names: Vec<&str> = all.nodes.iter().map(|node| node.name.as_str()).collect();
+    assert_eq!(names, ["chair", "chair (O1)"]);
+    let page = client
+        .scene_graph
+        .find_all_by_name(v1::FindAllByNameRequest {
+            parent_id: place,
+            name: String::from("chair"),
+            limit: 1,
+            ..v1::FindAllByNameRequest::default()
+        })
+        .await
+        .expect("a page")
+        .into_inner();
+    assert_eq!(
+        (page.nodes.len(), page.next_after_id),
+        (1, u64::from(b'O') << 56)
+    );
+    let missing = client
+        .scene_graph
+        .find_all_by_name(v1::FindAllByNameRequest {
+            parent_id: 42,
+            name: String::from("chair"),
+            ..v1::FindAllByNameRequest::default()
+        })
+        .await
+        .expect_err("no node 42");
+    assert_eq!(missing.code(), tonic::Code::NotFound);
+    server.stop().await;
+}
