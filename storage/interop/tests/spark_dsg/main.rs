@@ -523,3 +523,55 @@ fn a_node_the_store_holds_elsewhere_is_a_conflict_and_nothing_is_written() {
     assert!(error.to_string().contains("named \"B\""), "{error}");
     assert_eq!(store.revision().expect("revision"), 1, "nothing written");
 }
+
+#[test]
+fn every_target_with_poses_is_reached_by_its_name_from_every_pose_of_its_pieces() {
+    let (json, graph) = irregular();
+    let (_dir, store, _) = import(&graph);
+    let places = PlaceGraph::from_json(&json, 3);
+    let mut planner = Planner::new(&store, PlannerKind::Spade).expect("planner");
+    let (nodes, _) = all_of(&store);
+    let mut checked = 0;
+    for target in nodes.iter().filter(|node| node.layer() == Layer::Target) {
+        let spade_model::LayerFields::Target {
+            transition_level: Some(level),
+            ..
+        } = target.fields
+        else {
+            continue;
+        };
+        let terminals: Vec<u64> = nodes
+            .iter()
+            .filter(|node| node.parent == Some(level))
+            .map(|node| node.id.0)
+            .collect();
+        for &from in &places.sorted_places() {
+            let reach = places.dijkstra(from);
+            let Some(best) = terminals
+                .iter()
+                .filter_map(|t| reach.get(t))
+                .copied()
+                .reduce(f64::min)
+            else {
+                continue; // another piece than the target's
+            };
+            let p = places.positions[&from];
+            let goal = format!("GoTo \"{}\"", target.name);
+            let route = planner
+                .plan(
+                    &store,
+                    [p[0], p[1], p[2], 0.0],
+                    &goal,
+                    &PlanOptions::default(),
+                )
+                .unwrap_or_else(|error| panic!("{goal} from {from}: {error}"));
+            assert!((route.cost_m - best).abs() <= 1e-9, "{goal} from {from}");
+            checked += 1;
+        }
+    }
+    assert_eq!(
+        checked,
+        16 + 14,
+        "B from every pose, `B (B1)` from its piece of 14"
+    );
+}
