@@ -19,6 +19,10 @@ pub(super) const ADJACENT_KEY: &str = "adjacent";
 /// On a Target-Target or Level-Level edge the import derived from the place edges.
 pub const DERIVED_ATTR: &str = "import.derived";
 
+/// The farthest a position may be from the origin along any axis, metres: beyond it a distance
+/// between two nodes could overflow (a millionth of the range of a 64-bit float's square).
+pub const MAX_COORDINATE_M: f64 = 1e12;
+
 /// The structural rank of a kind: an interlayer edge's parent is its higher-ranked end.
 fn rank(kind: DsgKind) -> Option<u8> {
     match kind {
@@ -63,6 +67,8 @@ struct Mapper<'g> {
     positions: HashMap<u64, [f64; 3]>,
     /// Each written node's place in `out_nodes`.
     written: HashMap<u64, usize>,
+    /// The ids of the edges written so far.
+    edge_ids: HashSet<u64>,
     /// Each file edge's place in the file, by its ends (lower id first).
     edge_index: HashMap<(u64, u64), usize>,
     /// The rooms each grouped room is adjacent to.
@@ -88,6 +94,7 @@ impl<'g> Mapper<'g> {
             positions: HashMap::new(),
             written: HashMap::new(),
             room_adjacency: BTreeMap::new(),
+            edge_ids: HashSet::new(),
             edge_index: graph
                 .edges
                 .iter()
@@ -104,6 +111,17 @@ impl<'g> Mapper<'g> {
                 return Err(ImportError::Graph {
                     message: format!(
                         "nodes[{index}]: {} has no position of three finite numbers",
+                        symbol(node.id)
+                    ),
+                });
+            }
+            if let Some(point) = node.position()
+                && point.iter().any(|value| value.abs() > MAX_COORDINATE_M)
+            {
+                return Err(ImportError::Graph {
+                    message: format!(
+                        "nodes[{index}]: {} is at {point:?}, beyond {MAX_COORDINATE_M:e} m of the \
+                         origin (distances from it would not be finite)",
                         symbol(node.id)
                     ),
                 });
@@ -519,6 +537,12 @@ impl<'g> Mapper<'g> {
     /// `from_file` (spark-dsg's defaults for a link the import made).
     fn push_edge(&mut self, a: u64, b: u64, relation: Relation, from_file: Option<(u64, u64)>) {
         let id = edge_id(relation_tag(&relation), a, b);
+        if !self.edge_ids.insert(id) {
+            // Two links of the file that join the same two store nodes (a node linked to two
+            // rooms that became one Level): one edge.
+            self.report.skipped.links += 1;
+            return;
+        }
         let mut edge = Edge::new(EdgeId(id), NodeId(a), NodeId(b), relation);
         let file_edge = from_file.and_then(|(x, y)| self.edge_index.get(&(x.min(y), x.max(y))));
         let defaults;
@@ -550,11 +574,13 @@ impl<'g> Mapper<'g> {
             self.edge(edge, &mut crossings);
         }
         for (child, parent) in std::mem::take(&mut self.other_links) {
-            let (Some(a), Some(b)) = (self.stored(child), self.stored(parent)) else {
-                self.report.skipped.links += 1;
-                continue;
-            };
-            self.push_edge(a, b, parent_child(), Some((child, parent)));
+            match (self.stored(child), self.stored(parent)) {
+                (Some(a), Some(b)) if !self.synthetic(a) && !self.synthetic(b) => {
+                    self.push_edge(a, b, parent_child(), Some((child, parent)));
+                }
+                (Some(_), Some(_)) => self.report.rooms.links_as_grouping += 1,
+                _ => self.report.skipped.links += 1,
+            }
         }
         for (room, others) in std::mem::take(&mut self.room_adjacency) {
             let level = self.room_level[&room].0;
