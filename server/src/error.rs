@@ -360,9 +360,10 @@ fn wire_code(kind: &WireErrorKind) -> Code {
 pub(crate) fn import_code(error: &spade_interop::ImportError) -> Code {
     use spade_interop::ImportError;
     match error {
-        ImportError::Json { .. } | ImportError::Graph { .. } | ImportError::Version { .. } => {
-            Code::InvalidArgument
-        }
+        ImportError::Json { .. }
+        | ImportError::Graph { .. }
+        | ImportError::Version { .. }
+        | ImportError::Binary => Code::InvalidArgument,
         ImportError::Conflict(_) => Code::FailedPrecondition,
         ImportError::Io(_) => Code::Cancelled,
         ImportError::Store(store) => store_code(store),

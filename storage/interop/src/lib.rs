@@ -78,6 +78,12 @@ pub enum ImportError {
         /// The header's version.
         version: spark_dsg::Version,
     },
+    /// A file in spark-dsg's binary format (`.sparkdsg`), which is not read yet.
+    #[error(
+        "this is spark-dsg's binary format (.sparkdsg), which SPADE does not read yet: save the \
+         graph as JSON (spark_dsg: `graph.save(\"graph.json\")`) and import that"
+    )]
+    Binary,
     /// The graph conflicts with what the store holds (checked before anything is written).
     #[error("the store already holds {0}")]
     Conflict(String),

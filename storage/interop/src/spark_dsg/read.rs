@@ -2,7 +2,7 @@
 //! spark-dsg checked before anything is mapped.
 
 use std::collections::HashMap;
-use std::io::Read;
+use std::io::{BufRead, Read};
 
 use serde::Deserialize;
 use serde_json::{Map, Value};
@@ -60,9 +60,14 @@ struct RawEdge {
 /// is not JSON or a field has the wrong type (an id written as a float, a number beyond 64
 /// bits); [`ImportError::Graph`] when the graph breaks a rule of spark-dsg (a node twice, an edge
 /// to a node that is not in the file, two edges between one pair, a self-loop, id 0);
-/// [`ImportError::Version`] for a header of another major version.
+/// [`ImportError::Version`] for a header of another major version; [`ImportError::Binary`] for a
+/// file in spark-dsg's binary format.
 pub fn read_json(reader: impl Read) -> Result<DsgGraph, ImportError> {
-    let mut json = serde_json::Deserializer::from_reader(std::io::BufReader::new(reader));
+    let mut reader = std::io::BufReader::new(reader);
+    if is_binary(reader.fill_buf()?) {
+        return Err(ImportError::Binary);
+    }
+    let mut json = serde_json::Deserializer::from_reader(reader);
     let raw: RawFile = serde_path_to_error::deserialize(&mut json).map_err(json_error)?;
     json.end().map_err(|error| ImportError::Json {
         path: String::from("(after the graph)"),
@@ -71,6 +76,12 @@ pub fn read_json(reader: impl Read) -> Result<DsgGraph, ImportError> {
         message: error.to_string(),
     })?;
     from_raw(raw)
+}
+
+/// Whether a file starts as spark-dsg's binary format does: a msgpack array of 32-bit length
+/// holding the header's `SPARK_DSG` tag.
+fn is_binary(start: &[u8]) -> bool {
+    start.first() == Some(&0xdd) && start.windows(9).take(16).any(|tag| tag == b"SPARK_DSG")
 }
 
 fn json_error(error: serde_path_to_error::Error<serde_json::Error>) -> ImportError {

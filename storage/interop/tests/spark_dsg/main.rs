@@ -16,7 +16,7 @@ use spade_storage::Store;
 
 mod malformed;
 
-fn data(name: &str) -> PathBuf {
+pub fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data/spark_dsg")
         .join(name)

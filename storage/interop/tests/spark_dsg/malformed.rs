@@ -136,3 +136,15 @@ fn unknown_fields_and_attribute_types_are_tolerated() {
         )))
     );
 }
+
+#[test]
+fn the_binary_format_is_named_and_refused() {
+    let path = super::data("apartment_dsg_v1_1_3.sparkdsg");
+    let bytes = std::fs::read(path).expect("the shared binary example");
+    let error = spark_dsg::read_json(&bytes[..]).expect_err("not read yet");
+    assert!(matches!(error, ImportError::Binary), "{error}");
+    assert_says(
+        &error,
+        &["binary format (.sparkdsg)", "save the graph as JSON"],
+    );
+}
