@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use spade_interop::{ImportReport, WriteReport, spark_dsg};
+use spade_model::{Layer, RelationKind};
 use spade_planner::MapWarning;
 use spade_storage::Store;
 
@@ -163,11 +164,17 @@ fn print_import(
 /// If the store cannot be read or the file written.
 pub fn export(store: &Store, out: &Path, json: bool) -> Result<()> {
     let started = Instant::now();
-    let exporting = Progress::spinner("exporting", json);
+    let counts = store.counts()?;
+    let records = Layer::ALL
+        .iter()
+        .map(|&layer| counts.nodes_in(layer))
+        .chain(RelationKind::ALL.iter().map(|&kind| counts.edges_of(kind)))
+        .sum();
+    let exporting = Progress::bar("exporting", "records", records, json);
     let partial = out.with_extension("json.partial");
     let file = std::fs::File::create(&partial)
         .with_context(|| format!("cannot create {}", partial.display()))?;
-    let report = spark_dsg::export_json(store, &file)
+    let report = spark_dsg::export_json(store, &file, &mut |read| exporting.set(read))
         .with_context(|| format!("cannot export to {}", out.display()))?;
     file.sync_all()
         .with_context(|| format!("cannot write {}", partial.display()))?;

@@ -55,15 +55,30 @@ fn default_type(layer: Layer) -> &'static str {
 /// traversable pose edges as place edges, symbolic edges as they are. The nodes the import made
 /// and the edges spark-dsg has no place for are counted in the report, not written.
 ///
+/// `progress(records)` is told every few thousand records read from the store (nodes, then
+/// edges).
+///
 /// # Errors
 /// [`ImportError::Store`] if the store cannot be read, [`ImportError::Io`] if `out` fails.
-pub fn export_json(store: &Store, out: impl Write) -> Result<ExportReport, ImportError> {
+pub fn export_json(
+    store: &Store,
+    out: impl Write,
+    progress: &mut dyn FnMut(u64),
+) -> Result<ExportReport, ImportError> {
     let layers = DsgLayers::default();
     let mut report = ExportReport::default();
     let mut nodes: BTreeMap<NodeId, Node> = BTreeMap::new();
+    let mut read: u64 = 0;
+    let mut tell = |read: &mut u64| {
+        *read += 1;
+        if *read % 4096 == 0 {
+            progress(*read);
+        }
+    };
     for node in store.nodes() {
         let node = node?;
         nodes.insert(node.id, node);
+        tell(&mut read);
     }
     let synthetic = |id: NodeId| {
         nodes
@@ -145,6 +160,7 @@ pub fn export_json(store: &Store, out: impl Write) -> Result<ExportReport, Impor
     }
     for edge in store.edges() {
         let edge = edge?;
+        tell(&mut read);
         let (Some(src), Some(dst)) = (nodes.get(&edge.src), nodes.get(&edge.dst)) else {
             continue;
         };

@@ -285,7 +285,7 @@ fn the_apartment_exported_and_imported_again_is_the_same_graph() {
     let (_json, graph) = read_file("apartment_dsg_v1_1_3.json");
     let (_dir, store, _) = import(&graph);
     let mut file = Vec::new();
-    let report = spark_dsg::export_json(&store, &mut file).expect("exports");
+    let report = spark_dsg::export_json(&store, &mut file, &mut |_| {}).expect("exports");
     assert_eq!(report.nodes, 1 + 1 + 185 + 7);
     let exported: Value = serde_json::from_slice(&file).expect("the export is JSON");
     assert_eq!(
@@ -488,7 +488,7 @@ fn an_irregular_map_exported_and_imported_again_is_the_same_graph() {
     let (_json, graph) = irregular();
     let (_dir, store, _) = import(&graph);
     let mut file = Vec::new();
-    let report = spark_dsg::export_json(&store, &mut file).expect("exports");
+    let report = spark_dsg::export_json(&store, &mut file, &mut |_| {}).expect("exports");
     assert_eq!(report.synthetic_nodes, 2, "the two synthetic floors");
     assert_eq!(
         report.summary_edges, 2,
