@@ -71,7 +71,7 @@ pub fn export_json(
     let mut read: u64 = 0;
     let mut tell = |read: &mut u64| {
         *read += 1;
-        if *read % 4096 == 0 {
+        if (*read).is_multiple_of(4096) {
             progress(*read);
         }
     };
