@@ -391,8 +391,13 @@ pub fn write(
     Ok(report)
 }
 
-/// The conflicts a batch would find only part of the way through the import.
+/// The conflicts a batch would find only part of the way through the import. A store without
+/// nodes has none: its two reads a node are skipped then.
 fn check_against(store: &Store, nodes: &[Node]) -> Result<(), ImportError> {
+    let counts = store.counts()?;
+    if Layer::ALL.iter().all(|&layer| counts.nodes_in(layer) == 0) {
+        return Ok(());
+    }
     for node in nodes {
         if let Some(stored) = store.node(node.id)?
             && (stored.layer() != node.layer() || stored.parent != node.parent)

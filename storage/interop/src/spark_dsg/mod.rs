@@ -115,10 +115,6 @@ pub enum DsgKind {
 pub struct DsgGraph {
     /// The header's version ([`Version::LEGACY`] without one).
     pub version: Version,
-    /// The file had no header (the 1.0 encoding).
-    pub legacy: bool,
-    /// The header's project name.
-    pub project: Option<String>,
     /// The layer ids.
     pub layers: DsgLayers,
     /// The nodes, in file order.

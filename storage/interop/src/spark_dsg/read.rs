@@ -27,8 +27,6 @@ struct RawFile {
 
 #[derive(Deserialize)]
 struct RawHeader {
-    #[serde(default)]
-    project_name: Option<String>,
     version: Version,
 }
 
@@ -96,10 +94,8 @@ fn json_error(error: serde_path_to_error::Error<serde_json::Error>) -> ImportErr
 }
 
 fn from_raw(raw: RawFile) -> Result<DsgGraph, ImportError> {
-    let (version, legacy) = match &raw.header {
-        Some(header) => (header.version, false),
-        None => (Version::LEGACY, true),
-    };
+    let legacy = raw.header.is_none();
+    let version = raw.header.map_or(Version::LEGACY, |header| header.version);
     if version.major != 1 {
         return Err(ImportError::Version { version });
     }
@@ -109,8 +105,6 @@ fn from_raw(raw: RawFile) -> Result<DsgGraph, ImportError> {
     };
     let mut graph = DsgGraph {
         version,
-        legacy,
-        project: raw.header.and_then(|header| header.project_name),
         layers,
         nodes: Vec::with_capacity(raw.nodes.len()),
         edges: Vec::with_capacity(raw.edges.len()),

@@ -1,7 +1,7 @@
 //! The mapping's edges: the file's edges among mapped nodes, the links it made, and the
 //! Target-Target and Level-Level edges derived from the place edges between them.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 
 use spade_model::{AttrValue, Edge, EdgeId, NodeId, Relation, SymbolicKind};
 
@@ -9,29 +9,44 @@ use super::{ADJACENT_KEY, DERIVED_ATTR, DsgKind, Mapper, distance, rank};
 use crate::spark_dsg::attrs::{self, Sink};
 use crate::spark_dsg::{DsgEdge, symbol};
 
+/// The fields an edge of the mapping gets.
+pub(super) enum Fields {
+    /// Those of the file's edge between these two nodes (spark-dsg's defaults where the file
+    /// has none: an object placed by the nearest place).
+    File(u64, u64),
+    /// spark-dsg's defaults: a link the import made.
+    Defaults,
+    /// The mark of a Target-Target or Level-Level summary the import derived.
+    Derived,
+}
+
 impl Mapper<'_> {
-    /// An edge between store nodes `a` and `b`, with the fields of the file's edge between
-    /// `from_file` (spark-dsg's defaults for a link the import made).
-    pub(super) fn push_edge(
-        &mut self,
-        a: u64,
-        b: u64,
-        relation: Relation,
-        from_file: Option<(u64, u64)>,
-    ) {
-        let id = edge_id(relation_tag(&relation), a, b);
+    /// An edge between store nodes `a` and `b` with `fields` (one per relation and pair: a
+    /// second link of the file joining the same two store nodes is counted, not written).
+    pub(super) fn push_edge(&mut self, a: u64, b: u64, relation: Relation, fields: Fields) {
+        let id = edge_id(relation.kind().code(), a, b);
         if !self.edge_ids.insert(id) {
-            // Two links of the file that join the same two store nodes (a node linked to two
-            // rooms that became one Level): one edge.
+            // A node linked to two rooms that became one Level, say.
             self.report.skipped.links += 1;
             return;
         }
         let mut edge = Edge::new(EdgeId(id), NodeId(a), NodeId(b), relation);
-        let file_edge = from_file.and_then(|(x, y)| self.edge_index.get(&(x.min(y), x.max(y))));
         let defaults;
-        let info = match file_edge {
-            Some(&index) => &self.graph.edges[index].info,
-            None => {
+        let info = match fields {
+            Fields::Derived => {
+                edge.attributes
+                    .insert(DERIVED_ATTR.to_owned(), AttrValue::Bool(true));
+                self.out_edges.push(edge);
+                return;
+            }
+            Fields::File(x, y) => match self.edge_index.get(&(x.min(y), x.max(y))) {
+                Some(&index) => &self.graph.edges[index].info,
+                None => {
+                    defaults = crate::spark_dsg::default_edge_info();
+                    &defaults
+                }
+            },
+            Fields::Defaults => {
                 defaults = crate::spark_dsg::default_edge_info();
                 &defaults
             }
@@ -59,7 +74,7 @@ impl Mapper<'_> {
         for (child, parent) in std::mem::take(&mut self.other_links) {
             match (self.stored(child), self.stored(parent)) {
                 (Some(a), Some(b)) if !self.synthetic(a) && !self.synthetic(b) => {
-                    self.push_edge(a, b, parent_child(), Some((child, parent)));
+                    self.push_edge(a, b, parent_child(), Fields::File(child, parent));
                 }
                 (Some(_), Some(_)) => self.report.rooms.links_as_grouping += 1,
                 _ => self.report.skipped.links += 1,
@@ -86,11 +101,7 @@ impl Mapper<'_> {
         }
         for (a, b, between_targets) in crossings {
             let cost = distance(self.stored_position(a), self.stored_position(b));
-            self.push_edge(a, b, Relation::traversable(cost), None);
-            if let Some(edge) = self.out_edges.last_mut() {
-                edge.attributes =
-                    BTreeMap::from([(DERIVED_ATTR.to_owned(), AttrValue::Bool(true))]);
-            }
+            self.push_edge(a, b, Relation::traversable(cost), Fields::Derived);
             if between_targets {
                 self.report.derived.target_edges += 1;
             } else {
@@ -112,10 +123,17 @@ impl Mapper<'_> {
                     source,
                     target,
                     Relation::traversable(cost),
-                    Some((source, target)),
+                    Fields::File(source, target),
                 );
-                let (level_a, target_a) = self.place_level[&source];
-                let (level_b, target_b) = self.place_level[&target];
+                let level_a = self.parent_written(source);
+                let level_b = self.parent_written(target);
+                let target_a = level_a.and_then(|level| self.parent_written(level));
+                let target_b = level_b.and_then(|level| self.parent_written(level));
+                let (Some(level_a), Some(level_b), Some(target_a), Some(target_b)) =
+                    (level_a, level_b, target_a, target_b)
+                else {
+                    return;
+                };
                 if target_a != target_b {
                     crossings.insert((target_a.min(target_b), target_a.max(target_b), true));
                 } else if level_a != level_b {
@@ -124,7 +142,7 @@ impl Mapper<'_> {
             }
             _ if a == b => match (self.stored(source), self.stored(target)) {
                 (Some(x), Some(y)) if !self.synthetic(x) && !self.synthetic(y) => {
-                    self.push_edge(x, y, adjacent(), Some((source, target)));
+                    self.push_edge(x, y, adjacent(), Fields::File(source, target));
                 }
                 (Some(_), Some(_)) if a == DsgKind::Room => {
                     let (low, high) = (source.min(target), source.max(target));
@@ -155,7 +173,7 @@ impl Mapper<'_> {
                 }
                 match (self.stored(child), self.stored(parent)) {
                     (Some(x), Some(y)) if !self.synthetic(x) && !self.synthetic(y) => {
-                        self.push_edge(x, y, parent_child(), Some((child, parent)));
+                        self.push_edge(x, y, parent_child(), Fields::File(child, parent));
                     }
                     _ => self.report.rooms.links_as_grouping += 1,
                 }
@@ -167,7 +185,7 @@ impl Mapper<'_> {
     pub(super) fn stored(&self, id: u64) -> Option<u64> {
         match self.kinds.get(&id) {
             Some(DsgKind::Room) => self.room_level.get(&id).map(|&(level, _)| level),
-            Some(DsgKind::Object) => self.spade_parent.contains_key(&id).then_some(id),
+            Some(DsgKind::Object) => self.written.contains_key(&id).then_some(id),
             Some(DsgKind::Place | DsgKind::Building) => Some(id),
             _ => None,
         }
@@ -179,7 +197,7 @@ impl Mapper<'_> {
     }
 
     pub(super) fn stored_position(&self, id: u64) -> [f64; 3] {
-        self.positions.get(&id).copied().unwrap_or_default()
+        self.written_node(id).map_or([0.0; 3], |node| node.position)
     }
 }
 
@@ -193,10 +211,6 @@ fn adjacent() -> Relation {
     Relation::Symbolic {
         kind: SymbolicKind::Adjacent,
     }
-}
-
-fn relation_tag(relation: &Relation) -> u8 {
-    relation.kind().code()
 }
 
 /// An edge's id: a hash of its relation and its ends (in either order), never 0.

@@ -13,7 +13,7 @@ use crate::{ImportError, ImportReport, Imported};
 
 mod edges;
 
-use edges::parent_child;
+use edges::{Fields, parent_child};
 
 /// Under a grouped room's fields: the symbols of the rooms it is adjacent to.
 pub(super) const ADJACENT_KEY: &str = "adjacent";
@@ -55,18 +55,12 @@ struct Mapper<'g> {
     /// Interlayer links that were not a node's parent: (child, parent).
     other_links: Vec<(u64, u64)>,
     report: ImportReport,
-    used_ids: HashSet<u64>,
-    names: HashMap<(Option<u64>, String), u64>,
+    /// The names taken, by parent.
+    names: HashSet<(Option<u64>, String)>,
     out_nodes: Vec<Node>,
     out_edges: Vec<Edge>,
     /// The Level each room became or was grouped into, and whether it is the room itself.
     room_level: HashMap<u64, (u64, bool)>,
-    /// The Level and Target of each mapped place.
-    place_level: HashMap<u64, (u64, u64)>,
-    /// Each written node's parent in the store.
-    spade_parent: HashMap<u64, u64>,
-    /// Each written node's position.
-    positions: HashMap<u64, [f64; 3]>,
     /// Each written node's place in `out_nodes`.
     written: HashMap<u64, usize>,
     /// The ids of the edges written so far.
@@ -86,14 +80,10 @@ impl<'g> Mapper<'g> {
             parents: HashMap::new(),
             other_links: Vec::new(),
             report: ImportReport::new(graph),
-            used_ids: graph.nodes.iter().map(|node| node.id).collect(),
-            names: HashMap::new(),
+            names: HashSet::new(),
             out_nodes: Vec::new(),
             out_edges: Vec::new(),
             room_level: HashMap::new(),
-            place_level: HashMap::new(),
-            spade_parent: HashMap::new(),
-            positions: HashMap::new(),
             written: HashMap::new(),
             room_adjacency: BTreeMap::new(),
             edge_ids: HashSet::new(),
@@ -180,9 +170,11 @@ impl<'g> Mapper<'g> {
             .filter(|parent| self.kinds[parent] == kind)
     }
 
-    fn fresh_id(&mut self, category: u8) -> u64 {
+    /// An id no node of the file and no node made so far has (each made node is written
+    /// before the next id is asked for).
+    fn fresh_id(&self, category: u8) -> u64 {
         let mut id = (u64::from(category) << 56) | (1 << 55);
-        while !self.used_ids.insert(id) {
+        while self.kinds.contains_key(&id) || self.written.contains_key(&id) {
             id += 1;
         }
         id
@@ -200,7 +192,7 @@ impl<'g> Mapper<'g> {
         };
         let mut name = base.clone();
         let mut attempt = 1;
-        while self.names.contains_key(&(parent, name.clone())) {
+        while self.names.contains(&(parent, name.clone())) {
             name = if attempt == 1 {
                 format!("{base} ({})", symbol(id))
             } else {
@@ -211,7 +203,7 @@ impl<'g> Mapper<'g> {
         if name != base {
             self.report.names.made_unique += 1;
         }
-        self.names.insert((parent, name.clone()), id);
+        self.names.insert((parent, name.clone()));
         name
     }
 
@@ -424,8 +416,8 @@ impl<'g> Mapper<'g> {
         let level_of_floor: HashMap<(u64, usize), u64> = self
             .out_nodes
             .iter()
-            .filter_map(|node| match (node.fields.clone(), node.parent) {
-                (LayerFields::Level { index }, Some(target)) => {
+            .filter_map(|node| match (&node.fields, node.parent) {
+                (&LayerFields::Level { index }, Some(target)) => {
                     Some(((target.0, usize::try_from(index).ok()?), node.id.0))
                 }
                 _ => None,
@@ -445,12 +437,11 @@ impl<'g> Mapper<'g> {
                     let level = level_of_floor[&(target, floor)];
                     if !self.synthetic(level) {
                         // The room the place was put in, as a link of the file would say.
-                        self.push_edge(place.id, level, parent_child(), None);
+                        self.push_edge(place.id, level, parent_child(), Fields::Defaults);
                     }
                     (level, None)
                 }
             };
-            let target = self.spade_parent[&level];
             let name = self.name(Some(level), place.id, place.name());
             let mut node = Node::pose(
                 NodeId(place.id),
@@ -465,7 +456,6 @@ impl<'g> Mapper<'g> {
                 node.attributes
                     .insert(ROOM_ATTR.to_owned(), AttrValue::Text(symbol(room)));
             }
-            self.place_level.insert(place.id, (level, target));
             self.push_node(node);
         }
     }
@@ -502,7 +492,12 @@ impl<'g> Mapper<'g> {
                 confidence: confidence(&object.attributes).unwrap_or(1.0),
                 distance: distance(self.position_of(place), position),
             };
-            self.push_edge(place, object.id, observation, Some((place, object.id)));
+            self.push_edge(
+                place,
+                object.id,
+                observation,
+                Fields::File(place, object.id),
+            );
             self.push_node(node);
         }
     }
@@ -536,12 +531,18 @@ impl<'g> Mapper<'g> {
     }
 
     fn push_node(&mut self, node: Node) {
-        self.positions.insert(node.id.0, node.position);
         self.written.insert(node.id.0, self.out_nodes.len());
-        if let Some(parent) = node.parent {
-            self.spade_parent.insert(node.id.0, parent.0);
-        }
         self.out_nodes.push(node);
+    }
+
+    /// A written node.
+    fn written_node(&self, id: u64) -> Option<&Node> {
+        self.written.get(&id).map(|&at| &self.out_nodes[at])
+    }
+
+    /// A written node's parent.
+    fn parent_written(&self, id: u64) -> Option<u64> {
+        self.written_node(id)?.parent.map(|parent| parent.0)
     }
 }
 
