@@ -2,6 +2,28 @@
 //! values only through these, so that later changes to the model cannot break it. Never edit a
 //! frozen type: add a new module for a new version.
 
+use rkyv::api::high::{HighSerializer, HighValidator};
+use rkyv::bytecheck::CheckBytes;
+use rkyv::de::Pool;
+use rkyv::rancor::{self, Strategy};
+use rkyv::ser::allocator::ArenaHandle;
+use rkyv::util::AlignedVec;
+
+/// `bytes` as a `T` when they are exactly one: decoded and encoded again they give the same
+/// bytes, so that a value of another version, which might happen to validate, is never taken
+/// for one.
+pub fn exactly<T>(bytes: &[u8]) -> Option<T>
+where
+    T: rkyv::Archive
+        + for<'a> rkyv::Serialize<HighSerializer<AlignedVec, ArenaHandle<'a>, rancor::Error>>,
+    T::Archived: for<'a> CheckBytes<HighValidator<'a, rancor::Error>>
+        + rkyv::Deserialize<T, Strategy<Pool, rancor::Error>>,
+{
+    let value = spade_storage::codec::decode::<T>(bytes, &String::new).ok()?;
+    let again = spade_storage::codec::encode(&value).ok()?;
+    (again.as_slice() == bytes).then_some(value)
+}
+
 /// The value types of schema version 1 (unchanged in version 2). Only what steps read.
 pub mod v1 {
     use rkyv::rancor;
@@ -571,26 +593,14 @@ pub mod v6 {
         pub edges: Vec<EdgeChange>,
     }
 
-    fn aligned(bytes: &[u8]) -> rkyv::util::AlignedVec<16> {
-        let mut buffer = rkyv::util::AlignedVec::<16>::with_capacity(bytes.len());
-        buffer.extend_from_slice(bytes);
-        buffer
-    }
-
-    /// Reads a version-6 edge, if `bytes` are exactly one: decoded and encoded again, it gives
-    /// the same bytes (so that a value of another version, which might happen to validate, is
-    /// never taken for one).
+    /// Reads a version-6 edge, if `bytes` are exactly one ([`super::exactly`]).
     pub fn decode_edge(bytes: &[u8]) -> Option<Edge> {
-        let edge = rkyv::from_bytes::<Edge, rancor::Error>(&aligned(bytes)).ok()?;
-        let again = rkyv::to_bytes::<rancor::Error>(&edge).ok()?;
-        (again.as_slice() == bytes).then_some(edge)
+        super::exactly(bytes)
     }
 
-    /// Reads a version-6 change record, if `bytes` are exactly one (as [`decode_edge`]).
+    /// Reads a version-6 change record, if `bytes` are exactly one ([`super::exactly`]).
     pub fn decode_change(bytes: &[u8]) -> Option<ChangeRecord> {
-        let record = rkyv::from_bytes::<ChangeRecord, rancor::Error>(&aligned(bytes)).ok()?;
-        let again = rkyv::to_bytes::<rancor::Error>(&record).ok()?;
-        (again.as_slice() == bytes).then_some(record)
+        super::exactly(bytes)
     }
 
     /// The version-6 encoding of today's edge (dropping its attributes): what a version-6

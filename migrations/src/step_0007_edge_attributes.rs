@@ -15,7 +15,7 @@ use spade_model::Edge;
 use spade_storage::keys::{self, tree};
 use spade_storage::{ChangeRecord, Digest, Error, RawStore, RawTree, Result, codec};
 
-use crate::frozen::v6;
+use crate::frozen::{exactly, v6};
 
 pub const NAME: &str = "edges gain attributes";
 
@@ -25,7 +25,7 @@ const CHUNK: usize = 1_000;
 pub fn apply(raw: &RawStore) -> Result<()> {
     for name in [tree::EDGES, tree::PROJECTION] {
         rewrite(&raw.tree(name)?, name, |bytes| {
-            if is_current_edge(bytes) {
+            if exactly::<Edge>(bytes).is_some() {
                 return Ok(None);
             }
             let old = v6::decode_edge(bytes).ok_or_else(|| damaged(name, "an edge"))?;
@@ -34,7 +34,7 @@ pub fn apply(raw: &RawStore) -> Result<()> {
     }
     for name in [tree::CHANGES, tree::LARGE_CHANGES] {
         rewrite(&raw.tree(name)?, name, |bytes| {
-            if is_current_change(bytes) {
+            if exactly::<ChangeRecord>(bytes).is_some() {
                 return Ok(None);
             }
             let old = v6::decode_change(bytes).ok_or_else(|| damaged(name, "a change record"))?;
@@ -55,20 +55,6 @@ fn damaged(tree: &str, what: &str) -> Error {
         what: format!("a value of the {tree} tree"),
         reason: format!("neither a version-6 nor a version-7 encoding of {what}"),
     }
-}
-
-/// Whether `bytes` are exactly today's encoding of an edge.
-fn is_current_edge(bytes: &[u8]) -> bool {
-    codec::decode::<Edge>(bytes, &String::new)
-        .and_then(|edge| codec::encode(&edge))
-        .is_ok_and(|again| again.as_slice() == bytes)
-}
-
-/// Whether `bytes` are exactly today's encoding of a change record.
-fn is_current_change(bytes: &[u8]) -> bool {
-    codec::decode::<ChangeRecord>(bytes, &String::new)
-        .and_then(|record| codec::encode(&record))
-        .is_ok_and(|again| again.as_slice() == bytes)
 }
 
 /// Rewrites the values of `tree` that `convert` gives a new value for, a chunk per sled batch.

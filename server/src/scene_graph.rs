@@ -162,6 +162,7 @@ fn scanned_within(message: &'static str, scanned: usize, limit: usize) -> Result
 /// `max_scanned` nodes: a full page whose scan for a next node reaches the limit is answered
 /// as if there were one (the next page may be empty), a page the limit cuts short is refused.
 fn page(
+    message: &'static str,
     nodes: impl Iterator<Item = Result<spade_model::Node, StoreError>>,
     limit: usize,
     max_scanned: usize,
@@ -173,7 +174,7 @@ fn page(
             list.next_after_id = list.nodes.last().map_or(0, |last| last.id);
             break;
         }
-        scanned_within("FindByLayerRequest", scanned + 1, max_scanned)?;
+        scanned_within(message, scanned + 1, max_scanned)?;
         let node = node?;
         if !keep(&node) {
             continue;
@@ -340,21 +341,15 @@ impl SceneGraph for SceneGraphService {
             let scope = parent.map_or(Scope::Global, Scope::Within);
             let children = state.store.children(scope)?;
             scanned_within(MESSAGE, children.len(), state.limits.max_nodes_scanned)?;
-            let mut list = v1::NodeList::default();
-            for id in children.into_iter().filter(|id| id.0 > request.after_id) {
-                let Some(node) = state.store.node(id)? else {
-                    continue; // deleted since the children were read
-                };
-                if !spade_interop::answers_to(&node, &request.name) {
-                    continue;
-                }
-                if list.nodes.len() == limit {
-                    list.next_after_id = list.nodes.last().map_or(0, |last| last.id);
-                    break;
-                }
-                list.nodes.push(node_to_wire(&node));
-            }
-            Ok(list)
+            // Scanned in full above: the page's own scan bound never bites. A child deleted
+            // since the children were read is passed over.
+            let nodes = children
+                .into_iter()
+                .filter(|id| id.0 > request.after_id)
+                .filter_map(|id| state.store.node(id).transpose());
+            page(MESSAGE, nodes, limit, usize::MAX, |node| {
+                spade_interop::answers_to(node, &request.name)
+            })
         })
         .await?;
         Ok(Response::new(list))
@@ -400,7 +395,9 @@ impl SceneGraph for SceneGraphService {
         let list = blocking(move || {
             let nodes = state.store.nodes_after(NodeId(request.after_id));
             let max_scanned = state.limits.max_nodes_scanned;
-            page(nodes, limit, max_scanned, |node| node.layer() == layer)
+            page(MESSAGE, nodes, limit, max_scanned, |node| {
+                node.layer() == layer
+            })
         })
         .await?;
         Ok(Response::new(list))

@@ -23,12 +23,7 @@ pub fn run(
     batch_records: usize,
     json: bool,
 ) -> Result<()> {
-    if batch_records == 0 {
-        bail!("--batch-records must be at least 1");
-    }
-    if db.exists() && !db.is_dir() {
-        bail!("{} is not a folder", db.display());
-    }
+    crate::check_store_folder(db, batch_records)?;
     let store = spade_migrations::open(db)
         .with_context(|| format!("cannot open store {}", db.display()))?;
     let revision = store.revision()?;

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use spade_interop::{ImportReport, WriteReport, spark_dsg};
 use spade_model::{Layer, RelationKind};
 use spade_planner::MapWarning;
@@ -26,12 +26,7 @@ pub fn import(
     batch_records: usize,
     json: bool,
 ) -> Result<()> {
-    if batch_records == 0 {
-        bail!("--batch-records must be at least 1");
-    }
-    if db.exists() && !db.is_dir() {
-        bail!("{} is not a folder", db.display());
-    }
+    crate::check_store_folder(db, batch_records)?;
     let started = Instant::now();
     let reader =
         std::fs::File::open(file).with_context(|| format!("cannot open {}", file.display()))?;
@@ -43,11 +38,7 @@ pub fn import(
     let read_s = started.elapsed().as_secs_f64();
     let store = spade_migrations::open(db)
         .with_context(|| format!("cannot open store {}", db.display()))?;
-    let name = file.file_name().map_or_else(
-        || file.display().to_string(),
-        |name| name.to_string_lossy().into_owned(),
-    );
-    let session = session.map_or_else(|| format!("import {name}"), str::to_owned);
+    let session = import_session(file, session);
     let total = scene.nodes.len() + scene.edges.len();
     let progress = Progress::bar("importing", "records", total as u64, json);
     let written = spade_interop::write(&store, &scene, &session, batch_records, &mut |done, _| {
@@ -76,6 +67,15 @@ pub fn import(
         .close()
         .with_context(|| format!("cannot close store {}", db.display()))?;
     Ok(())
+}
+
+/// The session an import is written in: the one given, else `import <file name>`.
+pub fn import_session(file: &Path, session: Option<&str>) -> String {
+    let name = file.file_name().map_or_else(
+        || file.display().to_string(),
+        |name| name.to_string_lossy().into_owned(),
+    );
+    session.map_or_else(|| format!("import {name}"), str::to_owned)
 }
 
 fn print_import(

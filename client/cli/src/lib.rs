@@ -161,6 +161,21 @@ fn run_store(command: Command) -> Result<()> {
     }
 }
 
+/// The checks of a command that writes into a store made if missing (`generate`, `import`):
+/// batches of at least one record, and a folder (or nothing yet) at `db`.
+///
+/// # Errors
+/// A zero batch size, or a path that is not a folder.
+pub fn check_store_folder(db: &Path, batch_records: usize) -> Result<()> {
+    if batch_records == 0 {
+        bail!("--batch-records must be at least 1");
+    }
+    if db.exists() && !db.is_dir() {
+        bail!("{} is not a folder", db.display());
+    }
+    Ok(())
+}
+
 /// Opens a store that must already exist, migrating it if needed.
 ///
 /// # Errors

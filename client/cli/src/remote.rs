@@ -156,11 +156,7 @@ pub fn stats(remote: &Remote) -> Result<()> {
 pub fn import(remote: &Remote, file: &std::path::Path, session: Option<&str>) -> Result<()> {
     let reader = std::fs::File::open(file)
         .map_err(|error| anyhow::anyhow!("cannot open {}: {error}", file.display()))?;
-    let name = file.file_name().map_or_else(
-        || file.display().to_string(),
-        |name| name.to_string_lossy().into_owned(),
-    );
-    let session = session.map_or_else(|| format!("import {name}"), str::to_owned);
+    let session = crate::interop::import_session(file, session);
     block_on(async move {
         let response = connect(remote)
             .await?

@@ -7,22 +7,9 @@ use serde_json::Value;
 use spade_model::{Layer, RelationKind};
 use spade_sim::{City, CityConfig};
 
-fn spade(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spade"))
-        .args(args)
-        .env_remove("SPADE_LOG")
-        .output()
-        .expect("run spade")
-}
+mod support;
 
-fn stdout_json(output: &Output) -> Value {
-    assert!(
-        output.status.success(),
-        "spade failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).expect("stdout is one JSON document")
-}
+use support::{spade, stdout_json};
 
 /// Exit code 2 and exactly one line on stderr, which contains `needle`.
 fn assert_one_line_error(output: &Output, needle: &str) {

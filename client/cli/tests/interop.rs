@@ -1,26 +1,12 @@
 //! `spade import` and `spade export` as a user runs them, on Hydra's real apartment scene.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use serde_json::Value;
 
-fn spade(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spade"))
-        .args(args)
-        .env_remove("SPADE_LOG")
-        .output()
-        .expect("run spade")
-}
+mod support;
 
-fn stdout_json(output: &Output) -> Value {
-    assert!(
-        output.status.success(),
-        "spade failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).expect("stdout is one JSON document")
-}
+use support::{spade, stdout_json};
 
 fn apartment() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

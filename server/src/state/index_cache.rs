@@ -167,21 +167,16 @@ impl IndexCache {
         // A rebuild reads the store as it is now, past `generation` maybe: the changes queued
         // meanwhile are applied to it again next time, which leaves it as it is (each sets its
         // feature to its state after).
-        let (index, outcome) = match patched {
-            Some(index) => (index, "patched"),
+        let (index, outcome, count) = match patched {
+            Some(index) => (index, "patched", &self.patched),
             None => match build() {
-                Ok(index) => (index, "rebuilt"),
+                Ok(index) => (index, "rebuilt", &self.rebuilt),
                 Err(error) => {
                     // The changes taken are not in the index: the next plan must rebuild it.
                     self.changes.rebuild();
                     return Err(error);
                 }
             },
-        };
-        let count = if outcome == "patched" {
-            &self.patched
-        } else {
-            &self.rebuilt
         };
         count.fetch_add(1, Ordering::Relaxed);
         let index = Arc::new(index);

@@ -7,7 +7,7 @@
 //! places; a robot trajectory (agents, which the import skips). Node attributes have the fields
 //! Hydra writes (without the mesh index lists). Then, timed apart, [`spark_dsg::read_json`]
 //! (parse), [`spark_dsg::to_scene`] (map) and [`spade_interop::write`] (durable batches of
-//! 10,000 records), three runs each into a new store; medians are reported.
+//! 10,000 records), three runs each into a new store; the median run (by total) is reported.
 
 use std::io::Write;
 use std::path::Path;
@@ -19,7 +19,6 @@ use serde_json::{Value, json};
 use spade_interop::spark_dsg;
 
 use crate::meta::Meta;
-use crate::stats::median;
 
 /// The goal: elements (file nodes and edges) per second, file to durable.
 pub const GOAL_ELEMENTS_PER_S: f64 = 200_000.0;
@@ -91,11 +90,11 @@ pub struct ImportBench {
     pub batches: usize,
     /// Every run.
     pub runs: Vec<Run>,
-    /// Median elements per second, file to durable.
+    /// Elements per second of the median run (by total), file to durable.
     pub elements_per_s: f64,
-    /// Median shares of the total: parse, map, write.
+    /// That run's shares of its total: parse, map, write.
     pub shares: [f64; 3],
-    /// Median records per second of the write phase alone.
+    /// That run's records per second in its write phase.
     pub store_records_per_s: f64,
     /// The goal, elements per second.
     pub goal_elements_per_s: f64,
@@ -146,19 +145,12 @@ pub fn run(quick: bool, work: &Path) -> Result<ImportBench> {
         drop(store);
         let _ = std::fs::remove_dir_all(&store_dir);
     }
-    let total = median(&runs.iter().map(|run| run.total_s).collect::<Vec<_>>()).unwrap_or(f64::NAN);
-    let share = |phase: fn(&Run) -> f64| {
-        median(
-            &runs
-                .iter()
-                .map(|run| phase(run) / run.total_s)
-                .collect::<Vec<_>>(),
-        )
-        .unwrap_or(f64::NAN)
-    };
-    let write_s =
-        median(&runs.iter().map(|run| run.write_s).collect::<Vec<_>>()).unwrap_or(f64::NAN);
-    let elements_per_s = elements as f64 / total;
+    // The median run by its total: its phases add up to it (medians taken phase by phase
+    // would mix runs).
+    let mut by_total = runs.clone();
+    by_total.sort_by(|a, b| a.total_s.total_cmp(&b.total_s));
+    let middle = by_total[by_total.len() / 2];
+    let elements_per_s = elements as f64 / middle.total_s;
     let (_, hwm) = crate::cold::memory_mib();
     Ok(ImportBench {
         meta: Meta::now(quick),
@@ -168,13 +160,13 @@ pub fn run(quick: bool, work: &Path) -> Result<ImportBench> {
         records,
         batches,
         shares: [
-            share(|r| r.parse_s),
-            share(|r| r.map_s),
-            share(|r| r.write_s),
+            middle.parse_s / middle.total_s,
+            middle.map_s / middle.total_s,
+            middle.write_s / middle.total_s,
         ],
         runs,
         elements_per_s,
-        store_records_per_s: records as f64 / write_s,
+        store_records_per_s: records as f64 / middle.write_s,
         goal_elements_per_s: GOAL_ELEMENTS_PER_S,
         met: elements_per_s >= GOAL_ELEMENTS_PER_S,
         vm_hwm_mib: hwm,

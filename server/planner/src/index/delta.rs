@@ -84,11 +84,6 @@ impl PoseIndex {
         if delta.entries.len() + delta.stale.len() > MAX_DELTA {
             return None;
         }
-        let now = PoseIndex {
-            places: self.places.clone(),
-            features_by_class: std::collections::BTreeMap::new(),
-            delta: Arc::new(delta.clone()),
-        };
         levels.sort_unstable();
         levels.dedup();
         for level_id in levels {
@@ -99,12 +94,10 @@ impl PoseIndex {
                 .copied()
                 .filter(|pose| !changed.contains(pose))
                 .collect();
-            poses.extend(
-                changed
-                    .iter()
-                    .copied()
-                    .filter(|pose| now.pose(*pose).is_some_and(|entry| entry.level == level_id)),
-            );
+            poses.extend(changed.iter().copied().filter(|pose| {
+                self.pose_in(&delta, *pose)
+                    .is_some_and(|entry| entry.level == level_id)
+            }));
             let mut rebuilt = LevelEntry {
                 id: level.id,
                 target: level.target,
@@ -116,11 +109,7 @@ impl PoseIndex {
                 designated_pose: level.designated_pose,
                 tree: None,
             };
-            finish_level(
-                &mut rebuilt,
-                |pose| now.pose(pose).map(|entry| entry.position),
-                |pose| now.pose(pose).is_some_and(|entry| entry.default_name),
-            );
+            finish_level(&mut rebuilt, |pose| self.pose_in(&delta, pose));
             delta.levels.insert(level_id, Arc::new(rebuilt));
         }
         Some(Arc::new(delta))

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 // Ids are not attacker-chosen keys here, and at 1M nodes the index's maps are a good part of
 // building it: the Fx hash rather than SipHash.
-use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
+use rustc_hash::FxHashMap as HashMap;
 use spade_model::read::SceneRead;
 use spade_model::{Layer, NodeId};
 
@@ -191,9 +191,9 @@ impl PoseIndex {
         } = parts;
         let features_by_class = features_by_class(feature_parts);
         let mut targets = TargetTables::from_parts(target_parts);
-        let (mut levels, designated_poses) = levels_of(level_parts, &mut targets.entries)?;
-        let (mut poses, default_named) = poses_of(pose_parts, &mut levels)?;
-        transition_poses(&mut levels, &poses, &designated_poses, &default_named);
+        let mut levels = levels_of(level_parts, &mut targets.entries)?;
+        let mut poses = poses_of(pose_parts, &mut levels)?;
+        transition_poses(&mut levels, &poses);
         transition_levels(&mut targets, &levels);
 
         poses.sort_unstable_by_key(|pose| pose.id);
@@ -304,10 +304,20 @@ impl PoseIndex {
 
     /// A pose by id.
     pub fn pose(&self, pose_id: NodeId) -> Option<&PoseEntry> {
-        if let Some(pose) = self.delta.entries.get(&pose_id) {
+        self.pose_in(&self.delta, pose_id)
+    }
+
+    /// A pose as the index's parts would hold it with `delta` beside them: a changed pose's
+    /// new entry, none for one removed, else the parts' own.
+    fn pose_in<'a>(
+        &'a self,
+        delta: &'a delta::PoseDelta,
+        pose_id: NodeId,
+    ) -> Option<&'a PoseEntry> {
+        if let Some(pose) = delta.entries.get(&pose_id) {
             return Some(pose);
         }
-        if self.delta.stale.contains(&pose_id) {
+        if delta.stale.contains(&pose_id) {
             return None;
         }
         self.base_pose(pose_id)
@@ -530,16 +540,10 @@ impl TargetTables {
 
 /// Levels by id.
 type Levels = HashMap<NodeId, LevelEntry>;
-/// The pose each level designates as its transition pose, by level.
-type DesignatedPoses = HashMap<NodeId, Option<NodeId>>;
 
-/// The levels, each listed under its target, and the pose each designates.
-fn levels_of(
-    parts: Vec<LevelPart>,
-    targets: &mut BTreeMap<NodeId, TargetEntry>,
-) -> Result<(Levels, DesignatedPoses)> {
+/// The levels, each listed under its target, with the pose each designates.
+fn levels_of(parts: Vec<LevelPart>, targets: &mut BTreeMap<NodeId, TargetEntry>) -> Result<Levels> {
     let mut levels = HashMap::default();
-    let mut designated: HashMap<NodeId, Option<NodeId>> = HashMap::default();
     for part in parts {
         let Some(target) = part.target.and_then(|id| targets.get_mut(&id)) else {
             return Err(PlanError::Inconsistent {
@@ -548,7 +552,6 @@ fn levels_of(
             });
         };
         target.levels.push(part.id);
-        designated.insert(part.id, part.designated_pose);
         levels.insert(
             part.id,
             LevelEntry {
@@ -564,16 +567,15 @@ fn levels_of(
             },
         );
     }
-    Ok((levels, designated))
+    Ok(levels)
 }
 
-/// The poses, each listed under its level, and those named [`DEFAULT_TRANSITION_POSE_NAME`].
+/// The poses, each listed under its level.
 fn poses_of(
     parts: Vec<PosePart>,
     levels: &mut HashMap<NodeId, LevelEntry>,
-) -> Result<(Vec<PoseEntry>, HashSet<NodeId>)> {
+) -> Result<Vec<PoseEntry>> {
     let mut poses = Vec::with_capacity(parts.len());
-    let mut default_named: HashSet<NodeId> = HashSet::default();
     for part in parts {
         let Some(level) = part.level.and_then(|id| levels.get_mut(&id)) else {
             return Err(PlanError::Inconsistent {
@@ -582,9 +584,6 @@ fn poses_of(
             });
         };
         level.poses.push(part.id);
-        if part.default_name {
-            default_named.insert(part.id);
-        }
         poses.push(PoseEntry {
             id: part.id,
             level: level.id,
@@ -594,36 +593,21 @@ fn poses_of(
             default_name: part.default_name,
         });
     }
-    Ok((poses, default_named))
+    Ok(poses)
 }
 
 /// Each level's transition pose (designated, else named, else lowest id) and its k-d tree.
-fn transition_poses(
-    levels: &mut HashMap<NodeId, LevelEntry>,
-    poses: &[PoseEntry],
-    designated: &HashMap<NodeId, Option<NodeId>>,
-    default_named: &HashSet<NodeId>,
-) {
-    let positions: HashMap<NodeId, [f64; 3]> =
-        poses.iter().map(|pose| (pose.id, pose.position)).collect();
+fn transition_poses(levels: &mut HashMap<NodeId, LevelEntry>, poses: &[PoseEntry]) {
+    let by_id: HashMap<NodeId, &PoseEntry> = poses.iter().map(|pose| (pose.id, pose)).collect();
     for level in levels.values_mut() {
-        level.designated_pose = designated.get(&level.id).copied().flatten();
-        finish_level(
-            level,
-            |pose| positions.get(&pose).copied(),
-            |pose| default_named.contains(&pose),
-        );
+        finish_level(level, |pose| by_id.get(&pose).copied());
     }
 }
 
 /// Sorts `level`'s poses and sets its transition pose (designated, else the first named
 /// [`DEFAULT_TRANSITION_POSE_NAME`], else the lowest id) and its k-d tree (when every pose has a
 /// finite position).
-fn finish_level(
-    level: &mut LevelEntry,
-    position_of: impl Fn(NodeId) -> Option<[f64; 3]>,
-    default_named: impl Fn(NodeId) -> bool,
-) {
+fn finish_level<'p>(level: &mut LevelEntry, pose_of: impl Fn(NodeId) -> Option<&'p PoseEntry>) {
     level.poses.sort_unstable();
     let designated = level
         .designated_pose
@@ -632,14 +616,14 @@ fn finish_level(
         .poses
         .iter()
         .copied()
-        .find(|pose| default_named(*pose));
+        .find(|pose| pose_of(*pose).is_some_and(|entry| entry.default_name));
     level.transition_pose = designated
         .or(by_name)
         .or_else(|| level.poses.first().copied());
     let points: Vec<[f64; 3]> = level
         .poses
         .iter()
-        .filter_map(|pose| position_of(*pose))
+        .filter_map(|pose| pose_of(*pose).map(|entry| entry.position))
         .filter(|position| finite(*position))
         .collect();
     level.tree = (points.len() == level.poses.len() && !points.is_empty())

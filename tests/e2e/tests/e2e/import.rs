@@ -25,10 +25,12 @@ fn status(error: ClientError) -> tonic::Status {
 async fn a_hydra_file_streamed_in_chunks_is_imported_and_planned_on() {
     let server = Server::start(Limits::default()).await;
     let mut client = server.client().await;
-    let file = apartment();
+    // Blank space after the graph (JSON allows it) makes the file more than one chunk.
+    let mut file = apartment();
+    file.extend(std::iter::repeat_n(b' ', spade_client::IMPORT_CHUNK_BYTES));
     assert!(
-        file.len() > 3 * spade_client::IMPORT_CHUNK_BYTES / 4,
-        "sent in one chunk or more"
+        file.len() > spade_client::IMPORT_CHUNK_BYTES,
+        "sent in two chunks"
     );
     let response = client
         .import(
@@ -146,11 +148,12 @@ async fn every_node_of_a_repeated_name_is_found_by_it() {
     let server = Server::start(Limits::default()).await;
     let mut client = server.client().await;
     let place = 8070450532247928832_u64;
+    let object_id = |index: u64| (u64::from(b'O') << 56) | index;
     let object = |index: u64, x: f64| {
         format!(
             r#"{{"id": {}, "layer": 2, "attributes": {{"type": "ObjectNodeAttributes",
                "position": [{x}, 0.5, 1.0], "name": "chair"}}}}"#,
-            (u64::from(b'O') << 56) | index
+            object_id(index)
         )
     };
     let file = format!(
@@ -159,8 +162,8 @@ async fn every_node_of_a_repeated_name_is_found_by_it() {
            "edges": [{{"source": {place}, "target": {}}}, {{"source": {}, "target": {place}}}]}}"#,
         object(0, 0.1),
         object(1, 0.2),
-        (u64::from(b'O') << 56),
-        (u64::from(b'O') << 56) | 1,
+        object_id(0),
+        object_id(1),
     );
     client
         .import(
@@ -179,7 +182,7 @@ async fn every_node_of_a_repeated_name_is_found_by_it() {
         .await
         .expect("the second chair by its unique name")
         .into_inner();
-    assert_eq!(unique.id, (u64::from(b'O') << 56) | 1);
+    assert_eq!(unique.id, object_id(1));
     let all = client
         .scene_graph
         .find_all_by_name(v1::FindAllByNameRequest {
@@ -203,10 +206,7 @@ async fn every_node_of_a_repeated_name_is_found_by_it() {
         .await
         .expect("a page")
         .into_inner();
-    assert_eq!(
-        (page.nodes.len(), page.next_after_id),
-        (1, u64::from(b'O') << 56)
-    );
+    assert_eq!((page.nodes.len(), page.next_after_id), (1, object_id(0)));
     let missing = client
         .scene_graph
         .find_all_by_name(v1::FindAllByNameRequest {
